@@ -1,0 +1,34 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'stableinv_ros'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'benchmarks']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/launch', glob('launch/*.py')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='stableinv_ros developers',
+    maintainer_email='stableinv-ros@example.org',
+    description='Stable inversion (servo constraints, Simpson BVP) for flexible '
+                'non-minimum-phase manipulators, with ROS 2 solver, plant and player nodes.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'stableinv = stableinv_ros.cli:main',
+            'solver_node = stableinv_ros.nodes.solver_node:main',
+            'plant_node = stableinv_ros.nodes.plant_node:main',
+            'player_node = stableinv_ros.nodes.player_node:main',
+            'recorder_node = stableinv_ros.nodes.recorder_node:main',
+        ],
+    },
+)

@@ -1,0 +1,35 @@
+"""Errors the user sees: each names its cause; the CLI maps them to exit codes."""
+
+
+class StableInvError(Exception):
+    """Base class: a request the package cannot meet, with a readable reason."""
+
+    exit_code = 2
+
+
+class ParameterError(StableInvError, ValueError):
+    """A parameter is missing, of the wrong type, or outside its allowed range."""
+
+    exit_code = 2
+
+
+class SingularInverseError(StableInvError):
+    """The inverse model is singular along the requested trajectory."""
+
+    exit_code = 3
+
+
+class ConvergenceError(StableInvError):
+    """Newton did not converge; ``history`` holds the residual norms per iteration."""
+
+    exit_code = 4
+
+    def __init__(self, message, history=None):
+        super().__init__(message)
+        self.history = list(history or [])
+
+
+class SimulationError(StableInvError):
+    """A forward simulation failed (a step diverged, a non-finite state)."""
+
+    exit_code = 5

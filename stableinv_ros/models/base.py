@@ -1,0 +1,155 @@
+"""The model interface the inverse model, the simulator and the nodes rely on.
+
+A model is a holonomic multibody system in the form of the paper's eqs. (1)-(4)
+with Z = I (velocities are the time derivatives of the coordinates):
+
+    q' = v                                                     (1)
+    M(q) v' = f(q, v, t) + C(q)^T lam + B(q) tau               (2)
+    c(q) = 0,   c in R^nc                                      (3)
+    z = h(q),   z in R^m                                       (4)
+
+``f`` collects applied minus Coriolis/centrifugal forces (the paper's q - k).
+``tau`` is the generalised actuator effort. For a torque-driven model the input is
+u = tau. For a *velocity-controlled* actuator (the ANCF arm, paper eq. 37) the
+input is the velocity u = d/dt Gamma(q) of an actuated coordinate Gamma(q); tau
+is then the reaction of that velocity constraint and B(q) = dGamma/dq^T.
+
+Every method is vectorised over a set of K evaluation points (grid nodes and
+midpoints): ``q`` and ``v`` have shape (K, n), ``t`` shape (K,), and the returned
+arrays carry K as their leading axis. Jacobians are analytic and dense per point;
+``sparsity()`` tells the discretisation which entries can be non-zero so that the
+sparse BVP Jacobian is assembled from its block structure without explicit zeros.
+"""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Sparsity:
+    """Boolean (n, n) patterns of the per-point Jacobian blocks.
+
+    ``mass``: entries of M(q) (and of d(M w)/dq); ``forces_q``/``forces_v``:
+    entries of df/dq, df/dv; ``reaction_q``: entries of d(C^T lam + B tau)/dq.
+    """
+
+    mass: np.ndarray
+    forces_q: np.ndarray
+    forces_v: np.ndarray
+    reaction_q: np.ndarray
+
+
+class MultibodyModel(ABC):
+    """Abstract model; see the module docstring for the equations."""
+
+    #: short machine name used on the command line and in result metadata
+    name: str = 'model'
+    #: number of coordinates q
+    n: int
+    #: number of geometric constraints c(q)
+    nc: int
+    #: number of inputs (= number of outputs)
+    m: int
+    #: 'torque' (u = tau) or 'velocity' (u = d/dt Gamma(q), paper eq. 37)
+    input_kind: str = 'torque'
+    #: True when M does not depend on q (then d(M w)/dq = 0)
+    constant_mass: bool = False
+
+    # -- inertia -----------------------------------------------------------
+    @abstractmethod
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """M(q), shape (K, n, n) for q of shape (K, n)."""
+
+    def mass_matrix_dq(self, q: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """d(M(q) w)/dq, shape (K, n, n); zero for a constant mass matrix."""
+        if self.constant_mass:
+            return np.zeros((q.shape[0], self.n, self.n))
+        raise NotImplementedError(f'{self.name}: mass_matrix_dq must be implemented '
+                                  'for a configuration-dependent mass matrix')
+
+    # -- forces --------------------------------------------------------------
+    @abstractmethod
+    def forces(self, q: np.ndarray, v: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """f(q, v, t) = applied minus Coriolis/centrifugal forces, shape (K, n)."""
+
+    @abstractmethod
+    def forces_jacobian(self, q, v, t) -> tuple[np.ndarray, np.ndarray]:
+        """(df/dq, df/dv), each of shape (K, n, n)."""
+
+    # -- geometric constraints (paper eq. 3) ---------------------------------
+    def constraints(self, q: np.ndarray) -> np.ndarray:
+        """c(q), shape (K, nc)."""
+        return np.zeros((q.shape[0], 0))
+
+    def constraint_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """C(q) = dc/dq, shape (K, nc, n)."""
+        return np.zeros((q.shape[0], 0, self.n))
+
+    def constraint_reaction_dq(self, q: np.ndarray, lam: np.ndarray) -> np.ndarray:
+        """d(C(q)^T lam)/dq, shape (K, n, n); zero for linear constraints."""
+        return np.zeros((q.shape[0], self.n, self.n))
+
+    def constraint_curvature(self, q, v):
+        """Acceleration-level term (dC/dq v) v of c, with its q and v Jacobians.
+
+        Returns (value (K, nc), d/dq (K, nc, n), d/dv (K, nc, n)); zero for linear
+        constraints. Needed only by the acceleration-level (index-1) formulation.
+        """
+        K = q.shape[0]
+        return (np.zeros((K, self.nc)), np.zeros((K, self.nc, self.n)),
+                np.zeros((K, self.nc, self.n)))
+
+    # -- actuation -------------------------------------------------------------
+    @abstractmethod
+    def input_matrix(self, q: np.ndarray) -> np.ndarray:
+        """B(q), shape (K, n, m)."""
+
+    def input_matrix_dq(self, q: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """d(B(q) tau)/dq, shape (K, n, n); zero for a constant B."""
+        return np.zeros((q.shape[0], self.n, self.n))
+
+    def actuated_coordinate(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(Gamma(q) (K, m), dGamma/dq (K, m, n)): the coordinate the actuator drives.
+
+        For a velocity-controlled actuator the input is u = d/dt Gamma(q).
+        """
+        raise NotImplementedError(f'{self.name} has no actuated coordinate')
+
+    # -- output (paper eq. 4) ------------------------------------------------
+    @abstractmethod
+    def output(self, q: np.ndarray) -> np.ndarray:
+        """z = h(q), shape (K, m)."""
+
+    @abstractmethod
+    def output_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """H(q) = dh/dq, shape (K, m, n)."""
+
+    def output_curvature(self, q, v):
+        """(dH/dq v) v with its q and v Jacobians: ((K, m), (K, m, n), (K, m, n)).
+
+        Needed only by the acceleration-level (index-1) formulation.
+        """
+        raise NotImplementedError(f'{self.name}: output curvature not available')
+
+    # -- rest configurations -------------------------------------------------
+    @abstractmethod
+    def equilibrium(self, z: np.ndarray) -> np.ndarray:
+        """Rest configuration q_eq (n,) whose output is z (m,), with v = 0, u = 0."""
+
+    # -- structure -------------------------------------------------------------
+    def sparsity(self) -> Sparsity:
+        """Structural non-zeros of the per-point Jacobian blocks (default: dense)."""
+        full = np.ones((self.n, self.n), dtype=bool)
+        return Sparsity(mass=full, forces_q=full, forces_v=full, reaction_q=full)
+
+    def coordinate_names(self) -> list[str]:
+        """Human-readable names of q, length n."""
+        return [f'q{i}' for i in range(self.n)]
+
+    def describe(self) -> dict:
+        """Parameters for result metadata (JSON-serialisable)."""
+        return {'name': self.name, 'n': self.n, 'nc': self.nc, 'm': self.m,
+                'input_kind': self.input_kind}

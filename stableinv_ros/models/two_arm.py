@@ -1,0 +1,163 @@
+"""Two-link arm with one passive spring-damper joint (paper Sec. 3.3, Tab. 2).
+
+Minimal coordinates q = [alpha, beta]: alpha the absolute angle of link 1, beta the
+angle of link 2 relative to link 1; torque u on joint 1; output z = angle of the
+end effector seen from joint 1. Homogeneous slender links in the horizontal plane
+(no gravity: an assumption, so that beta = 0 is an equilibrium for every constant
+output). With I_i = m_i L_i^2 / 3 and p = m2 L1 L2 / 2:
+
+    M11 = I1 + I2 + m2 L1^2 + 2 p cos(beta),  M12 = I2 + p cos(beta),  M22 = I2
+    M11 alpha'' + M12 beta'' - p sin(beta) (2 alpha' beta' + beta'^2) = u
+    M12 alpha'' + M22 beta'' + p sin(beta) alpha'^2 + k beta + d beta' = 0
+    z = alpha + atan2(L2 sin(beta), L1 + L2 cos(beta))
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ParameterError
+from .base import MultibodyModel, Sparsity
+
+
+def _positive(name, value, unit):
+    value = float(value)
+    if not np.isfinite(value) or value <= 0.0:
+        raise ParameterError(f'{name} must be a finite number > 0 {unit}, got {value!r}')
+    return value
+
+
+def _non_negative(name, value, unit):
+    value = float(value)
+    if not np.isfinite(value) or value < 0.0:
+        raise ParameterError(f'{name} must be a finite number >= 0 {unit}, got {value!r}')
+    return value
+
+
+class TwoArm(MultibodyModel):
+    """The paper's manipulator with one passive joint; defaults are Tab. 2."""
+
+    name = 'two_arm'
+    n = 2
+    nc = 0
+    m = 1
+    input_kind = 'torque'
+    constant_mass = False
+
+    def __init__(self, L1=0.5, L2=0.5, m1=0.05, m2=0.05, k=0.5, d=2.5e-5):
+        self.L1 = _positive('L1', L1, 'm')
+        self.L2 = _positive('L2', L2, 'm')
+        self.m1 = _positive('m1', m1, 'kg')
+        self.m2 = _positive('m2', m2, 'kg')
+        self.k = _positive('k', k, 'N m/rad')
+        self.d = _non_negative('d', d, 'N m s/rad')
+        self.I1 = self.m1 * self.L1 ** 2 / 3.0
+        self.I2 = self.m2 * self.L2 ** 2 / 3.0
+        self.p = self.m2 * self.L1 * self.L2 / 2.0
+
+    # -- inertia -----------------------------------------------------------
+    def mass_matrix(self, q):
+        c = np.cos(q[:, 1])
+        M = np.empty((q.shape[0], 2, 2))
+        M[:, 0, 0] = self.I1 + self.I2 + self.m2 * self.L1 ** 2 + 2.0 * self.p * c
+        M[:, 0, 1] = M[:, 1, 0] = self.I2 + self.p * c
+        M[:, 1, 1] = self.I2
+        return M
+
+    def mass_matrix_dq(self, q, w):
+        s = np.sin(q[:, 1])
+        J = np.zeros((q.shape[0], 2, 2))
+        J[:, 0, 1] = -self.p * s * (2.0 * w[:, 0] + w[:, 1])
+        J[:, 1, 1] = -self.p * s * w[:, 0]
+        return J
+
+    # -- forces --------------------------------------------------------------
+    def forces(self, q, v, t):
+        s = np.sin(q[:, 1])
+        a, b = v[:, 0], v[:, 1]
+        f = np.empty_like(q)
+        f[:, 0] = self.p * s * (2.0 * a * b + b * b)
+        f[:, 1] = -self.p * s * a * a - self.k * q[:, 1] - self.d * b
+        return f
+
+    def forces_jacobian(self, q, v, t):
+        s, c = np.sin(q[:, 1]), np.cos(q[:, 1])
+        a, b = v[:, 0], v[:, 1]
+        K = q.shape[0]
+        fq = np.zeros((K, 2, 2))
+        fv = np.zeros((K, 2, 2))
+        fq[:, 0, 1] = self.p * c * (2.0 * a * b + b * b)
+        fq[:, 1, 1] = -self.p * c * a * a - self.k
+        fv[:, 0, 0] = 2.0 * self.p * s * b
+        fv[:, 0, 1] = 2.0 * self.p * s * (a + b)
+        fv[:, 1, 0] = -2.0 * self.p * s * a
+        fv[:, 1, 1] = -self.d
+        return fq, fv
+
+    # -- actuation -------------------------------------------------------------
+    def input_matrix(self, q):
+        B = np.zeros((q.shape[0], 2, 1))
+        B[:, 0, 0] = 1.0
+        return B
+
+    # -- output ------------------------------------------------------------------
+    def _phi_derivatives(self, beta):
+        """phi(beta) = atan2(L2 sin b, L1 + L2 cos b) and its first three derivatives."""
+        L1, L2 = self.L1, self.L2
+        s, c = np.sin(beta), np.cos(beta)
+        D = L1 * L1 + L2 * L2 + 2.0 * L1 * L2 * c
+        phi = np.arctan2(L2 * s, L1 + L2 * c)
+        d1 = (L2 * L2 + L1 * L2 * c) / D
+        k = L1 * L2 * (L2 * L2 - L1 * L1)
+        d2 = k * s / D ** 2
+        d3 = k * (c * D + 4.0 * L1 * L2 * s * s) / D ** 3
+        return phi, d1, d2, d3
+
+    def output(self, q):
+        phi = self._phi_derivatives(q[:, 1])[0]
+        return (q[:, 0] + phi)[:, None]
+
+    def output_jacobian(self, q):
+        d1 = self._phi_derivatives(q[:, 1])[1]
+        H = np.empty((q.shape[0], 1, 2))
+        H[:, 0, 0] = 1.0
+        H[:, 0, 1] = d1
+        return H
+
+    def output_curvature(self, q, v):
+        _, _, d2, d3 = self._phi_derivatives(q[:, 1])
+        b = v[:, 1]
+        K = q.shape[0]
+        val = (d2 * b * b)[:, None]
+        dq = np.zeros((K, 1, 2))
+        dv = np.zeros((K, 1, 2))
+        dq[:, 0, 1] = d3 * b * b
+        dv[:, 0, 1] = 2.0 * d2 * b
+        return val, dq, dv
+
+    # -- rest ------------------------------------------------------------------
+    def equilibrium(self, z):
+        return np.array([float(np.atleast_1d(z)[0]), 0.0])
+
+    def sparsity(self):
+        mass = np.ones((2, 2), dtype=bool)
+        fq = np.array([[False, True], [False, True]])
+        fv = np.ones((2, 2), dtype=bool)
+        return Sparsity(mass=mass | fq, forces_q=fq, forces_v=fv,
+                        reaction_q=np.zeros((2, 2), dtype=bool))
+
+    def coordinate_names(self):
+        return ['alpha', 'beta']
+
+    def describe(self):
+        d = super().describe()
+        d.update(L1=self.L1, L2=self.L2, m1=self.m1, m2=self.m2, k=self.k, d=self.d)
+        return d
+
+    # -- analysis helpers --------------------------------------------------------
+    def decoupling(self, q):
+        """H M^-1 B, shape (K,): the input gain in z''. Zero where the inverse is singular."""
+        M = self.mass_matrix(q)
+        H = self.output_jacobian(q)[:, 0, :]
+        B = self.input_matrix(q)[:, :, 0]
+        x = np.linalg.solve(M, B[..., None])[..., 0]
+        return np.einsum('ki,ki->k', H, x)

@@ -1,0 +1,105 @@
+"""The one Result type that travels everywhere, and its ``.npz`` form (CLI contract).
+
+Keys of the ``.npz`` (same for every model):
+    t    (K,)      time grid [s], from T0 to Tf
+    u    (K, m)    input u_ffw (torque [N m] or velocity [rad/s], see meta.input_kind)
+    q    (K, n)    coordinates (two-link: [alpha, beta] in rad; ANCF: nodal coordinates e)
+    v    (K, n)    velocities
+    z    (K, m)    output computed from q [rad]
+    z_d  (K, m)    desired output [rad]
+    meta ()        JSON string: model, parameters, solver statistics
+Any further arrays (``extras``: e.g. actuator effort, beam shapes) are stored under
+their own names.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ParameterError
+
+CORE_KEYS = ('t', 'u', 'q', 'v', 'z', 'z_d')
+
+
+def _jsonable(obj):
+    """Convert numpy scalars/arrays inside ``obj`` for json.dumps."""
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None if np.isnan(obj) else (1e308 if obj > 0 else -1e308)
+    return obj
+
+
+@dataclass
+class Result:
+    """A trajectory on a time grid: solver output or simulation output."""
+
+    t: np.ndarray
+    u: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    z: np.ndarray
+    z_d: np.ndarray
+    meta: dict = field(default_factory=dict)
+    extras: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.t = np.asarray(self.t, dtype=float)
+        for k in ('u', 'q', 'v', 'z', 'z_d'):
+            a = np.asarray(getattr(self, k), dtype=float)
+            if a.ndim == 1:
+                a = a[:, None]
+            setattr(self, k, a)
+        K = self.t.shape[0]
+        for k in CORE_KEYS[1:]:
+            if getattr(self, k).shape[0] != K:
+                raise ValueError(f'Result.{k} has {getattr(self, k).shape[0]} rows, t has {K}')
+
+    @property
+    def tracking_error(self) -> np.ndarray:
+        """z - z_d, shape (K, m) [rad]."""
+        return self.z - self.z_d
+
+    def save_npz(self, path) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        arrays = {k: getattr(self, k) for k in CORE_KEYS}
+        for k, val in self.extras.items():
+            if k in arrays or k == 'meta':
+                raise ValueError(f'extra array name {k!r} collides with a core key')
+            arrays[k] = np.asarray(val)
+        arrays['meta'] = np.array(json.dumps(_jsonable(self.meta)))
+        np.savez_compressed(path, **arrays)
+        return path
+
+    @classmethod
+    def load_npz(cls, path) -> 'Result':
+        """Read a result written by ``save_npz``; clear error for a bad file."""
+        path = Path(path)
+        if not path.is_file():
+            raise ParameterError(f'input file {str(path)!r} does not exist')
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                missing = [k for k in CORE_KEYS if k not in data.files]
+                if missing:
+                    raise ParameterError(f'{path}: not a stableinv result, missing keys {missing}')
+                arrays = {k: data[k] for k in data.files}
+        except (OSError, ValueError) as exc:
+            if isinstance(exc, ParameterError):
+                raise
+            raise ParameterError(f'{path}: cannot read as .npz ({exc})') from None
+        meta = json.loads(str(arrays.pop('meta'))) if 'meta' in arrays else {}
+        core = {k: arrays.pop(k) for k in CORE_KEYS}
+        for k in ('u', 'q', 'v', 'z', 'z_d'):
+            if not np.all(np.isfinite(core[k])):
+                raise ParameterError(f'{path}: array {k!r} holds non-finite values')
+        return cls(**core, meta=meta, extras=arrays)
