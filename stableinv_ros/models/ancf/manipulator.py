@@ -1,0 +1,375 @@
+"""Flexible manipulator of N planar ANCF elements (paper Sec. 4.1, Fig. 8, Tab. 3).
+
+Mesh of N equal elements; adjacent elements share the 6 nodal coordinates of their
+common node, so q = e has n = 6 (N + 1) entries, node k at q[6k:6k+6] =
+[r1, r2, r1_x, r2_x, r1_y, r2_y].
+
+* Joint (paper eq. 36): r(0) pinned, c(q) = [e1, e2] = 0 (nc = 2).
+* Actuator (paper eq. 37): a velocity source drives the direction of the root
+  cross-section r_y(0) = (e5, e6): Gamma(q) = gamma = atan2(-e5, e6), u = gamma'.
+  B(q) = dgamma/dq^T, so the actuator effort tau (the reaction of the velocity
+  constraint) acts on gamma; r_x(0) and |r_y(0)| stay free.
+* Output (paper eq. 38): z = atan2(r2(tip), r1(tip)), the angle of the tip node.
+
+For N = 4 this leaves n - nc - m = 27 unactuated coordinates, as in the paper.
+Forces f = Q(e) (elastic, eq. 35) + gravity - alpha_M M v - beta_K K_t(e) v; no
+Coriolis terms (M is constant). Gravity and Rayleigh damping are *assumptions*
+of ours (numerics.md Sec. 3), off by default. beta_K uses the tangent stiffness
+K_t = -dQ/de, which is frame-invariant; note that alpha_M M v, in absolute
+coordinates, also damps rigid-body motion.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ...errors import ParameterError
+from ..base import MultibodyModel, Sparsity
+from . import element as el
+
+#: Largest mesh accepted: dense per-point Jacobians of n = 6(N+1) are stored (K, n, n).
+MAX_ELEMENTS = 200
+
+
+def _number(name, value, unit, lo=None, lo_open=True, hi=None):
+    """Validate a finite float in (lo, hi] (or [lo, hi] when lo_open is False)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f'{name} must be a number [{unit}], got {value!r}') from None
+    bad = not np.isfinite(v)
+    if lo is not None:
+        bad |= (v <= lo) if lo_open else (v < lo)
+    if hi is not None:
+        bad |= v > hi
+    if bad:
+        rng = []
+        if lo is not None:
+            rng.append(('> ' if lo_open else '>= ') + f'{lo:g}')
+        if hi is not None:
+            rng.append(f'<= {hi:g}')
+        raise ParameterError(f'{name} must be a finite number {" and ".join(rng)} {unit}, '
+                             f'got {value!r}')
+    return v
+
+
+def _angle_derivatives(x, y):
+    """Derivatives of phi = atan2(y, x) = arg(w), w = x + i y, for arrays (K,).
+
+    Uses d^(p+q) phi / dx^p dy^q = Im((-1)^(k-1) (k-1)! i^q / w^k), k = p + q.
+    Returns (phi, grad (K, 2), hess (K, 2, 2)).
+    """
+    w = x + 1j * y
+    inv1 = 1.0 / w
+    inv2 = inv1 * inv1
+    grad = np.stack([inv1.imag, inv1.real], axis=-1)
+    hxx, hxy, hyy = (-inv2).imag, (-1j * inv2).imag, inv2.imag
+    hess = np.stack([np.stack([hxx, hxy], -1), np.stack([hxy, hyy], -1)], -2)
+    return np.arctan2(y, x), grad, hess
+
+
+class AncfManipulator(MultibodyModel):
+    """The paper's flexible arm; defaults are Tab. 3 (L = 1 m, A = 0.09 m x 0.09 m).
+
+    Parameters
+    ----------
+    elements : int, 1 <= N <= 200
+    length : total beam length L [m]
+    height, thickness : cross-section extents in and out of the plane [m]
+        (A = height * thickness = 0.0081 m^2, I = thickness height^3 / 12)
+    E : Young's modulus [Pa]; G = E / 2 (nu = 0, the paper's value)
+    rho : density [kg/m^3]
+    gravity : acceleration [m/s^2] >= 0 (default 0, horizontal plane: an assumption)
+    gravity_direction : (2,) direction of gravity in the plane (default (0, -1))
+    alpha_M [1/s], beta_K [s] : Rayleigh damping coefficients, >= 0 (default 0)
+    """
+
+    name = 'ancf'
+    nc = 2
+    m = 1
+    input_kind = 'velocity'
+    constant_mass = True
+
+    def __init__(self, elements=4, length=1.0, height=0.09, thickness=0.09, E=1.2e7,
+                 rho=910.0, gravity=0.0, gravity_direction=(0.0, -1.0), alpha_M=0.0,
+                 beta_K=0.0):
+        if isinstance(elements, bool) or not isinstance(elements, (int, np.integer)) \
+                or not 1 <= elements <= MAX_ELEMENTS:
+            raise ParameterError(f'elements must be an integer >= 1 and <= {MAX_ELEMENTS}, '
+                                 f'got {elements!r}')
+        self.N = int(elements)
+        self.length = _number('length', length, 'm', 0.0)
+        self.height = _number('height', height, 'm', 0.0)
+        self.thickness = _number('thickness', thickness, 'm', 0.0)
+        self.E = _number('E', E, 'Pa', 0.0)
+        self.rho = _number('rho', rho, 'kg/m^3', 0.0)
+        self.gravity = _number('gravity', gravity, 'm/s^2', 0.0, lo_open=False)
+        gdir = np.asarray(gravity_direction, dtype=float)
+        if gdir.shape != (2,) or not np.all(np.isfinite(gdir)) or np.linalg.norm(gdir) == 0:
+            raise ParameterError('gravity_direction must be a non-zero finite 2-vector, '
+                                 f'got {gravity_direction!r}')
+        self.gravity_direction = gdir / np.linalg.norm(gdir)
+        self.alpha_M = _number('alpha_M', alpha_M, '1/s', 0.0, lo_open=False)
+        self.beta_K = _number('beta_K', beta_K, 's', 0.0, lo_open=False)
+        if self.height > self.length:
+            raise ParameterError(f'height must be <= length ({self.length:g} m) for a beam '
+                                 f'element, got {self.height!r} m')
+
+        self.n = 6 * (self.N + 1)
+        self.Le = self.length / self.N
+        self.inv = el.element_invariants(self.Le, self.height, self.thickness, self.E,
+                                         self.rho)
+        self._M = self._assemble_constant(np.kron(self.inv.m, np.eye(2)))
+        self._fg = self._gravity_vector()
+        # element e uses q[6e : 6e + 12]
+        self._elem_idx = 6 * np.arange(self.N)[:, None] + np.arange(12)[None, :]
+
+    # -- mesh helpers ----------------------------------------------------------
+    @property
+    def area(self):
+        return self.height * self.thickness
+
+    @property
+    def second_moment(self):
+        return self.thickness * self.height ** 3 / 12.0
+
+    @property
+    def tip(self):
+        """Indices of r1, r2 of the tip node in q."""
+        return self.n - 6, self.n - 5
+
+    def _assemble_constant(self, Ae):
+        """Assemble one constant (12, 12) element matrix over the mesh -> (n, n)."""
+        A = np.zeros((self.n, self.n))
+        for k in range(self.N):   # once, at construction
+            s = slice(6 * k, 6 * k + 12)
+            A[s, s] += Ae
+        return A
+
+    def _gravity_vector(self):
+        """int rho S^T g dV assembled, (n,)."""
+        fe = np.kron(self.inv.g, self.gravity * self.gravity_direction)
+        f = np.zeros(self.n)
+        for k in range(self.N):
+            f[6 * k:6 * k + 12] += fe
+        return f
+
+    def element_coordinates(self, q):
+        """Nodal matrices of every element: q (K, n) -> (K, N, 6, 2)."""
+        return q[:, self._elem_idx].reshape(q.shape[0], self.N, 6, 2)
+
+    def _scatter_vector(self, Fe):
+        """Element vectors (K, N, 12) -> global (K, n) (sum at shared nodes)."""
+        K = Fe.shape[0]
+        F = np.zeros((K, self.N + 1, 6))
+        F[:, :-1] += Fe[:, :, :6]
+        F[:, 1:] += Fe[:, :, 6:]
+        return F.reshape(K, self.n)
+
+    def _scatter_matrix(self, Je):
+        """Element matrices (K, N, 12, 12) -> global block-tridiagonal (K, n, n)."""
+        K = Je.shape[0]
+        J = np.zeros((K, self.N + 1, 6, self.N + 1, 6))
+        k = np.arange(self.N)
+        for i in (0, 1):          # the four 6 x 6 node blocks; no repeats within one
+            for j in (0, 1):
+                blk = Je[:, :, 6 * i:6 * i + 6, 6 * j:6 * j + 6]
+                J[:, k + i, :, k + j, :] += np.moveaxis(blk, 1, 0)
+        return J.reshape(K, self.n, self.n)
+
+    # -- inertia ---------------------------------------------------------------
+    def mass_matrix(self, q):
+        return np.broadcast_to(self._M, (q.shape[0], self.n, self.n)).copy()
+
+    @property
+    def M(self):
+        """The constant mass matrix (n, n) (paper eq. 34)."""
+        return self._M
+
+    # -- forces ------------------------------------------------------------------
+    def elastic_forces(self, q):
+        """Q(e) assembled (paper eq. 35): (K, n) -> (K, n)."""
+        Qe = el.elastic_forces(self.inv, self.element_coordinates(q))
+        return self._scatter_vector(Qe.reshape(q.shape[0], self.N, 12))
+
+    def elastic_forces_jacobian(self, q):
+        """(Q (K, n), dQ/dq (K, n, n)) assembled; dQ/dq is symmetric."""
+        Qe, Je = el.elastic_forces_jacobian(self.inv, self.element_coordinates(q))
+        K = q.shape[0]
+        return self._scatter_vector(Qe.reshape(K, self.N, 12)), self._scatter_matrix(Je)
+
+    def strain_energy(self, q):
+        """U(q), shape (K,)."""
+        return el.strain_energy(self.inv, self.element_coordinates(q)).sum(axis=-1)
+
+    def kinetic_energy(self, v):
+        """T = v.M v / 2, shape (K,)."""
+        return 0.5 * np.einsum('ki,ij,kj->k', v, self._M, v)
+
+    def potential_energy(self, q):
+        """U(q) - f_g . q (gravity potential), shape (K,)."""
+        return self.strain_energy(q) - q @ self._fg
+
+    def forces(self, q, v, t):
+        f = self.elastic_forces(q) + self._fg
+        if self.alpha_M:
+            f -= self.alpha_M * v @ self._M
+        if self.beta_K:
+            _, Jq = self.elastic_forces_jacobian(q)
+            f += self.beta_K * np.einsum('kij,kj->ki', Jq, v)
+        return f
+
+    def forces_jacobian(self, q, v, t):
+        _, fq = self.elastic_forces_jacobian(q)
+        K = q.shape[0]
+        fv = np.zeros((K, self.n, self.n))
+        if self.alpha_M:
+            fv -= self.alpha_M * self._M
+        if self.beta_K:
+            fv += self.beta_K * fq
+            De = el.tangent_stiffness_rate_dq(self.inv, self.element_coordinates(q),
+                                              self.element_coordinates(v))
+            fq = fq - self.beta_K * self._scatter_matrix(De)
+        return fq, fv
+
+    # -- joint constraint (paper eq. 36) ---------------------------------------
+    def constraints(self, q):
+        return q[:, :2].copy()
+
+    def constraint_jacobian(self, q):
+        C = np.zeros((q.shape[0], 2, self.n))
+        C[:, 0, 0] = C[:, 1, 1] = 1.0
+        return C
+
+    # -- actuator (paper eq. 37) --------------------------------------------------
+    def _gamma_derivatives(self, q):
+        """gamma = atan2(-e5, e6) = arg(e6 - i e5) with gradient/Hessian in (e5, e6)."""
+        phi, g, h = _angle_derivatives(q[:, 5], -q[:, 4])
+        # chain rule for (x, y) = (e6, -e5): d/de5 = -d/dy, d/de6 = d/dx
+        T = np.array([[0.0, -1.0], [1.0, 0.0]])      # rows e5, e6; columns x, y
+        return phi, g @ T.T, T @ h @ T.T
+
+    def actuated_coordinate(self, q):
+        gam, g, _ = self._gamma_derivatives(q)
+        dG = np.zeros((q.shape[0], 1, self.n))
+        dG[:, 0, 4:6] = g
+        return gam[:, None], dG
+
+    def input_matrix(self, q):
+        return np.swapaxes(self.actuated_coordinate(q)[1], 1, 2)
+
+    def input_matrix_dq(self, q, tau):
+        """d(B tau)/dq = tau * Hessian(gamma), shape (K, n, n)."""
+        _, _, h = self._gamma_derivatives(q)
+        out = np.zeros((q.shape[0], self.n, self.n))
+        out[:, 4:6, 4:6] = np.asarray(tau).reshape(-1, 1, 1) * h
+        return out
+
+    def actuated_curvature(self, q, v):
+        """(d/dq(dGamma/dq) v) v, the acceleration-level term of gamma, (K, 1)."""
+        _, _, h = self._gamma_derivatives(q)
+        w = v[:, 4:6]
+        return np.einsum('ki,kij,kj->k', w, h, w)[:, None]
+
+    # -- output (paper eq. 38) ---------------------------------------------------
+    def output(self, q):
+        i, j = self.tip
+        return np.arctan2(q[:, j], q[:, i])[:, None]
+
+    def output_jacobian(self, q):
+        i, j = self.tip
+        _, g, _ = _angle_derivatives(q[:, i], q[:, j])
+        H = np.zeros((q.shape[0], 1, self.n))
+        H[:, 0, i:j + 1] = g
+        return H
+
+    def output_curvature(self, q, v):
+        """(dH/dq v) v = D^2 z[v, v] with its q and v Jacobians.
+
+        With w = r1 + i r2 and nu = v1 + i v2 of the tip: value = Im(-nu^2 / w^2),
+        d/d(r1, r2) = Im(2 nu^2 / w^3 * (1, i)), d/d(v1, v2) = Im(-2 nu / w^2 * (1, i)).
+        """
+        i, j = self.tip
+        w = q[:, i] + 1j * q[:, j]
+        nu = v[:, i] + 1j * v[:, j]
+        K = q.shape[0]
+        val = (-(nu * nu) / (w * w)).imag[:, None]
+        a = 2.0 * nu * nu / w ** 3
+        b = -2.0 * nu / (w * w)
+        dq = np.zeros((K, 1, self.n))
+        dv = np.zeros((K, 1, self.n))
+        dq[:, 0, i], dq[:, 0, j] = a.imag, (1j * a).imag
+        dv[:, 0, i], dv[:, 0, j] = b.imag, (1j * b).imag
+        return val, dq, dv
+
+    # -- rest configurations -------------------------------------------------------
+    def straight(self, angle, stretch=1.0):
+        """Straight undeformed beam at ``angle`` [rad] from the pinned root, (n,)."""
+        c, s = np.cos(angle), np.sin(angle)
+        x = np.linspace(0.0, self.length, self.N + 1) * stretch
+        q = np.zeros((self.N + 1, 6))
+        q[:, 0], q[:, 1] = c * x, s * x
+        q[:, 2], q[:, 3] = c * stretch, s * stretch
+        q[:, 4], q[:, 5] = -s, c
+        return q.ravel()
+
+    def equilibrium(self, z):
+        """Straight undeformed beam at tip angle z (no gravity: Q = 0 there)."""
+        return self.straight(float(np.atleast_1d(z)[0]))
+
+    # -- structure ------------------------------------------------------------------
+    def _node_band(self, block):
+        """Block-tridiagonal (n, n) pattern with the (6, 6) node-coupling ``block``."""
+        P = np.zeros((self.n, self.n), dtype=bool)
+        for k in range(self.N):
+            s = slice(6 * k, 6 * k + 12)
+            P[s, s] |= block
+        return P
+
+    def sparsity(self):
+        """True block-banded patterns: mass m (x) I2 on the element, elastic forces full
+        12 x 12 per element, reactions only at the root (e5, e6 Hessian of gamma)."""
+        me = np.abs(self.inv.m) > 1e-14 * np.abs(self.inv.m).max()
+        mass = self._node_band(np.kron(me, np.eye(2, dtype=bool)))
+        full = self._node_band(np.ones((12, 12), dtype=bool))
+        reaction = np.zeros((self.n, self.n), dtype=bool)
+        reaction[4:6, 4:6] = True
+        if self.alpha_M or self.beta_K:
+            fv = (mass if self.alpha_M else np.zeros_like(mass)) | (full if self.beta_K else False)
+        else:
+            fv = np.zeros((self.n, self.n), dtype=bool)
+        return Sparsity(mass=mass, forces_q=full, forces_v=fv, reaction_q=reaction)
+
+    def coordinate_names(self):
+        names = []
+        for k in range(self.N + 1):
+            names += [f'r1[{k}]', f'r2[{k}]', f'r1_x[{k}]', f'r2_x[{k}]',
+                      f'r1_y[{k}]', f'r2_y[{k}]']
+        return names
+
+    def describe(self):
+        d = super().describe()
+        d.update(elements=self.N, length=self.length, height=self.height,
+                 thickness=self.thickness, area=self.area, E=self.E, G=0.5 * self.E,
+                 nu=0.0, rho=self.rho, gravity=self.gravity,
+                 gravity_direction=self.gravity_direction.tolist(), alpha_M=self.alpha_M,
+                 beta_K=self.beta_K, element='Omar-Shabana 2001 shear-deformable, '
+                 's5 = L(-xi^2 + xi^3)')
+        return d
+
+    # -- shapes for plots and markers ----------------------------------------------
+    def centreline(self, q, points_per_element=5):
+        """Deformed centre line r(x, 0): q (K, n) or (n,) -> (K, P, 2) or (P, 2).
+
+        P = N * (points_per_element - 1) + 1 points, equally spaced in x.
+        """
+        q = np.asarray(q, dtype=float)
+        single = q.ndim == 1
+        q = np.atleast_2d(q)
+        p = int(points_per_element)
+        if p < 2:
+            raise ParameterError(f'points_per_element must be >= 2, got {points_per_element!r}')
+        xi = np.linspace(0.0, 1.0, p)
+        s, _, _ = el.shape_functions(xi, np.zeros_like(xi), self.Le)       # (p, 6)
+        r = np.einsum('pa,kead->kepd', s, self.element_coordinates(q))   # (K, N, p, 2)
+        pts = np.concatenate([r[:, :, :-1].reshape(q.shape[0], -1, 2), r[:, -1:, -1]], axis=1)
+        return pts[0] if single else pts
