@@ -134,6 +134,23 @@ class MultibodyModel(ABC):
         """
         raise NotImplementedError(f'{self.name}: output curvature not available')
 
+    def output_acceleration(self, q, v, w):
+        """z'' = H(q) w + (dH/dq v) v, with its q, v and w Jacobians.
+
+        Returns (value (K, m), d/dq (K, m, n), d/dv (K, m, n), d/dw (K, m, n)).
+        Used by the acceleration-level (index-1) servo constraint.
+        """
+        raise NotImplementedError(f'{self.name}: acceleration-level output not available')
+
+    def constraint_acceleration(self, q, v, w):
+        """c'' = C(q) w + (dC/dq v) v with its q, v and w Jacobians (as output_acceleration).
+
+        The default is exact for constraints with a constant Jacobian C.
+        """
+        val, dq, dv = self.constraint_curvature(q, v)
+        C = self.constraint_jacobian(q)
+        return val + np.einsum('kij,kj->ki', C, w), dq, dv, C
+
     # -- rest configurations -------------------------------------------------
     @abstractmethod
     def equilibrium(self, z: np.ndarray) -> np.ndarray:

@@ -134,6 +134,20 @@ class TwoArm(MultibodyModel):
         dv[:, 0, 1] = 2.0 * d2 * b
         return val, dq, dv
 
+    def output_acceleration(self, q, v, w):
+        _, d1, d2, d3 = self._phi_derivatives(q[:, 1])
+        b = v[:, 1]
+        K = q.shape[0]
+        val = (w[:, 0] + d1 * w[:, 1] + d2 * b * b)[:, None]
+        dq = np.zeros((K, 1, 2))
+        dv = np.zeros((K, 1, 2))
+        dw = np.zeros((K, 1, 2))
+        dq[:, 0, 1] = d2 * w[:, 1] + d3 * b * b
+        dv[:, 0, 1] = 2.0 * d2 * b
+        dw[:, 0, 0] = 1.0
+        dw[:, 0, 1] = d1
+        return val, dq, dv, dw
+
     # -- rest ------------------------------------------------------------------
     def equilibrium(self, z):
         return np.array([float(np.atleast_1d(z)[0]), 0.0])
@@ -144,6 +158,10 @@ class TwoArm(MultibodyModel):
         fv = np.ones((2, 2), dtype=bool)
         return Sparsity(mass=mass | fq, forces_q=fq, forces_v=fv,
                         reaction_q=np.zeros((2, 2), dtype=bool))
+
+    def inversion_defaults(self):
+        """Index-1 servo constraint; approximated BCs beta(T0) = beta(Tf) = 0 (paper eq. 27)."""
+        return {'level': 'acceleration', 'select_start': [1], 'select_end': [1]}
 
     def coordinate_names(self):
         return ['alpha', 'beta']

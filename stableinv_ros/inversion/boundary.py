@@ -1,0 +1,157 @@
+"""Boundary conditions of the stable-inversion BVP.
+
+Every part is a set of rows acting on the unknowns x = [q, v, w, mu] (nx,) of the
+first (T0) or last (Tf) grid point, with ``residual(x) -> (k,)`` and
+``jacobian(x) -> (k, nx)``. A ``BoundaryConditions`` object stacks the parts of
+both ends. Three kinds exist:
+
+* consistency rows: the position/velocity levels of the geometric and servo
+  constraints that the chosen discretisation does not impose itself;
+* the *approximated* conditions (paper eqs. 25-26): selected states pinned to the
+  equilibrium x_eq, L0 x(T0) = L0 x_eq, Lf x(Tf) = Lf x_eq;
+* the *original* conditions (paper eqs. 21-22): x(T0) - x_eq has no component on
+  the stable eigenspace, x(Tf) - x_eq none on the unstable one (coordinate
+  functionals of the zero dynamics, ``zero_dynamics.ZeroDynamics.left``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .inverse_model import InverseModel
+
+
+class ServoConsistency:
+    """c(q) = 0 and h(q) = z_d(T) (level 'position') or C v = 0, H v = z_d'(T) ('velocity')."""
+
+    def __init__(self, inv: InverseModel, t_end: float, level: str, include_geometric=True):
+        self.inv, self.t, self.level = inv, float(t_end), level
+        self.include_geometric = include_geometric
+        self.k = (inv.nc if include_geometric else 0) + inv.m
+
+    def _qv(self, x):
+        n = self.inv.n
+        return x[None, :n], x[None, n:2 * n]
+
+    def residual(self, x):
+        model, inv = self.inv.model, self.inv
+        q, v = self._qv(x)
+        t = np.array([self.t])
+        if self.level == 'position':
+            c, s = model.constraints(q)[0], (model.output(q) - inv.z_d(t))[0]
+        else:
+            zero = np.zeros_like(v)
+            c = model.constraint_acceleration(q, zero, v)[0][0]  # = C(q) v
+            s = (model.output_acceleration(q, zero, v)[0] - inv.z_d(t, 1))[0]
+        return np.concatenate([c, s]) if self.include_geometric else s
+
+    def jacobian(self, x):
+        model, inv = self.inv.model, self.inv
+        n = inv.n
+        q, v = self._qv(x)
+        J = np.zeros((inv.nc + inv.m, inv.nx))
+        if self.level == 'position':
+            J[:inv.nc, :n] = model.constraint_jacobian(q)[0]
+            J[inv.nc:, :n] = model.output_jacobian(q)[0]
+        else:
+            zero = np.zeros_like(v)
+            # d(C(q) v)/dq and d(H(q) v)/dq are the q-Jacobians of the acceleration
+            # terms evaluated with v -> 0 and w -> v.
+            _, cq, _, cw = model.constraint_acceleration(q, zero, v)
+            _, hq, _, hw = model.output_acceleration(q, zero, v)
+            J[:inv.nc, :n], J[:inv.nc, n:2 * n] = cq[0], cw[0]
+            J[inv.nc:, :n], J[inv.nc:, n:2 * n] = hq[0], hw[0]
+        return J if self.include_geometric else J[inv.nc:]
+
+
+class LinearRows:
+    """R (x - x_ref) = 0 with constant rows R (k, nx): selections and eigenspace rows."""
+
+    def __init__(self, R: np.ndarray, x_ref: np.ndarray, names=None):
+        self.R = np.atleast_2d(np.asarray(R, dtype=float))
+        self.x_ref = np.asarray(x_ref, dtype=float)
+        self.k = self.R.shape[0]
+        self.names = names or [f'row{i}' for i in range(self.k)]
+
+    def residual(self, x):
+        return self.R @ (x - self.x_ref)
+
+    def jacobian(self, x):
+        return self.R
+
+
+def selection(indices, nx: int, x_ref: np.ndarray, names=None) -> LinearRows:
+    """Binary selection L (paper eqs. 25-26): x[indices] = x_ref[indices]."""
+    indices = np.atleast_1d(np.asarray(indices, dtype=int))
+    R = np.zeros((indices.size, nx))
+    R[np.arange(indices.size), indices] = 1.0
+    return LinearRows(R, x_ref, names)
+
+
+def eigenspace_rows(left: np.ndarray, mask: np.ndarray, nx: int, x_ref: np.ndarray) -> LinearRows:
+    """Real rows that zero the components of x - x_ref along the eigenvalues in ``mask``.
+
+    ``left`` (n_ev, 2n) are the zero-dynamics coordinate functionals on [dq, dv];
+    a complex-conjugate pair contributes its real and imaginary parts once.
+    """
+    rows = []
+    sel = np.flatnonzero(mask)
+    done = set()
+    for i in sel:
+        if i in done:
+            continue
+        li = left[i]
+        if abs(li.imag).max() > 1e-12 * max(abs(li).max(), 1e-300):
+            # find its conjugate partner among the selected eigenvalues
+            partner = [j for j in sel if j != i and j not in done
+                       and np.allclose(left[j], li.conj(), rtol=1e-6, atol=1e-12)]
+            rows.append(li.real)
+            rows.append(li.imag)
+            done.add(i)
+            if partner:
+                done.add(partner[0])
+        else:
+            rows.append(li.real)
+            done.add(i)
+    R = np.zeros((len(rows), nx))
+    if rows:
+        R[:, :left.shape[1]] = np.array(rows)
+    return LinearRows(R, x_ref)
+
+
+@dataclass
+class BoundaryConditions:
+    """Rows at T0 (``start``) and at Tf (``end``); ``kind`` is 'approx' or 'original'."""
+
+    start: list = field(default_factory=list)
+    end: list = field(default_factory=list)
+    kind: str = 'approx'
+    description: dict = field(default_factory=dict)
+
+    @property
+    def k0(self) -> int:
+        return sum(p.k for p in self.start)
+
+    @property
+    def kf(self) -> int:
+        return sum(p.k for p in self.end)
+
+    def residual(self, x0, xf) -> np.ndarray:
+        parts = [p.residual(x0) for p in self.start] + [p.residual(xf) for p in self.end]
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    def jacobian(self, x0, xf):
+        """(J0 (k0 + kf, nx), Jf (k0 + kf, nx)): derivatives w.r.t. x(T0) and x(Tf)."""
+        nx = x0.shape[0]
+        k0, kf = self.k0, self.kf
+        J0 = np.zeros((k0 + kf, nx))
+        Jf = np.zeros((k0 + kf, nx))
+        r = 0
+        for p in self.start:
+            J0[r:r + p.k] = p.jacobian(x0)
+            r += p.k
+        for p in self.end:
+            Jf[r:r + p.k] = p.jacobian(xf)
+            r += p.k
+        return J0, Jf

@@ -1,0 +1,186 @@
+"""Simpson (Hermite-Simpson, 3-stage Lobatto IIIA) discretisation of the inverse model.
+
+Grid: K intervals of width h on [T0, Tf]; collocation points are the K + 1 nodes
+and the K midpoints, numbered j = 0..2K (nodes even, midpoints odd). The
+unknowns are the point vectors x_j = [q, v, w, mu] (``InverseModel``), stacked
+point by point into X of length (2K + 1) nx.
+
+Equations, in this order:
+1. point equations at every point j (n + p rows each): the equations of motion
+   (6) and the algebraic equations at the model's level. With the position-level
+   servo constraint the algebraic rows are imposed at the nodes only and a
+   midpoint's mu is the mean of its nodes (its own position-level servo row would
+   let in a zig-zag mode, see README "Discretisation").
+2. collocation on every interval i (4n rows), with y' = g for (y, g) = (q, v), (v, w):
+       y_{i+1} - y_i - h/6 (g_i + 4 g_m + g_{i+1}) = 0          (Simpson)
+       y_m - (y_i + y_{i+1})/2 - h/8 (g_i - g_{i+1}) = 0       (Hermite midpoint)
+3. the boundary conditions (``boundary.BoundaryConditions``), rows at T0 then Tf.
+
+The Jacobian is assembled from its block structure: the collocation part is
+constant and built once, the point blocks are scattered from dense per-point
+arrays through the model's sparsity patterns, into a fixed CSC layout.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from .boundary import BoundaryConditions
+from .inverse_model import InverseModel
+
+
+class SimpsonGrid:
+    """Uniform grid on [T0, Tf] with K intervals; ``t`` (2K + 1,) holds nodes and midpoints."""
+
+    def __init__(self, T0: float, Tf: float, K: int):
+        if K < 1:
+            raise ValueError('the grid needs at least one interval')
+        self.T0, self.Tf, self.K = float(T0), float(Tf), int(K)
+        self.h = (self.Tf - self.T0) / self.K
+        self.t = self.T0 + 0.5 * self.h * np.arange(2 * self.K + 1)
+        self.t[-1] = self.Tf
+
+    @property
+    def nodes(self) -> np.ndarray:
+        return self.t[0::2]
+
+    @property
+    def npts(self) -> int:
+        return 2 * self.K + 1
+
+
+class Discretisation:
+    """Residual F(X) and sparse Jacobian dF/dX of the discrete BVP (square)."""
+
+    def __init__(self, inv: InverseModel, grid: SimpsonGrid, bc: BoundaryConditions):
+        self.inv, self.grid, self.bc = inv, grid, bc
+        n, p, nx = inv.n, inv.p, inv.nx
+        self.n, self.p, self.nx = n, p, nx
+        self.npts = grid.npts
+        self.size = self.npts * nx
+        self.n_point_rows = self.npts * (n + p)
+        self.n_colloc_rows = 4 * n * grid.K
+        self.bc_row0 = self.n_point_rows + self.n_colloc_rows
+        n_rows = self.bc_row0 + bc.k0 + bc.kf
+        if n_rows != self.size:
+            raise ValueError(f'the discrete BVP is not square: {n_rows} equations for '
+                             f'{self.size} unknowns ({bc.k0 + bc.kf} boundary rows given, '
+                             f'{self.size - self.bc_row0} needed)')
+        self.position_level = inv.level == 'position'
+        self._build_structure()
+
+    # -- residual ------------------------------------------------------------
+    def residual(self, X: np.ndarray) -> np.ndarray:
+        inv, n, p, h = self.inv, self.n, self.p, self.grid.h
+        P = X.reshape(self.npts, self.nx)
+        t = self.grid.t
+        dyn = inv.dynamics(t, P)
+        if self.position_level:
+            alg = np.empty((self.npts, p))
+            alg[0::2] = inv.algebraic(t[0::2], P[0::2])
+            mu = P[:, 3 * n:]
+            alg[1::2] = mu[1::2] - 0.5 * (mu[0:-1:2] + mu[2::2])
+        else:
+            alg = inv.algebraic(t, P)
+        point = np.concatenate([dyn, alg], axis=1).ravel()
+        q, v, w = P[:, :n], P[:, n:2 * n], P[:, 2 * n:3 * n]
+        colloc = np.stack([
+            self._simpson(q, v, h), self._hermite(q, v, h),
+            self._simpson(v, w, h), self._hermite(v, w, h)], axis=1).ravel()
+        bc = self.bc.residual(P[0], P[-1])
+        return np.concatenate([point, colloc, bc])
+
+    @staticmethod
+    def _simpson(y, g, h):
+        """y_{i+1} - y_i - h/6 (g_i + 4 g_m + g_{i+1}), shape (K, n)."""
+        return y[2::2] - y[0:-1:2] - h / 6.0 * (g[0:-1:2] + 4.0 * g[1::2] + g[2::2])
+
+    @staticmethod
+    def _hermite(y, g, h):
+        """y_m - (y_i + y_{i+1})/2 - h/8 (g_i - g_{i+1}), shape (K, n)."""
+        return y[1::2] - 0.5 * (y[0:-1:2] + y[2::2]) - h / 8.0 * (g[0:-1:2] - g[2::2])
+
+    # -- Jacobian structure -------------------------------------------------------
+    def _scatter_index(self, points, row_off, col_off, pattern):
+        """Global (rows, cols) of a per-point block with boolean ``pattern``."""
+        ii, jj = np.nonzero(pattern)
+        rows = points[:, None] * (self.n + self.p) + row_off + ii[None, :]
+        cols = points[:, None] * self.nx + col_off + jj[None, :]
+        return rows.ravel(), cols.ravel(), (ii, jj)
+
+    def _build_structure(self):
+        n, p, nx, K, h = self.n, self.p, self.nx, self.grid.K, self.grid.h
+        pat = self.inv.patterns()
+        all_pts = np.arange(self.npts)
+        alg_pts = all_pts[0::2] if self.position_level else all_pts
+        # (name, points, row offset, column offset, pattern) of the varying blocks
+        spec = [('dyn_q', all_pts, 0, 0, pat.dyn_q), ('dyn_v', all_pts, 0, n, pat.dyn_v),
+                ('dyn_w', all_pts, 0, 2 * n, pat.dyn_w), ('dyn_mu', all_pts, 0, 3 * n, pat.dyn_mu),
+                ('alg_q', alg_pts, n, 0, pat.alg_q), ('alg_v', alg_pts, n, n, pat.alg_v),
+                ('alg_w', alg_pts, n, 2 * n, pat.alg_w)]
+        self._blocks = []
+        rows, cols = [], []
+        for name, pts, ro, co, pattern in spec:
+            r, c, ij = self._scatter_index(pts, ro, co, pattern)
+            if r.size:
+                self._blocks.append((name, pts, ij))
+                rows.append(r)
+                cols.append(c)
+        self._n_var = sum(r.size for r in rows)
+        # constant entries: midpoint mean rows (position level) and collocation
+        crow, ccol, cval = [], [], []
+        if self.position_level:
+            mids = all_pts[1::2]
+            base = mids * (n + p) + n
+            for k in range(p):
+                crow += [base + k] * 3
+                ccol += [mids * nx + 3 * n + k, (mids - 1) * nx + 3 * n + k,
+                         (mids + 1) * nx + 3 * n + k]
+                cval += [np.ones(K), -0.5 * np.ones(K), -0.5 * np.ones(K)]
+        eye = np.arange(n)
+        for i in range(K):
+            r0 = self.n_point_rows + 4 * n * i
+            jn, jm, jn1 = 2 * i, 2 * i + 1, 2 * i + 2
+            for blk, (yo, go) in enumerate(((0, n), (0, n), (n, 2 * n), (n, 2 * n))):
+                r = r0 + blk * n + eye
+                if blk % 2 == 0:   # Simpson
+                    entries = ((jn1, yo, 1.0), (jn, yo, -1.0), (jn, go, -h / 6.0),
+                               (jm, go, -4.0 * h / 6.0), (jn1, go, -h / 6.0))
+                else:              # Hermite midpoint
+                    entries = ((jm, yo, 1.0), (jn, yo, -0.5), (jn1, yo, -0.5),
+                               (jn, go, -h / 8.0), (jn1, go, h / 8.0))
+                for j, off, val in entries:
+                    crow.append(r)
+                    ccol.append(j * nx + off + eye)
+                    cval.append(np.full(n, val))
+        crow = np.concatenate(crow)
+        ccol = np.concatenate(ccol)
+        self._const_vals = np.concatenate(cval)
+        # boundary rows: dense over the first and the last point
+        kb = self.bc.k0 + self.bc.kf
+        brow = np.repeat(self.bc_row0 + np.arange(kb), nx)
+        bcol0 = np.tile(np.arange(nx), kb)
+        bcolf = bcol0 + (self.npts - 1) * nx
+        all_rows = np.concatenate(rows + [crow, brow, brow])
+        all_cols = np.concatenate(cols + [ccol, bcol0, bcolf])
+        self._n_const = crow.size
+        # Fixed CSC layout: remember where each COO entry lands.
+        order = sp.coo_matrix((np.arange(1, all_rows.size + 1, dtype=float),
+                               (all_rows, all_cols)), shape=(self.size, self.size)).tocsc()
+        if order.nnz != all_rows.size:
+            raise RuntimeError('duplicate Jacobian entries in the block layout')
+        self._perm = order.data.astype(np.int64) - 1
+        self._indices, self._indptr = order.indices, order.indptr
+
+    # -- Jacobian values ---------------------------------------------------------
+    def jacobian(self, X: np.ndarray) -> sp.csc_matrix:
+        P = X.reshape(self.npts, self.nx)
+        pj = self.inv.jacobian(self.grid.t, P)
+        vals = []
+        for name, pts, (ii, jj) in self._blocks:
+            block = getattr(pj, name)
+            vals.append(block[pts][:, ii, jj].ravel())
+        J0, Jf = self.bc.jacobian(P[0], P[-1])
+        data = np.concatenate(vals + [self._const_vals, J0.ravel(), Jf.ravel()])
+        return sp.csc_matrix((data[self._perm], self._indices, self._indptr),
+                             shape=(self.size, self.size))

@@ -1,0 +1,103 @@
+"""Damped Newton for the discrete BVP, with sparse LU and a backtracking line search.
+
+Rows are equilibrated once (each row of the initial Jacobian scaled to unit max
+norm) so that residuals of different units are comparable; the merit function is
+the 2-norm of the scaled residual and convergence means it is below ``tol``. The
+step norms (relative to 1 + |X0|) are recorded alongside.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from ..errors import ConvergenceError, SingularInverseError
+
+
+@dataclass
+class NewtonReport:
+    """Iteration history: scaled residual norms, step norms, step lengths."""
+
+    residual: list = field(default_factory=list)
+    step: list = field(default_factory=list)
+    damping: list = field(default_factory=list)
+    iterations: int = 0
+    time_s: float = 0.0
+    factor_time_s: float = 0.0
+
+    def as_dict(self) -> dict:
+        return {'iterations': self.iterations, 'residual': self.residual, 'step': self.step,
+                'damping': self.damping, 'time_s': self.time_s,
+                'factor_time_s': self.factor_time_s}
+
+
+def _factor(J):
+    try:
+        return spla.splu(J, permc_spec='COLAMD', options={'SymmetricMode': False})
+    except RuntimeError as exc:  # "Factor is exactly singular"
+        raise SingularInverseError(f'the discrete inverse-model Jacobian is singular ({exc}); '
+                                   'check the boundary-condition selection') from None
+
+
+def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='BVP'):
+    """Solve residual(X) = 0 from X0. Returns (X, NewtonReport, last LU factor, row scale).
+
+    ``progress(iteration, residual_norm)`` is called after every iteration.
+    Raises ConvergenceError (with the history) when it does not converge, and
+    SingularInverseError when the Jacobian is singular.
+    """
+    t_start = time.perf_counter()
+    rep = NewtonReport()
+    X = np.array(X0, dtype=float)
+    F = residual(X)
+    if not np.all(np.isfinite(F)):
+        raise ConvergenceError(f'{name}: the initial guess gives a non-finite residual')
+    J = jacobian(X)
+    row_max = abs(J).max(axis=1).toarray().ravel()
+    if np.any(row_max == 0.0):
+        raise SingularInverseError(f'{name}: {int((row_max == 0).sum())} Jacobian rows are zero')
+    D = 1.0 / row_max
+    Dm = sp.diags(D)
+    xscale = 1.0 + np.abs(X)
+    fnorm = np.linalg.norm(D * F)
+    rep.residual.append(float(fnorm))
+    lu = None
+    for it in range(1, max_iter + 1):
+        tf0 = time.perf_counter()
+        lu = _factor((Dm @ J).tocsc())
+        rep.factor_time_s += time.perf_counter() - tf0
+        dX = lu.solve(-(D * F))
+        if not np.all(np.isfinite(dX)):
+            raise SingularInverseError(f'{name}: the Newton step is not finite (singular Jacobian)')
+        step_norm = float(np.max(np.abs(dX) / xscale))
+        # Backtracking (Armijo) on ||D F||_2.
+        alpha = 1.0
+        while True:
+            X_try = X + alpha * dX
+            F_try = residual(X_try)
+            f_try = np.linalg.norm(D * F_try) if np.all(np.isfinite(F_try)) else np.inf
+            if f_try <= (1.0 - 1e-4 * alpha) * fnorm or alpha < 1e-4:
+                break
+            alpha *= 0.5
+        X, F, fnorm = X_try, F_try, f_try
+        rep.residual.append(float(fnorm))
+        rep.step.append(step_norm)
+        rep.damping.append(alpha)
+        rep.iterations = it
+        if progress is not None:
+            progress(it, fnorm)
+        if not np.isfinite(fnorm):
+            break
+        if fnorm < tol:
+            break
+        J = jacobian(X)
+    rep.time_s = time.perf_counter() - t_start
+    if not (np.isfinite(fnorm) and fnorm < tol):
+        raise ConvergenceError(
+            f'{name}: Newton did not converge in {rep.iterations} iterations '
+            f'(scaled residual {fnorm:.3e} > tol {tol:.1e}; history '
+            + ', '.join(f'{r:.2e}' for r in rep.residual) + ')', rep.residual)
+    return X, rep, lu, D

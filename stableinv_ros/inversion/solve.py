@@ -1,0 +1,259 @@
+"""One entry point: Problem -> Result.
+
+``solve`` builds the servo-constraint inverse model, computes its zero dynamics,
+chooses the horizon and the boundary conditions, discretises with Simpson and
+runs Newton. Defaults that the paper leaves open follow documented rules:
+
+* pre-/post-actuation (``pre``/``post`` < 0 means automatic): the approximation
+  error inside [t0, tf] decays like exp(-2 sigma dT) with sigma the slowest
+  hyperbolic zero-dynamics rate (README "Horizon"), so dT = ln(1/eps) / (2 sigma)
+  with eps = 1e-10, rounded up to whole steps;
+* the servo-constraint level and the approximated selection come from the model
+  (``inversion_defaults()``), e.g. beta(T0) = beta(Tf) = 0 for the two-link arm.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .. import params as P
+from ..errors import ParameterError, SingularInverseError
+from ..models.base import MultibodyModel
+from ..results import Result
+from ..trajectories import RestToRest
+from .boundary import BoundaryConditions, ServoConsistency, eigenspace_rows, selection
+from .collocation import Discretisation, SimpsonGrid
+from .inverse_model import InverseModel
+from .newton import newton
+from .zero_dynamics import ZeroDynamics, zero_dynamics
+
+#: target of the automatic horizon: exp(-2 sigma dT) <= AUTO_HORIZON_EPS
+AUTO_HORIZON_EPS = 1e-10
+
+
+@dataclass
+class Problem:
+    """A stable-inversion request. Times in s, angles in rad."""
+
+    model: MultibodyModel
+    z_d: RestToRest
+    pre: float = -1.0           # t0 - T0 [s]; < 0: automatic
+    post: float = -1.0          # Tf - tf [s]; < 0: automatic
+    step: float = 0.01          # Simpson step h [s]
+    bc: str = 'approx'          # 'approx' (eqs. 25-26) or 'original' (eqs. 21-22)
+    level: str | None = None    # servo-constraint level; None: the model's default
+    select_start: list | None = None   # approx: indices into [q, v] pinned at T0
+    select_end: list | None = None     # approx: indices into [q, v] pinned at Tf
+    tol: float = 1e-10
+    max_iter: int = 30
+    initial_guess: np.ndarray | None = None   # (2K+1, nx) or None: rigid motion
+    progress: Callable | None = None          # progress(stage: str, fraction: float)
+    meta: dict = field(default_factory=dict)
+
+    def defaults(self) -> dict:
+        d = getattr(self.model, 'inversion_defaults', lambda: {})()
+        return {'level': d.get('level', 'position'),
+                'select_start': d.get('select_start'), 'select_end': d.get('select_end')}
+
+
+def horizon_from_rate(sigma: float, h: float, eps: float = AUTO_HORIZON_EPS) -> float:
+    """dT = ln(1/eps) / (2 sigma), rounded up to whole steps h (README "Horizon")."""
+    if not np.isfinite(sigma) or sigma <= 0.0:
+        raise SingularInverseError('the zero dynamics have no hyperbolic part: cannot choose '
+                                   'pre/post-actuation automatically, give pre and post')
+    return math.ceil(math.log(1.0 / eps) / (2.0 * sigma) / h - 1e-9) * h
+
+
+def _round_to_steps(dt: float, h: float) -> float:
+    return round(dt / h) * h
+
+
+def _pinned_rows(inv: InverseModel, indices, x_eq, where):
+    names = []
+    coord = inv.model.coordinate_names()
+    for i in indices:
+        names.append((coord[i] if i < inv.n else coord[i - inv.n] + '_dot') + f'({where})')
+    return selection(indices, inv.nx, x_eq, names)
+
+
+def build_boundary_conditions(inv: InverseModel, zd: ZeroDynamics, kind: str, T0, Tf,
+                              select_start=None, select_end=None) -> BoundaryConditions:
+    """Boundary rows for the formulation of ``inv`` (see README "Boundary conditions").
+
+    Acceleration level (index 1): position and velocity levels of all algebraic
+    constraints at T0 (consistency), plus 2f - r dynamic rows.
+    Position level at the nodes: the velocity level of all algebraic constraints
+    at both ends (the Simpson scheme imposes it only on interval averages), plus
+    the dynamic rows.
+    """
+    z0, zf = inv.z_d(np.array([T0]))[0], inv.z_d(np.array([Tf]))[0]
+    x0_eq, xf_eq = inv.equilibrium_point(z0), inv.equilibrium_point(zf)
+    bc = BoundaryConditions(kind=kind)
+    if inv.level == 'acceleration':
+        bc.start += [ServoConsistency(inv, T0, 'position'), ServoConsistency(inv, T0, 'velocity')]
+    else:
+        bc.start.append(ServoConsistency(inv, T0, 'velocity'))
+        bc.end.append(ServoConsistency(inv, Tf, 'velocity'))
+    if kind == 'approx':
+        if select_start is None or select_end is None:
+            raise ParameterError(f'model {inv.model.name} has no default selection for the '
+                                 'approximated boundary conditions; give select_start/select_end')
+        bc.start.append(_pinned_rows(inv, select_start, x0_eq, 'T0'))
+        bc.end.append(_pinned_rows(inv, select_end, xf_eq, 'Tf'))
+        bc.description = {'pinned_T0': bc.start[-1].names, 'pinned_Tf': bc.end[-1].names}
+    elif kind == 'original':
+        if np.any(zd.centre):
+            raise SingularInverseError(
+                f'the zero dynamics have {int(zd.centre.sum())} eigenvalues on the imaginary '
+                'axis: the eigenspace conditions fix only the hyperbolic part '
+                '(use a model with damping, or bc=approx)')
+        # Start on the unstable eigenspace: no stable component at T0 (eq. 21);
+        # end on the stable eigenspace: no unstable component at Tf (eq. 22).
+        bc.start.append(eigenspace_rows(zd.left, zd.stable, inv.nx, x0_eq))
+        bc.end.append(eigenspace_rows(zd.left, zd.unstable, inv.nx, xf_eq))
+        bc.description = {'stable_rows_T0': bc.start[-1].k, 'unstable_rows_Tf': bc.end[-1].k}
+    else:
+        raise ParameterError(f"bc must be 'approx' or 'original', got {kind!r}")
+    return bc
+
+
+def _input_from_solution(inv: InverseModel, grid: SimpsonGrid, P: np.ndarray):
+    """u on all grid points, and its time derivative.
+
+    Torque input: u = tau. Velocity input: u = d/dt Gamma(q(t)), differentiated
+    along all grid points with a cubic spline (the velocities v may carry a
+    Hermite-Simpson zig-zag that Gamma(q) does not see).
+    """
+    from scipy.interpolate import CubicSpline
+
+    n, nc = inv.n, inv.nc
+    if inv.model.input_kind == 'torque':
+        u = P[:, 3 * n + nc:]
+        du = CubicSpline(grid.t, u, axis=0)(grid.t, 1)
+        return u, du
+    gamma = inv.model.actuated_coordinate(P[:, :n])[0]
+    spline = CubicSpline(grid.t, np.unwrap(gamma, axis=0), axis=0)
+    return spline(grid.t, 1), spline(grid.t, 2)
+
+
+def prepare(problem: Problem):
+    """Validated pieces of a problem: (inverse model, zero dynamics, grid, bc, info)."""
+    model, z_d = problem.model, problem.z_d
+    h = P.get('step').check(problem.step)
+    for name in ('pre', 'post'):
+        P.get(name).check(getattr(problem, name))
+    P.get('bc').check(problem.bc)
+    d = problem.defaults()
+    level = problem.level or d['level']
+    inv = InverseModel(model, z_d, level)
+    zd = zero_dynamics(inv, z_d.z0)
+    sigma = zd.slowest_hyperbolic_rate
+    pre = horizon_from_rate(sigma, h) if problem.pre < 0 else _round_to_steps(problem.pre, h)
+    post = horizon_from_rate(sigma, h) if problem.post < 0 else _round_to_steps(problem.post, h)
+    T0, Tf = z_d.t0 - pre, z_d.tf + post
+    K = int(round((Tf - T0) / h))
+    if K < 2:
+        raise ParameterError(f'the horizon T0..Tf = {Tf - T0:g} s holds fewer than 2 steps of '
+                             f'{h:g} s: give a longer duration or a smaller step')
+    if abs(K * h - (Tf - T0)) > 1e-9 * max(1.0, Tf - T0):
+        # duration not a multiple of h: keep h, stretch the post-actuation to fit
+        K = int(math.ceil((Tf - T0) / h - 1e-9))
+        Tf = T0 + K * h
+        post = Tf - z_d.tf
+    grid = SimpsonGrid(T0, Tf, K)
+    bc = build_boundary_conditions(inv, zd, problem.bc, T0, Tf,
+                                   problem.select_start if problem.select_start is not None
+                                   else d['select_start'],
+                                   problem.select_end if problem.select_end is not None
+                                   else d['select_end'])
+    info = {'pre': pre, 'post': post, 'T0': T0, 'Tf': Tf, 'step': grid.h, 'intervals': K,
+            'level': level, 'bc': problem.bc, 'bc_rows': bc.description,
+            'zero_dynamics': zd.summary()}
+    return inv, zd, grid, bc, info
+
+
+def solve(problem: Problem) -> Result:
+    """Stable inversion of ``problem``; see the module docstring."""
+    t_start = time.perf_counter()
+    report = problem.progress or (lambda stage, frac: None)
+    report('setup', 0.0)
+    inv, zd, grid, bc, info = prepare(problem)
+    disc = Discretisation(inv, grid, bc)
+    X0 = (problem.initial_guess if problem.initial_guess is not None
+          else inv.rigid_guess(grid.t)).ravel()
+    if X0.size != disc.size:
+        raise ParameterError(f'initial_guess has {X0.size} entries, the grid needs {disc.size}')
+    t_setup = time.perf_counter() - t_start
+
+    def progress(it, fnorm):
+        report('newton', min(1.0, it / max(problem.max_iter, 1)))
+
+    X, rep, lu, D = newton(disc.residual, disc.jacobian, X0, tol=problem.tol,
+                           max_iter=problem.max_iter, progress=progress,
+                           name=f'stable inversion of {problem.model.name}')
+    Pts = X.reshape(grid.npts, inv.nx)
+    if not np.all(np.isfinite(Pts)):
+        raise SingularInverseError('the solution is not finite')
+    check_regular(inv, grid.t, Pts)
+    u, du = _input_from_solution(inv, grid, Pts)
+    q, v = Pts[:, :inv.n], Pts[:, inv.n:2 * inv.n]
+    report('done', 1.0)
+    meta = {'model': problem.model.describe(), 'trajectory': problem.z_d.describe(),
+            'input_kind': problem.model.input_kind, 'solver': 'simpson_bvp',
+            **info, 'unknowns': disc.size, 'nnz': int(disc.jacobian(X).nnz),
+            'newton': rep.as_dict(), 'setup_time_s': t_setup,
+            'solve_time_s': time.perf_counter() - t_start, **problem.meta}
+    extras = {'w': Pts[:, 2 * inv.n:3 * inv.n], 'effort': Pts[:, 3 * inv.n + inv.nc:],
+              'lam': Pts[:, 3 * inv.n:3 * inv.n + inv.nc], 'u_dot': du}
+    return Result(t=grid.t, u=u, q=q, v=v, z=problem.model.output(q), z_d=problem.z_d(grid.t),
+                  meta=meta, extras=extras)
+
+
+def check_regular(inv: InverseModel, t, Pts, ratio: float = 0.05):
+    """Raise SingularInverseError where the inverse model is (nearly) singular.
+
+    For the acceleration-level form the input gain of the servo constraint,
+    H M^-1 B (paper: the coupling matrix of the relative degree), must stay away
+    from zero; we require at least ``ratio`` of its value at rest.
+    """
+    if inv.level != 'acceleration' or inv.m != 1:
+        return
+    model = inv.model
+    q = Pts[:, :inv.n]
+
+    def gain(qq):
+        M = model.mass_matrix(qq)
+        B = model.input_matrix(qq)
+        H = model.output_jacobian(qq)
+        x = np.linalg.solve(M, B)
+        return np.einsum('kmi,kij->km', H, x)[:, 0]
+
+    g = gain(q)
+    g0 = gain(model.equilibrium(inv.z_d.z0)[None, :])[0]
+    bad = np.abs(g) < ratio * abs(g0)
+    if np.any(bad):
+        k = int(np.argmax(bad))
+        raise SingularInverseError(
+            f'the inverse model is singular near t = {t[k]:.3f} s: the input gain H M^-1 B '
+            f'fell to {abs(g[k] / g0):.1%} of its value at rest (for the two-link arm this '
+            'happens as |beta| approaches 48.2 deg); ask for a slower or smaller motion')
+
+
+def problem_from_params(values: dict, progress=None) -> Problem:
+    """Problem from the ``params.py`` names (model, elements, z_*_deg, duration, bc, ...)."""
+    v = P.defaults()
+    v.update(P.validate(values))
+    if v['model'] == 'two_arm':
+        from ..models.two_arm import TwoArm
+        model = TwoArm()
+    else:
+        from ..models.ancf.manipulator import AncfManipulator
+        model = AncfManipulator(elements=v['elements'])
+    z_d = RestToRest.from_degrees(v['z_start_deg'], v['z_end_deg'], v['duration'])
+    return Problem(model=model, z_d=z_d, pre=v['pre'], post=v['post'], step=v['step'],
+                   bc=v['bc'], tol=v['tol'], max_iter=v['max_iter'], progress=progress,
+                   meta={'params': v})
