@@ -24,9 +24,11 @@ class ConvergenceError(StableInvError):
 
     exit_code = 4
 
-    def __init__(self, message, history=None):
+    def __init__(self, message, history=None, last=None):
         super().__init__(message)
         self.history = list(history or [])
+        #: the last Newton iterate (flat unknown vector), for diagnostics
+        self.last = last
 
 
 class SimulationError(StableInvError):

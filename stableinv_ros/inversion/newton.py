@@ -96,8 +96,9 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
         J = jacobian(X)
     rep.time_s = time.perf_counter() - t_start
     if not (np.isfinite(fnorm) and fnorm < tol):
+        hist = rep.residual if len(rep.residual) <= 6 else rep.residual[:3] + rep.residual[-3:]
         raise ConvergenceError(
             f'{name}: Newton did not converge in {rep.iterations} iterations '
             f'(scaled residual {fnorm:.3e} > tol {tol:.1e}; history '
-            + ', '.join(f'{r:.2e}' for r in rep.residual) + ')', rep.residual)
+            + ', '.join(f'{r:.2e}' for r in hist) + ')', rep.residual, last=X)
     return X, rep, lu, D

@@ -21,7 +21,7 @@ from typing import Callable
 import numpy as np
 
 from .. import params as P
-from ..errors import ParameterError, SingularInverseError
+from ..errors import ConvergenceError, ParameterError, SingularInverseError
 from ..models.base import MultibodyModel
 from ..results import Result
 from ..trajectories import RestToRest
@@ -192,9 +192,18 @@ def solve(problem: Problem) -> Result:
     def progress(it, fnorm):
         report('newton', min(1.0, it / max(problem.max_iter, 1)))
 
-    X, rep, lu, D = newton(disc.residual, disc.jacobian, X0, tol=problem.tol,
-                           max_iter=problem.max_iter, progress=progress,
-                           name=f'stable inversion of {problem.model.name}')
+    try:
+        X, rep, lu, D = newton(disc.residual, disc.jacobian, X0, tol=problem.tol,
+                               max_iter=problem.max_iter, progress=progress,
+                               name=f'stable inversion of {problem.model.name}')
+    except ConvergenceError as exc:
+        # Best diagnostic: does the last iterate run into the singular inverse?
+        if exc.last is not None and np.all(np.isfinite(exc.last)):
+            try:
+                check_regular(inv, grid.t, exc.last.reshape(grid.npts, inv.nx))
+            except SingularInverseError as sing:
+                raise SingularInverseError(f'{exc}; {sing}') from None
+        raise
     Pts = X.reshape(grid.npts, inv.nx)
     if not np.all(np.isfinite(Pts)):
         raise SingularInverseError('the solution is not finite')

@@ -1,0 +1,86 @@
+"""``stableinv solve MODEL``: stable inversion, result to .npz, optional plots."""
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+
+from .. import params as P
+from .progress import Progress
+
+MODELS = {'two-arm': 'two_arm', 'ancf': 'ancf'}
+_FLAGS = ('bc', 'pre', 'post', 'step', 'z_start_deg', 'z_end_deg', 'duration', 'elements',
+          'tol', 'max_iter')
+
+
+def register(sub):
+    p = sub.add_parser('solve', help='stable inversion of a model; writes a result .npz',
+                       description='Solve the stable-inversion BVP (servo constraints, Simpson '
+                                   'finite differences, Newton) and write t, u, q, v, z, z_d, '
+                                   'meta to an .npz file.')
+    p.add_argument('model', choices=sorted(MODELS), help='two-arm (paper Sec. 3.3) or ancf '
+                   '(paper Sec. 4)')
+    P.add_cli_arguments(p, _FLAGS)
+    p.add_argument('--out', required=True, help='result file (.npz)')
+    p.add_argument('--plot', metavar='DIR', help='write PNG figures into DIR')
+    p.add_argument('--json', action='store_true', help='print the summary as JSON')
+    p.set_defaults(func=run)
+
+
+def summary(res) -> dict:
+    m = res.meta
+    zd = m['zero_dynamics']
+    ev = np.array(zd['eigenvalues_real']) + 1j * np.array(zd['eigenvalues_imag'])
+    hyp = np.abs(ev.real) > 1e-6
+    return {
+        'model': m['model']['name'], 'bc': m['bc'], 'pre_s': m['pre'], 'post_s': m['post'],
+        'step_s': m['step'], 'unknowns': m['unknowns'],
+        'newton_iterations': m['newton']['iterations'],
+        'newton_residuals': m['newton']['residual'],
+        'solve_time_s': m['solve_time_s'],
+        'slowest_hyperbolic_rate': zd['slowest_hyperbolic_rate'],
+        'lambda_u': float(ev.real[hyp].max()) if hyp.any() else None,
+        'lambda_s': float(ev.real[hyp].min()) if hyp.any() else None,
+        'max_abs_u': float(np.abs(res.u).max()),
+        'max_abs_servo_error_rad': float(np.abs(res.z - res.z_d).max()),
+    }
+
+
+def run(args) -> int:
+    from ..inversion.solve import problem_from_params, solve
+
+    values = {k: getattr(args, k) for k in _FLAGS}
+    values['model'] = MODELS[args.model]
+    prog = Progress(f'solve {args.model}')
+    try:
+        problem = problem_from_params(values, progress=prog)
+        res = solve(problem)
+    finally:
+        prog.close()
+    res.save_npz(args.out)
+    s = summary(res)
+    if args.json:
+        print(json.dumps(s))
+    else:
+        print(f"{s['model']}: bc={s['bc']}, dT = {s['pre_s']:.3f} s / {s['post_s']:.3f} s, "
+              f"h = {s['step_s']:g} s, {s['unknowns']} unknowns")
+        print(f"  zero dynamics: lambda_u = {s['lambda_u']:.4f} 1/s, "
+              f"lambda_s = {s['lambda_s']:.4f} 1/s")
+        print(f"  Newton: {s['newton_iterations']} iterations, residuals "
+              + ' '.join(f'{r:.1e}' for r in s['newton_residuals'])
+              + f"; {s['solve_time_s']:.3f} s")
+        print(f"  max|u_ffw| = {s['max_abs_u']:.5g}, wrote {args.out}")
+    if args.plot:
+        for path in make_plots(res, problem.model, args.plot):
+            print(f'  plot {path}', file=sys.stderr)
+    return 0
+
+
+def make_plots(res, model, out_dir):
+    if model.name == 'two_arm':
+        from ..inversion.verify import forward_check
+        from ..plots.two_arm import solution_figures
+        return solution_figures(res, model, out_dir, z_sim=forward_check(model, res))
+    from ..plots.ancf_inversion import inversion_figures
+    return inversion_figures(res, model, out_dir)

@@ -1,0 +1,4 @@
+"""Figures like the paper's (matplotlib, Agg backend: files only, no display)."""
+import matplotlib
+
+matplotlib.use('Agg')
