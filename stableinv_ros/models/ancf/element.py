@@ -170,7 +170,7 @@ def elastic_forces_jacobian(inv: ElementInvariants, E_n):
     Q = -Kt @ E_n
     shp = E_n.shape[:-2]
     # P[(b, d), (i, j)] = E_bi E_dj
-    P = np.einsum('...bi,...dj->...bdij', E_n, E_n).reshape(shp + (36, 4))
+    P = (E_n[..., :, None, :, None] * E_n[..., None, :, None, :]).reshape(shp + (36, 4))
     T = (inv.Cjac @ P).reshape(shp + (6, 6, 2, 2))          # [a, f, i, j]
     J = -2.0 * T
     J[..., 0, 0] -= Kt

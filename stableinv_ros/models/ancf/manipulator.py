@@ -53,17 +53,21 @@ def _number(name, value, unit, lo=None, lo_open=True, hi=None):
 
 
 def _angle_derivatives(x, y):
-    """Derivatives of phi = atan2(y, x) = arg(w), w = x + i y, for arrays (K,).
+    """Derivatives of phi = atan2(y, x) for arrays (K,).
 
-    Uses d^(p+q) phi / dx^p dy^q = Im((-1)^(k-1) (k-1)! i^q / w^k), k = p + q.
-    Returns (phi, grad (K, 2), hess (K, 2, 2)).
+    With rho^2 = x^2 + y^2: grad = (-y, x)/rho^2 and
+    hess = [[2xy, y^2 - x^2], [y^2 - x^2, -2xy]]/rho^4.
+    Returns (phi (K,), grad (K, 2), hess (K, 2, 2)).
     """
-    w = x + 1j * y
-    inv1 = 1.0 / w
-    inv2 = inv1 * inv1
-    grad = np.stack([inv1.imag, inv1.real], axis=-1)
-    hxx, hxy, hyy = (-inv2).imag, (-1j * inv2).imag, inv2.imag
-    hess = np.stack([np.stack([hxx, hxy], -1), np.stack([hxy, hyy], -1)], -2)
+    r2 = x * x + y * y
+    grad = np.empty(x.shape + (2,))
+    grad[..., 0] = -y / r2
+    grad[..., 1] = x / r2
+    r4 = r2 * r2
+    hess = np.empty(x.shape + (2, 2))
+    hess[..., 0, 0] = 2.0 * x * y / r4
+    hess[..., 1, 1] = -hess[..., 0, 0]
+    hess[..., 0, 1] = hess[..., 1, 0] = (y * y - x * x) / r4
     return np.arctan2(y, x), grad, hess
 
 
@@ -242,17 +246,33 @@ class AncfManipulator(MultibodyModel):
 
     # -- actuator (paper eq. 37) --------------------------------------------------
     def _gamma_derivatives(self, q):
-        """gamma = atan2(-e5, e6) = arg(e6 - i e5) with gradient/Hessian in (e5, e6)."""
-        phi, g, h = _angle_derivatives(q[:, 5], -q[:, 4])
-        # chain rule for (x, y) = (e6, -e5): d/de5 = -d/dy, d/de6 = d/dx
-        T = np.array([[0.0, -1.0], [1.0, 0.0]])      # rows e5, e6; columns x, y
-        return phi, g @ T.T, T @ h @ T.T
+        """gamma = atan2(-e5, e6) with gradient (K, 2) and Hessian (K, 2, 2) in (e5, e6).
+
+        With rho^2 = e5^2 + e6^2: dgamma/d(e5, e6) = (-e6, e5)/rho^2, Hessian
+        [[2 e5 e6, e6^2 - e5^2], [e6^2 - e5^2, -2 e5 e6]]/rho^4 -- the same form as
+        for atan2(e6, e5) (gamma differs from it by a constant).
+        """
+        e5, e6 = q[:, 4], q[:, 5]
+        _, g, h = _angle_derivatives(e5, e6)
+        return np.arctan2(-e5, e6), g, h
 
     def actuated_coordinate(self, q):
-        gam, g, _ = self._gamma_derivatives(q)
+        e5, e6 = q[:, 4], q[:, 5]
+        r2 = e5 * e5 + e6 * e6
         dG = np.zeros((q.shape[0], 1, self.n))
-        dG[:, 0, 4:6] = g
-        return gam[:, None], dG
+        dG[:, 0, 4] = -e6 / r2
+        dG[:, 0, 5] = e5 / r2
+        return np.arctan2(-e5, e6)[:, None], dG
+
+    def frame_angle(self, q):
+        """Angle of the root cross-section, gamma (K,).
+
+        Declares to the simulator that q and c(q) are stacks of planar vectors:
+        rotating the whole arm by delta about the joint maps q to (I (x) R) q, the
+        tangent stiffness to R K_t R^T and leaves M = m (x) I2 unchanged, so a Newton
+        matrix factorised at one angle can be reused, co-rotated, at another.
+        """
+        return np.arctan2(-q[:, 4], q[:, 5])
 
     def input_matrix(self, q):
         return np.swapaxes(self.actuated_coordinate(q)[1], 1, 2)

@@ -1,0 +1,52 @@
+"""The rigid reference: inversion of the equivalent rigid beam (paper Sec. 4.2, Fig. 9).
+
+For a rigid beam pinned at the joint, the tip angle equals the joint angle,
+z = gamma, so with the velocity-controlled actuator of paper eq. 37 (u = gamma')
+the exact inverse is
+
+    u_rigid(t) = z_d'(t).
+
+Applied to the flexible arm it ignores the flexibility: the paper's comparison case,
+which leaves a residual oscillation after tf (about 5.4 deg amplitude and 6.5 deg
+maximum tracking error for the 7th-order 0 -> 30 deg in 1 s trajectory, N = 10;
+numerics.md Sec. 4 -- the paper quotes "about 8 deg").
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..trajectories import RestToRest
+
+
+class RigidBeamInverse:
+    """u_rigid(t) = z_d'(t) for a RestToRest trajectory; zero outside [t0, tf]."""
+
+    def __init__(self, trajectory: RestToRest):
+        if not isinstance(trajectory, RestToRest):
+            raise ParameterError('trajectory must be a RestToRest desired output')
+        self.trajectory = trajectory
+
+    def __call__(self, t):
+        """u_rigid at times t (K,) -> (K, m) [rad/s]."""
+        return self.trajectory(t, order=1)
+
+    def samples(self, t_start=None, t_end=None, step=1e-3):
+        """(t (K,), u (K, m)) on a uniform grid with an odd number of points, so that
+        the 'simpson' interpolation of the simulator applies (error O(step^3))."""
+        tr = self.trajectory
+        t_start = tr.t0 if t_start is None else float(t_start)
+        t_end = tr.tf if t_end is None else float(t_end)
+        if not (np.isfinite(step) and step > 0):
+            raise ParameterError(f'step must be > 0 s, got {step!r}')
+        if not t_end > t_start:
+            raise ParameterError(f't_end must be > t_start, got [{t_start}, {t_end}]')
+        k = int(np.ceil((t_end - t_start) / step))
+        k += k % 2                                   # even number of intervals
+        t = np.linspace(t_start, t_end, k + 1)
+        return t, self(t)
+
+
+def rigid_input(trajectory: RestToRest, step=1e-3):
+    """Samples (t, u) of u_rigid over [t0, tf] of ``trajectory``."""
+    return RigidBeamInverse(trajectory).samples(step=step)

@@ -1,0 +1,143 @@
+"""The input u(t) of a forward simulation, rebuilt from samples (t_k, u_k).
+
+Three readings of a sampled input:
+
+* ``'simpson'``: piecewise quadratic through consecutive triples (t_2j, t_2j+1, t_2j+2).
+  For a Hermite-Simpson solver result, whose grid holds nodes and midpoints with
+  uniform spacing h/2, this is the solver's own interpolant of u. If the grid does
+  not fit (even number of samples or non-uniform panels) it falls back to 'linear'.
+* ``'linear'``: piecewise linear.
+* ``'zoh'``: zero-order hold, u(t) = u_k on [t_k, t_k+1): what a sampled velocity
+  interface does; it lags by half a sample (about 0.3 deg at 100 Hz for the paper's
+  trajectory, numerics.md Sec. 4).
+
+Before t_0 and after the last sample u = 0. ``integral(t)`` = int_{t_0}^t u ds is exact
+for each interpolant; a velocity-controlled actuator imposes it at position level,
+Gamma(t) = Gamma(t_0) + integral(t).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ParameterError
+
+INTERPOLATIONS = ('simpson', 'linear', 'zoh')
+
+
+def _fits_simpson(t):
+    """True when t has an odd number >= 3 of samples and each panel has equal halves."""
+    if t.size < 3 or t.size % 2 == 0:
+        return False
+    h1 = t[1::2] - t[0:-1:2]
+    h2 = t[2::2] - t[1::2]
+    return bool(np.allclose(h1, h2, rtol=1e-6, atol=1e-12))
+
+
+class InputSignal:
+    """u(t) from samples ``t`` (K,) and ``u`` (K,) or (K, m).
+
+    Attributes: ``kind`` (the interpolation actually used), ``t0``, ``t_last``.
+    Call ``signal(t)`` for u at times t (J,) -> (J, m); ``integral(t)`` likewise.
+    """
+
+    def __init__(self, t, u, interpolation='simpson'):
+        t = np.asarray(t, dtype=float).ravel()
+        u = np.asarray(u, dtype=float)
+        if u.ndim == 1:
+            u = u[:, None]
+        if interpolation not in INTERPOLATIONS:
+            raise ParameterError(f'interpolation must be one of {", ".join(INTERPOLATIONS)}, '
+                                 f'got {interpolation!r}')
+        if t.size < 1 or u.shape[0] != t.size:
+            raise ParameterError(f'input samples: t has {t.size} entries, u has {u.shape[0]} rows')
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(u))):
+            raise ParameterError('input samples must be finite')
+        if t.size > 1 and not np.all(np.diff(t) > 0):
+            raise ParameterError('input sample times must be strictly increasing')
+        if interpolation == 'simpson' and not _fits_simpson(t):
+            interpolation = 'linear'
+        if interpolation == 'linear' and t.size < 2:
+            interpolation = 'zoh'
+        self.kind = interpolation
+        self.t, self.u = t, u
+        self.t0, self.t_last = float(t[0]), float(t[-1])
+        self.m = u.shape[1]
+        self._cum = self._cumulative()
+
+    # -- pieces --------------------------------------------------------------------
+    def _breaks(self):
+        """Left ends of the pieces: panels for simpson, intervals otherwise."""
+        return self.t[:-1:2] if self.kind == 'simpson' else self.t[:-1]
+
+    def _piece_integral(self, j, s):
+        """int from the left end of piece j to s (both (J,)) -> (J, m)."""
+        t, u = self.t, self.u
+        if self.kind == 'zoh':
+            return u[j] * (s - t[j])[:, None]
+        if self.kind == 'linear':
+            d = (s - t[j])[:, None]
+            slope = (u[j + 1] - u[j]) / (t[j + 1] - t[j])[:, None]
+            return u[j] * d + 0.5 * slope * d * d
+        # quadratic Lagrange on (t0, t1, t2) of panel j, integrated in closed form
+        i = 2 * j
+        a, b, c = u[i], u[i + 1], u[i + 2]
+        H = (t[i + 2] - t[i])[:, None]
+        x = ((s - t[i])[:, None]) / H                   # in [0, 1]
+        # basis on x = 0, 1/2, 1: l0 = (2x-1)(x-1), l1 = 4x(1-x), l2 = x(2x-1)
+        I0 = 2 * x**3 / 3 - 1.5 * x**2 + x
+        I1 = 2 * x**2 - 4 * x**3 / 3
+        I2 = 2 * x**3 / 3 - 0.5 * x**2
+        return H * (a * I0 + b * I1 + c * I2)
+
+    def _cumulative(self):
+        """Integral from t0 to the left end of every piece, plus the total: (P+1, m)."""
+        left = self._breaks()
+        if left.size == 0:
+            return np.zeros((1, self.m))
+        j = np.arange(left.size)
+        right = self.t[2::2] if self.kind == 'simpson' else self.t[1:]
+        full = self._piece_integral(j, right)
+        return np.vstack([np.zeros((1, self.m)), np.cumsum(full, axis=0)])
+
+    def _locate(self, t):
+        left = self._breaks()
+        return np.clip(np.searchsorted(left, t, side='right') - 1, 0, max(left.size - 1, 0))
+
+    # -- evaluation -------------------------------------------------------------------
+    def __call__(self, t):
+        """u(t), (J,) -> (J, m); zero outside [t0, t_last] (zoh: u_last held on its
+        sample only, i.e. zero after t_last)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        out = np.zeros((t.size, self.m))
+        inside = (t >= self.t0) & (t <= self.t_last)
+        if not inside.any():
+            return out
+        s = t[inside]
+        if self.kind == 'zoh':
+            k = np.clip(np.searchsorted(self.t, s, side='right') - 1, 0, self.t.size - 1)
+            out[inside] = self.u[k]
+            return out
+        if self.kind == 'linear':
+            out[inside] = np.stack([np.interp(s, self.t, self.u[:, i]) for i in range(self.m)], -1)
+            return out
+        j = self._locate(s)
+        i = 2 * j
+        x = ((s - self.t[i]) / (self.t[i + 2] - self.t[i]))[:, None]
+        out[inside] = (self.u[i] * (2 * x - 1) * (x - 1) + self.u[i + 1] * 4 * x * (1 - x)
+                       + self.u[i + 2] * x * (2 * x - 1))
+        return out
+
+    def integral(self, t):
+        """int_{t0}^t u ds, (J,) -> (J, m); constant after t_last, zero before t0."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        s = np.clip(t, self.t0, self.t_last)
+        if self.t.size == 1:
+            return np.zeros((t.size, self.m))
+        j = self._locate(s)
+        return self._cum[j] + self._piece_integral(j, s)
+
+    def derivative(self, t, dt=1e-7):
+        """du/dt from the right by a forward difference (only for consistent initial
+        accelerations at the start time)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        return (self(t + dt) - self(t)) / dt

@@ -1,0 +1,396 @@
+"""Generalized-alpha integrator for index-3 constrained mechanical systems.
+
+The scheme of Chung & Hulbert (1993) in the form of Arnold & Bruls (2007) for
+
+    M(q) v' = f(q, v, t) + G(q)^T lam (+ B(q) u for a torque input),  g(q, t) = 0,
+
+with g = c(q) (joint constraints, paper eq. 3) and, for a velocity-controlled
+actuator (paper eq. 37), the position-level drive Gamma(q) - Gamma_ref(t) = 0,
+Gamma_ref(t) = Gamma(T0) + int u dt (an ideal velocity source). Its reaction is the
+actuator effort tau (B = dGamma/dq^T). Per step h, with the acceleration-like
+variable a,
+
+    q_{n+1} = q_n + h v_n + h^2 (1/2 - beta) a_n + h^2 beta a_{n+1}
+    v_{n+1} = v_n + h (1 - gamma) a_n + h gamma a_{n+1}
+    (1 - alpha_m) a_{n+1} + alpha_m a_n = (1 - alpha_f) v'_{n+1} + alpha_f v'_n
+
+and the equations of motion and g(q_{n+1}, t_{n+1}) = 0 imposed at t_{n+1}.
+Parameters from the spectral radius at infinity rho_inf in [0, 1]:
+
+    alpha_m = (2 rho_inf - 1)/(rho_inf + 1),  alpha_f = rho_inf/(rho_inf + 1),
+    gamma = 1/2 + alpha_f - alpha_m,          beta = (gamma + 1/2)^2 / 4.
+
+Second order in q, v (Arnold & Bruls 2007, Thm. 1) for any rho_inf; the
+multipliers are second order too with a consistent start. rho_inf = 1 is the
+trapezoidal rule (no numerical dissipation; energy-conserving for linear systems:
+use it for energy-drift checks); rho_inf < 1 damps modes with omega h >> 1 to a
+per-step amplification rho_inf while low modes lose only O((omega h)^4) per step
+(``spectral_radius`` evaluates it). Default rho_inf = 0.9: the ANCF shear and
+thickness modes (omega h >> 1) lose 10 % per step, the modes that matter almost
+nothing: at h = 2.5 ms, 1 - |lambda| = 3.4e-11 per step for the first bending mode
+(1.66 Hz) and 2.9e-6 for the 28.7 Hz axial mode; spectral radius 0.9838 at
+omega h = 10, 0.928 at omega h = 100.
+
+Newton: the unknowns are Delta q and the scaled multipliers Delta mu, lam = beta' mu,
+with beta' = (1 - alpha_m)/(h^2 beta (1 - alpha_f)), gamma' = gamma/(h beta):
+
+    [ beta' M + d(M v')/dq - gamma' f_v - f_q - R_q    -beta' G^T ] [dq ]   [ -r      ]
+    [ beta' G                                           0         ] [dmu] = [ -beta' g]
+
+(the scaling of Arnold & Bruls keeps it well conditioned as h -> 0). Modified
+Newton: the factorised iteration matrix is reused across steps while the
+increments contract fast enough, and refreshed otherwise; steps are halved if even
+a fresh matrix does not converge.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+import scipy.linalg.lapack
+import scipy.sparse
+import scipy.sparse.linalg
+
+from ..errors import ParameterError, SimulationError
+from ..models.base import MultibodyModel
+
+#: systems up to this size use dense LU, larger ones sparse LU (SuperLU, COLAMD)
+DENSE_MAX = 400
+_getrf = scipy.linalg.lapack.dgetrf
+_getrs = scipy.linalg.lapack.dgetrs
+
+
+def alpha_parameters(rho_inf):
+    """(alpha_m, alpha_f, gamma, beta) of generalized-alpha for rho_inf in [0, 1]."""
+    r = float(rho_inf)
+    am = (2.0 * r - 1.0) / (r + 1.0)
+    af = r / (r + 1.0)
+    gam = 0.5 + af - am
+    return am, af, gam, 0.25 * (gam + 0.5) ** 2
+
+
+def spectral_radius(rho_inf, omega_h):
+    """Spectral radius of one step on x'' + omega^2 x = 0 at omega h (scalar or (J,)).
+
+    Builds the amplification matrix of (x, v, v', a) column by column.
+    """
+    am, af, gam, beta = alpha_parameters(rho_inf)
+    out = []
+    for wh in np.atleast_1d(np.asarray(omega_h, dtype=float)):
+        h, w2 = 1.0, wh * wh
+        A = np.zeros((4, 4))
+        for k in range(4):
+            x, v, vd, a = np.eye(4)[k]
+            # solve for vd1: vd1 + w2 x1 = 0, x1 = x + h v + h^2 (1/2-beta) a + h^2 beta a1,
+            # a1 = ((1-af) vd1 + af vd - am a)/(1-am)
+            c0 = x + h * v + h * h * (0.5 - beta) * a + h * h * beta * (af * vd - am * a) / (1 - am)
+            c1 = h * h * beta * (1 - af) / (1 - am)
+            vd1 = -w2 * c0 / (1.0 + w2 * c1)
+            a1 = ((1 - af) * vd1 + af * vd - am * a) / (1 - am)
+            x1 = x + h * v + h * h * ((0.5 - beta) * a + beta * a1)
+            v1 = v + h * ((1 - gam) * a + gam * a1)
+            A[:, k] = [x1, v1, vd1, a1]
+        out.append(np.max(np.abs(np.linalg.eigvals(A))))
+    return np.array(out) if np.ndim(omega_h) else float(out[0])
+
+
+class Simulator:
+    """Stateful forward simulation of any MultibodyModel (the ROS plant node's core).
+
+    ``Simulator(model, step=None, rho_inf=0.9, tol=1e-9, max_iter=8)``;
+    ``step`` [s] is the largest internal step (default ``default_step(model)``).
+    Use ``reset(q0, v0=None, t0=0.0)`` and then ``advance(t_next, u_hold)``, which
+    holds the input constant over [t, t_next] like a velocity interface holding the
+    last command (velocity input: Gamma_ref grows by u_hold (t - t_n); torque: B u).
+    State: ``t``, ``q``, ``v``, ``z``, ``lam`` (joint reactions), ``tau`` (actuator
+    effort), ``gamma_ref`` (velocity input), ``stats``.
+    """
+
+    def __init__(self, model: MultibodyModel, step=None, rho_inf=0.9, tol=1e-9, max_iter=8):
+        if not isinstance(model, MultibodyModel):
+            raise ParameterError(f'model must be a MultibodyModel, got {type(model).__name__}')
+        self.model = model
+        self.h = default_step(model) if step is None else float(step)
+        if not (np.isfinite(self.h) and 0.0 < self.h <= 1.0):
+            raise ParameterError(f'step must be a finite number > 0 and <= 1 s, got {step!r}')
+        r = float(rho_inf)
+        if not 0.0 <= r <= 1.0:
+            raise ParameterError(f'rho_inf must be in [0, 1], got {rho_inf!r}')
+        self.rho_inf = r
+        self.am, self.af, self.gam, self.beta = alpha_parameters(r)
+        if not tol > 0:
+            raise ParameterError(f'tol must be > 0, got {tol!r}')
+        self.tol, self.max_iter = float(tol), int(max_iter)
+        #: largest accepted contraction rate of the (modified) Newton increments
+        self.max_rate = 0.5
+        self.extrapolate = True
+        self.velocity = model.input_kind == 'velocity'
+        self.r = model.nc + (model.m if self.velocity else 0)
+        self._M = model.mass_matrix(np.zeros((1, model.n)))[0] if model.constant_mass else None
+        self._lu = None
+        self._lu_h = None
+        # co-rotated reuse of the Newton matrix for models whose coordinates and joint
+        # constraints are planar vectors (they expose frame_angle(q), e.g. the ANCF arm)
+        self._corot = callable(getattr(model, 'frame_angle', None))
+        self._nvec = model.n + model.nc
+        self.stats = {'steps': 0, 'newton_iterations': 0, 'jacobians': 0, 'step_halvings': 0}
+        self._ready = False
+
+    # -- state ---------------------------------------------------------------------
+    @property
+    def t(self):
+        return self._t
+
+    @property
+    def q(self):
+        return self._q.copy()
+
+    @property
+    def v(self):
+        return self._v.copy()
+
+    @property
+    def z(self):
+        return self.model.output(self._q[None])[0]
+
+    @property
+    def lam(self):
+        return self._lam[:self.model.nc].copy()
+
+    @property
+    def tau(self):
+        """Actuator effort: the drive reaction (velocity input) or the last torque."""
+        return self._lam[self.model.nc:].copy() if self.velocity else self._tau.copy()
+
+    @property
+    def gamma_ref(self):
+        return self._gref.copy()
+
+    def reset(self, q0, v0=None, t0=0.0, u0=None, du0=None):
+        """Start at (q0, v0) at time t0 with consistent accelerations.
+
+        ``u0``, ``du0``: input and its rate at t0 (default 0), for the initial
+        acceleration level. Raises ParameterError for inconsistent q0 (|c| > 1e-8).
+        """
+        m = self.model
+        q0 = np.asarray(q0, dtype=float).reshape(m.n).copy()
+        v0 = np.zeros(m.n) if v0 is None else np.asarray(v0, dtype=float).reshape(m.n).copy()
+        if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(v0))):
+            raise ParameterError('initial state must be finite')
+        c = m.constraints(q0[None])[0]
+        if c.size and np.max(np.abs(c)) > 1e-8:
+            raise ParameterError(f'initial coordinates violate the joint constraints '
+                                 f'(max |c| = {np.max(np.abs(c)):.3g})')
+        self._t = float(t0)
+        self._q, self._v = q0, v0
+        u0 = np.zeros(m.m) if u0 is None else np.asarray(u0, dtype=float).reshape(m.m)
+        du0 = np.zeros(m.m) if du0 is None else np.asarray(du0, dtype=float).reshape(m.m)
+        self._tau = np.zeros(m.m) if self.velocity else u0.copy()
+        self._gref = m.actuated_coordinate(q0[None])[0][0] if self.velocity else np.zeros(0)
+        self._vdot, self._lam = self._consistent_acceleration(q0, v0, self._t, u0, du0)
+        self._a = self._vdot.copy()
+        self._vdot_prev, self._h_prev = self._vdot.copy(), self.h
+        self._ready = True
+        return self
+
+    def _consistent_acceleration(self, q, v, t, u, du):
+        """Solve the index-1 system for v'(t0) and lam(t0) (paper eqs. 2-3 differentiated)."""
+        m = self.model
+        M = self._mass(q)
+        f = m.forces(q[None], v[None], np.array([t]))[0]
+        G = self._constraint_jacobian(q)
+        rhs_g = -m.constraint_curvature(q[None], v[None])[0][0] if m.nc else np.zeros(0)
+        if self.velocity:
+            # Gamma'' = u' : dGamma v' + v.Hess(Gamma).v = u'
+            hess = m.input_matrix_dq(q[None], np.ones(m.m))[0]
+            rhs_g = np.concatenate([rhs_g, du - np.atleast_1d(v @ hess @ v)])
+        else:
+            f = f + m.input_matrix(q[None])[0] @ u
+        n, r = m.n, self.r
+        A = np.zeros((n + r, n + r))
+        A[:n, :n], A[:n, n:], A[n:, :n] = M, -G.T, G
+        try:
+            x = np.linalg.solve(A, np.concatenate([f, rhs_g]))
+        except np.linalg.LinAlgError:
+            raise SimulationError('initial accelerations: singular constraint system') from None
+        return x[:n], x[n:]
+
+    # -- model pieces ------------------------------------------------------------------
+    def _mass(self, q):
+        return self._M if self._M is not None else self.model.mass_matrix(q[None])[0]
+
+    def _constraint_jacobian(self, q):
+        return self._constraint_parts(q, self._gref)[1]
+
+    def _constraint_parts(self, q, gref):
+        """g(q, t) (r,) and G = dg/dq (r, n): joint constraints, then the drive."""
+        m = self.model
+        g = m.constraints(q[None])[0]
+        G = m.constraint_jacobian(q[None])[0]
+        if self.velocity:
+            gam, dgam = m.actuated_coordinate(q[None])
+            g = np.concatenate([g, gam[0] - gref])
+            G = np.vstack([G, dgam[0]])
+        return g, G
+
+    def _residual(self, q, v, vdot, lam, t, tau, gref):
+        """r = M v' - f - G^T lam (- B tau for a torque input), (n,), and g (r,)."""
+        m = self.model
+        g, G = self._constraint_parts(q, gref)
+        r = self._mass(q) @ vdot - m.forces(q[None], v[None], np.array([t]))[0] - G.T @ lam
+        if not self.velocity:
+            r -= m.input_matrix(q[None])[0] @ tau
+        return r, g
+
+    def _iteration_matrix(self, q, v, vdot, lam, t, tau, h):
+        """Assemble and factorise the Newton matrix (module docstring) for step h."""
+        m = self.model
+        bp = (1 - self.am) / (h * h * self.beta * (1 - self.af))
+        gp = self.gam / (h * self.beta)
+        fq, fv = m.forces_jacobian(q[None], v[None], np.array([t]))
+        S = bp * self._mass(q) - gp * fv[0] - fq[0]
+        if not m.constant_mass:
+            S += m.mass_matrix_dq(q[None], vdot[None])[0]
+        nc = m.nc
+        if nc:
+            S -= m.constraint_reaction_dq(q[None], lam[None, :nc])[0]
+        S -= m.input_matrix_dq(q[None], (lam[nc:] if self.velocity else tau)[None])[0]
+        G = self._constraint_jacobian(q)
+        n, r = m.n, self.r
+        A = np.zeros((n + r, n + r))
+        A[:n, :n], A[:n, n:], A[n:, :n] = S, -bp * G.T, bp * G
+        self.stats['jacobians'] += 1
+        if not np.all(np.isfinite(A)):
+            raise SimulationError(f'non-finite iteration matrix at t = {t:.6g} s')
+        if n + r <= DENSE_MAX:
+            lu, piv, info = _getrf(A)
+            if info != 0:
+                raise SimulationError(f'singular iteration matrix at t = {t:.6g} s')
+            self._lu_solve = lambda b: _getrs(lu, piv, b)[0]
+        else:
+            lu = scipy.sparse.linalg.splu(scipy.sparse.csc_matrix(A))
+            self._lu_solve = lu.solve
+        self._lu, self._lu_h = True, h
+        self._lu_angle = self._frame_angle(q) if self._corot else 0.0
+
+    def _frame_angle(self, q):
+        return float(self.model.frame_angle(q[None])[0])
+
+    def _solve(self, b, q):
+        """Solve with the stored factorisation, co-rotated to the frame of q if the model
+        allows it (see ``frame_angle``): A(R q) = T A(q) T^T, so x = T A^-1 T^T b."""
+        if not self._corot:
+            return self._lu_solve(b)
+        d = self._frame_angle(q) - self._lu_angle
+        if abs(d) < 1e-12:
+            return self._lu_solve(b)
+        c, s = np.cos(d), np.sin(d)
+        R = np.array([[c, -s], [s, c]])
+        k = self._nvec
+        y = b.copy()
+        y[:k] = (b[:k].reshape(-1, 2) @ R).ravel()           # T^T b
+        x = self._lu_solve(y)
+        x[:k] = (x[:k].reshape(-1, 2) @ R.T).ravel()         # T x
+        return x
+
+    # -- one step --------------------------------------------------------------------------
+    def _try_step(self, h, t1, gref1, tau1, fresh):
+        """Newton iterations for one step to t1; returns the new state or None."""
+        am, af, gam, beta = self.am, self.af, self.gam, self.beta
+        q0, v0, a0, vd0 = self._q, self._v, self._a, self._vdot
+        n = self.model.n
+        bp = (1 - am) / (h * h * beta * (1 - af))
+        gp = gam / (h * beta)
+        # predictor: v' extrapolated linearly from the last two steps
+        vdot = vd0 + (h / self._h_prev) * (vd0 - self._vdot_prev) if self.extrapolate \
+            else vd0.copy()
+        a = ((1 - af) * vdot + af * vd0 - am * a0) / (1 - am)
+        q = q0 + h * v0 + h * h * ((0.5 - beta) * a0 + beta * a)
+        v = v0 + h * ((1 - gam) * a0 + gam * a)
+        lam = self._lam.copy()
+        if fresh or self._lu is None or self._lu_h != h:
+            self._iteration_matrix(q, v, vdot, lam, t1, tau1, h)
+        scale = self.tol * (1.0 + np.max(np.abs(q)))
+        prev = None
+        for it in range(self.max_iter):
+            r, g = self._residual(q, v, vdot, lam, t1, tau1, gref1)
+            dx = self._solve(-np.concatenate([r, bp * g]), q)
+            dq = dx[:n]
+            q = q + dq
+            v = v + gp * dq
+            vdot = vdot + bp * dq
+            lam = lam + bp * dx[n:]
+            self.stats['newton_iterations'] += 1
+            err = np.max(np.abs(dq))
+            if not np.isfinite(err):
+                return None
+            # Hairer-Wanner stopping: the remaining error of a contraction with rate
+            # theta is about theta/(1 - theta) times the last increment
+            theta = err / prev if prev else None
+            if err <= 1e-3 * scale or (theta is not None and theta < 1.0
+                                       and theta / (1.0 - theta) * err <= scale):
+                a = ((1 - af) * vdot + af * vd0 - am * a0) / (1 - am)
+                return q, v, vdot, a, lam
+            if theta is not None and theta > self.max_rate:   # too slow: refresh
+                return None
+            prev = err
+        return None
+
+    def _step(self, h, t1, drive, depth=0):
+        """One step of size h to t1 (recursively halved on failure, 6 levels)."""
+        d = np.atleast_1d(np.asarray(drive(t1), dtype=float))
+        gref1, tau1 = (d, self._tau) if self.velocity else (self._gref, d)
+        out = self._try_step(h, t1, gref1, tau1, fresh=False)
+        if out is None:
+            out = self._try_step(h, t1, gref1, tau1, fresh=True)
+        if out is None:
+            if depth >= 6:
+                raise SimulationError(f'Newton did not converge at t = {t1:.6g} s even with '
+                                      f'step {h:.3g} s; the state may have diverged')
+            self.stats['step_halvings'] += 1
+            self._step(0.5 * h, t1 - 0.5 * h, drive, depth + 1)
+            self._step(0.5 * h, t1, drive, depth + 1)
+            return
+        q, v, vdot, a, lam = out
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+            raise SimulationError(f'non-finite state at t = {t1:.6g} s')
+        self._vdot_prev, self._h_prev = self._vdot, h
+        self._q, self._v, self._vdot, self._a, self._lam = q, v, vdot, a, lam
+        self._t, self._gref, self._tau = t1, gref1, tau1
+        self.stats['steps'] += 1
+
+    # -- public stepping -------------------------------------------------------------------
+    def run(self, t_next, drive):
+        """Integrate to t_next with ``drive(t)`` -> Gamma_ref(t) (velocity) or tau(t) (torque).
+
+        Uses equal steps no larger than ``step``. Returns self.
+        """
+        if not self._ready:
+            raise SimulationError('call reset(q0) before advancing the simulator')
+        span = float(t_next) - self._t
+        if not np.isfinite(span) or span < -1e-12:
+            raise ParameterError(f't_next must be >= the current time {self._t:.6g} s, '
+                                 f'got {t_next!r}')
+        if span <= 1e-12:
+            return self
+        k = max(1, int(np.ceil(span / self.h - 1e-9)))
+        h = span / k
+        t0 = self._t
+        for i in range(1, k + 1):
+            t1 = t0 + i * h if i < k else float(t_next)
+            self._step(h, t1, drive)
+        return self
+
+    def advance(self, t_next, u_hold):
+        """Integrate to t_next holding the input u_hold (m,) constant. Returns self."""
+        u = np.atleast_1d(np.asarray(u_hold, dtype=float)).reshape(self.model.m)
+        if not np.all(np.isfinite(u)):
+            raise ParameterError(f'input must be finite, got {u_hold!r}')
+        if self.velocity:
+            t0, g0 = self._t, self._gref.copy()
+            return self.run(t_next, lambda t: g0 + u * (t - t0))
+        return self.run(t_next, lambda t: u)
+
+
+def default_step(model: MultibodyModel):
+    """Default internal step [s]: 2.5 ms for the ANCF arm, 1 ms otherwise."""
+    return 2.5e-3 if model.name == 'ancf' else 1e-3

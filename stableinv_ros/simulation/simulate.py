@@ -1,0 +1,128 @@
+"""Batch forward simulation: input samples in, a Result out (the ``.npz`` contract).
+
+The simulation starts at the first input sample time t[0] (= T0 of a solver
+result) and runs to ``t_end`` with the input rebuilt by ``InputSignal`` (u = 0
+after the last sample). A velocity-controlled actuator is an ideal velocity source:
+Gamma(q(t)) = Gamma(q0) + int_{T0}^t u ds is imposed at position level, which the
+integrator treats as a rheonomic constraint (see ``integrator``).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..models.base import MultibodyModel
+from ..results import Result
+from .inputs import InputSignal
+from .integrator import Simulator, default_step
+
+
+def _desired_output(z_d, m):
+    """z_d as a callable t (K,) -> (K, m): callable, (t, z) samples, or None."""
+    if z_d is None or callable(z_d):
+        return z_d
+    try:
+        tz, zz = z_d
+    except (TypeError, ValueError):
+        raise ParameterError('z_d must be a callable or a pair (t (K,), z (K, m))') from None
+    tz = np.asarray(tz, dtype=float).ravel()
+    zz = np.asarray(zz, dtype=float).reshape(tz.size, -1)
+    if zz.shape[1] != m:
+        raise ParameterError(f'z_d has {zz.shape[1]} columns, the model has m = {m} outputs')
+
+    def f(t):   # linear between samples, held constant outside
+        t = np.atleast_1d(t)
+        return np.stack([np.interp(t, tz, zz[:, i]) for i in range(m)], axis=-1)
+    return f
+
+
+def simulate(model: MultibodyModel, t_u, u, t_end, interpolation='simpson', step=None,
+             q0=None, z_d=None, v0=None, rho_inf=0.9, tol=1e-8, shape_samples=200,
+             points_per_element=5) -> Result:
+    """Simulate ``model`` driven by samples (t_u (K,), u (K, m)) from t_u[0] to t_end.
+
+    ``interpolation``: 'simpson' | 'linear' | 'zoh' (see ``InputSignal``).
+    ``step``: internal step [s] (default ``default_step(model)``), used uniformly.
+    ``q0``: start configuration (default: equilibrium of z_d(t_u[0]), or of 0).
+    ``z_d``: desired output, a callable or samples (t, z) (held after their end);
+    None: the start output held (then z - z_d is the motion itself).
+    Returns a Result on the step grid: q are the coordinates (ANCF: absolute nodal
+    coordinates e), u the interpolated input, extras 'tau' (actuator effort),
+    'gamma' (actuated coordinate, velocity input), and for models with a centre line
+    'shapes' (S, P, 2) at 'shapes_t' (S,) (about ``shape_samples`` instants).
+    Raises SimulationError on Newton failure or a non-finite state.
+    """
+    signal = InputSignal(t_u, u, interpolation)
+    if signal.m != model.m:
+        raise ParameterError(f'input has {signal.m} columns, the model has m = {model.m} inputs')
+    t0 = signal.t0
+    t_end = float(t_end)
+    if not (np.isfinite(t_end) and t_end > t0):
+        raise ParameterError(f't_end must be > the first input time {t0:g} s, got {t_end!r}')
+    zfun = _desired_output(z_d, model.m)
+    if q0 is None:
+        q0 = model.equilibrium(zfun(np.array([t0]))[0] if zfun else np.zeros(model.m))
+    sim = Simulator(model, step=step, rho_inf=rho_inf, tol=tol)
+    sim.reset(q0, v0, t0, u0=signal(np.array([t0]))[0],
+              du0=signal.derivative(np.array([t0]))[0])
+
+    k = max(1, int(np.ceil((t_end - t0) / sim.h - 1e-9)))
+    t = t0 + (t_end - t0) * np.arange(k + 1) / k
+    t[-1] = t_end
+    # the drive at every grid time in one vectorised call; exact off the grid
+    if sim.velocity:
+        g0 = sim.gamma_ref
+        table = g0 + signal.integral(t)
+
+        def exact(s):
+            return g0 + signal.integral(np.array([s]))[0]
+    else:
+        table = signal(t)
+
+        def exact(s):
+            return signal(np.array([s]))[0]
+    lookup = {float(s): row for s, row in zip(t, table)}
+
+    def drive(s):
+        row = lookup.get(float(s))
+        return exact(s) if row is None else row
+
+    n = model.n
+    Q = np.empty((k + 1, n))
+    V = np.empty((k + 1, n))
+    TAU = np.empty((k + 1, model.m))
+    GAM = np.empty((k + 1, model.m))
+    Q[0], V[0], TAU[0] = sim.q, sim.v, sim.tau
+    GAM[0] = sim.gamma_ref if sim.velocity else 0.0
+    wall = time.perf_counter()
+    for i in range(1, k + 1):
+        sim.run(t[i], drive)
+        Q[i], V[i], TAU[i] = sim._q, sim._v, sim.tau
+        if sim.velocity:
+            GAM[i] = sim._gref
+    wall = time.perf_counter() - wall
+
+    z = model.output(Q)
+    zd = zfun(t) if zfun else np.broadcast_to(z[0], z.shape).copy()
+    extras = {'tau': TAU}
+    if sim.velocity:
+        extras['gamma'] = GAM
+    if hasattr(model, 'centreline'):
+        every = max(1, int(np.ceil((k + 1) / max(1, int(shape_samples)))))
+        idx = np.arange(0, k + 1, every)
+        extras['shapes'] = model.centreline(Q[idx], points_per_element)
+        extras['shapes_t'] = t[idx]
+    meta = {'kind': 'simulation', 'model': model.describe(),
+            'simulation': {'t0': t0, 't_end': t_end, 'step': (t_end - t0) / k,
+                           'rho_inf': sim.rho_inf, 'tol': sim.tol,
+                           'interpolation': signal.kind,
+                           'interpolation_requested': interpolation,
+                           'input_last_time': signal.t_last, 'wall_time_s': wall,
+                           'real_time_factor': (t_end - t0) / wall if wall > 0 else None,
+                           **sim.stats}}
+    return Result(t=t, u=signal(t), q=Q, v=V, z=z, z_d=zd, meta=meta, extras=extras)
+
+
+__all__ = ['simulate', 'Simulator', 'default_step', 'InputSignal']
