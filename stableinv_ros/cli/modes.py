@@ -1,0 +1,40 @@
+"""``stableinv modes ancf``: eigenfrequencies of the held arm (actuator locked, u = 0)."""
+from __future__ import annotations
+
+import json
+
+from .. import params as P
+from ..errors import ParameterError
+
+
+def register(sub):
+    p = sub.add_parser('modes', help='linear modes of the ANCF arm with the actuator held',
+                       description='Eigenfrequencies [Hz] of the ANCF manipulator linearised at '
+                                   'the straight beam with r(0) pinned and gamma fixed (u = 0), '
+                                   'each labelled bending / axial / thickness by its shape.')
+    p.add_argument('model', choices=('ancf',), help='the ANCF manipulator (paper Sec. 4)')
+    P.add_cli_arguments(p, ('elements',), overrides={'elements': 10})
+    p.add_argument('--count', type=int, default=10,
+                   help='number of lowest modes to print (default 10; 0 = all)')
+    p.add_argument('--json', action='store_true',
+                   help='print {"frequencies_hz": [...], "kinds": [...]}')
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..models.ancf.manipulator import AncfManipulator
+    from ..models.ancf.modes import held_modes
+
+    N = P.get('elements').check(args.elements)
+    if args.count < 0:
+        raise ParameterError(f'count must be >= 0, got {args.count}')
+    modes = held_modes(AncfManipulator(N), count=args.count or None)
+    if args.json:
+        print(json.dumps({'frequencies_hz': [float(f) for f in modes.frequencies_hz],
+                          'kinds': list(modes.kinds)}))
+        return 0
+    print(f'ANCF arm, {N} elements, actuator held (r(0) pinned, gamma fixed):')
+    print(f'{"mode":>5} {"f [Hz]":>14}  kind')
+    for i, (f, k) in enumerate(zip(modes.frequencies_hz, modes.kinds), 1):
+        print(f'{i:>5} {f:>14.5f}  {k}')
+    return 0

@@ -1,0 +1,124 @@
+"""``stableinv simulate ancf``: forward simulation with a rigid or a solver input."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .. import params as P
+from ..errors import ParameterError
+
+MODELS = {'ancf': 'ancf', 'two-arm': 'two_arm'}
+_TRAJ = ('z_start_deg', 'z_end_deg', 'duration')
+
+
+def register(sub):
+    p = sub.add_parser('simulate', help='forward simulation of a feedforward input',
+                       description='Simulate the manipulator (generalized-alpha, index 3) '
+                                   'driven by the rigid-beam input u = dz_d/dt or by the input '
+                                   'of a solver result (.npz), from its first time T0 at the '
+                                   'equilibrium of z_d(T0); u = 0 after the last sample.')
+    p.add_argument('model', choices=sorted(MODELS), help='ancf (paper Sec. 4) or two-arm')
+    P.add_cli_arguments(p, ('elements',), overrides={'elements': 10})
+    p.add_argument('--input', required=True, metavar='rigid|FILE.npz',
+                   help="'rigid' (inverse of the equivalent rigid beam, ANCF only) or a solver "
+                        'result file')
+    P.add_cli_arguments(p, _TRAJ)
+    p.add_argument('--t-end', type=float, default=None, dest='t_end',
+                   help='end time [s] (default: tf + 2 s)')
+    p.add_argument('--interpolation', choices=('simpson', 'linear', 'zoh'), default='simpson',
+                   help='how u is rebuilt from the samples (default simpson)')
+    p.add_argument('--step', type=float, default=None,
+                   help='integrator step [s] (default 2.5 ms for ancf)')
+    p.add_argument('--rho-inf', type=float, default=0.9, dest='rho_inf',
+                   help='generalized-alpha spectral radius at infinity in [0, 1] (default 0.9)')
+    p.add_argument('--out', required=True, help='simulation result file (.npz)')
+    p.add_argument('--plot', metavar='DIR', help='write PNG figures into DIR')
+    p.add_argument('--gif', action='store_true', help='with --plot: also an animated GIF')
+    p.set_defaults(func=run)
+
+
+def _model(args):
+    if MODELS[args.model] == 'ancf':
+        from ..models.ancf.manipulator import AncfManipulator
+        return AncfManipulator(P.get('elements').check(args.elements))
+    from ..models.two_arm import TwoArm
+    return TwoArm()
+
+
+def _input(args, model):
+    """(t_u, u, z_d callable, tf, source description)."""
+    from ..results import Result
+    from ..trajectories import RestToRest
+
+    if args.input == 'rigid':
+        if model.name != 'ancf':
+            raise ParameterError("input 'rigid' is the rigid-beam inverse of the ANCF arm; "
+                                 'give a solver result file for two-arm')
+        from ..models.rigid_beam import RigidBeamInverse
+        vals = P.validate({k: getattr(args, k) for k in _TRAJ})
+        tr = RestToRest.from_degrees(vals['z_start_deg'], vals['z_end_deg'], vals['duration'])
+        t_u, u = RigidBeamInverse(tr).samples()
+        return t_u, u, tr, tr.tf, 'rigid'
+    path = Path(args.input)
+    if path.suffix != '.npz':
+        raise ParameterError(f"input must be 'rigid' or a .npz result file, got {args.input!r}")
+    res = Result.load_npz(path)
+    if res.u.shape[1] != model.m:
+        raise ParameterError(f'{path}: u has {res.u.shape[1]} columns, model has m = {model.m}')
+    kind = res.meta.get('model', {}).get('input_kind') if isinstance(res.meta.get('model'),
+                                                                        dict) else None
+    if kind and kind != model.input_kind:
+        raise ParameterError(f'{path}: input kind {kind!r} does not fit the {model.name} model '
+                             f'({model.input_kind!r})')
+    tf = res.meta.get('trajectory', {}).get('tf') if isinstance(res.meta.get('trajectory'),
+                                                                  dict) else None
+    tf = float(res.t[-1]) if tf is None else float(tf)
+    return res.t, res.u, (res.t, res.z_d), tf, str(path)
+
+
+def summary(res, tf):
+    """Max |z - z_d| and residual oscillation after tf, both in degrees."""
+    e = np.degrees(res.tracking_error[:, 0])
+    after = res.t >= tf
+    z_after = np.degrees(res.z[after, 0])
+    return {'max_abs_error_deg': float(np.abs(e).max()),
+            'residual_amplitude_deg': float(np.abs(e[after]).max()) if after.any() else 0.0,
+            'residual_half_peak_to_peak_deg':
+                float(0.5 * (z_after.max() - z_after.min())) if after.any() else 0.0}
+
+
+def run(args) -> int:
+    from ..simulation import simulate
+
+    model = _model(args)
+    t_u, u, z_d, tf, source = _input(args, model)
+    t_end = tf + 2.0 if args.t_end is None else float(args.t_end)
+    if not (np.isfinite(t_end) and t_end > t_u[0]):
+        raise ParameterError(f't_end must be > the first input time {t_u[0]:g} s, '
+                             f'got {args.t_end!r}')
+    if args.step is not None and not (np.isfinite(args.step) and 0 < args.step <= 0.1):
+        raise ParameterError(f'step must be > 0 and <= 0.1 s, got {args.step!r}')
+    if not 0.0 <= args.rho_inf <= 1.0:
+        raise ParameterError(f'rho_inf must be in [0, 1], got {args.rho_inf!r}')
+    res = simulate(model, t_u, u, t_end, interpolation=args.interpolation, step=args.step,
+                   z_d=z_d, rho_inf=args.rho_inf)
+    res.meta['input_source'] = source
+    res.meta['trajectory'] = {'tf': tf}
+    s = summary(res, tf)
+    res.meta['summary'] = s
+    res.save_npz(args.out)
+    sim = res.meta['simulation']
+    print(f'{model.name}: input {source} ({sim["interpolation"]}), t = {res.t[0]:g} .. '
+          f'{res.t[-1]:g} s, step {sim["step"]:.4g} s, rho_inf {sim["rho_inf"]:g}')
+    print(f'  max |z - z_d| = {s["max_abs_error_deg"]:.4f} deg')
+    print(f'  residual oscillation after tf = {tf:g} s: {s["residual_amplitude_deg"]:.4f} deg '
+          f'(max |z - z_d|), {s["residual_half_peak_to_peak_deg"]:.4f} deg (half peak-to-peak)')
+    print(f'  wall time {sim["wall_time_s"]:.3f} s (real-time factor '
+          f'{sim["real_time_factor"]:.1f}), wrote {args.out}')
+    if args.plot:
+        from ..plots.ancf import plot_simulation
+        for path in plot_simulation(res, model, args.plot, tf=tf, gif=args.gif):
+            print(f'  plot {path}', file=sys.stderr)
+    return 0
