@@ -382,6 +382,8 @@ class Simulator:
 
     def advance(self, t_next, u_hold):
         """Integrate to t_next holding the input u_hold (m,) constant. Returns self."""
+        if not self._ready:
+            raise SimulationError('call reset(q0) before advancing the simulator')
         u = np.atleast_1d(np.asarray(u_hold, dtype=float)).reshape(self.model.m)
         if not np.all(np.isfinite(u)):
             raise ParameterError(f'input must be finite, got {u_hold!r}')

@@ -1,0 +1,205 @@
+"""Forward simulation: input interpolation, integrator accuracy, energy, the rigid case."""
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from stableinv_ros.cli import main
+from stableinv_ros.errors import ParameterError, SimulationError
+from stableinv_ros.models.ancf.manipulator import AncfManipulator
+from stableinv_ros.models.ancf.statics import static_tip_load
+from stableinv_ros.models.rigid_beam import RigidBeamInverse
+from stableinv_ros.models.two_arm import TwoArm
+from stableinv_ros.results import Result
+from stableinv_ros.simulation import InputSignal, Simulator, simulate, spectral_radius
+from stableinv_ros.trajectories import RestToRest
+
+TRAJ = RestToRest.from_degrees(0.0, 30.0, 1.0)
+
+
+# -- input signals ------------------------------------------------------------------
+def test_simpson_interpolation_is_exact_for_quadratics():
+    t = np.linspace(0.0, 1.0, 11)                  # nodes and midpoints, h/2 = 0.1
+    u = 1.0 + 2.0 * t - 3.0 * t**2
+    s = InputSignal(t, u, 'simpson')
+    assert s.kind == 'simpson'
+    tt = np.linspace(0.0, 1.0, 37)
+    assert np.allclose(s(tt)[:, 0], 1 + 2 * tt - 3 * tt**2, atol=1e-13)
+    assert np.allclose(s.integral(tt)[:, 0], tt + tt**2 - tt**3, atol=1e-13)
+    assert np.allclose(s(np.array([1.2, -0.1])), 0.0)          # zero outside the samples
+    assert np.allclose(s.integral(np.array([2.0]))[0, 0], 1.0, atol=1e-13)
+
+
+def test_linear_and_zoh_and_fallback():
+    t = np.array([0.0, 0.1, 0.3, 0.4])
+    u = np.array([1.0, 2.0, 0.0, 4.0])
+    s = InputSignal(t, u, 'simpson')              # even count, non-uniform: falls back
+    assert s.kind == 'linear'
+    assert np.isclose(s(np.array([0.2]))[0, 0], 1.0)
+    assert np.isclose(s.integral(np.array([0.4]))[0, 0], 0.15 + 0.2 + 0.2)
+    z = InputSignal(t, u, 'zoh')
+    assert np.allclose(z(np.array([0.05, 0.1, 0.35, 0.5]))[:, 0], [1.0, 2.0, 0.0, 0.0])
+    assert np.isclose(z.integral(np.array([0.4]))[0, 0], 0.1 + 0.4 + 0.0)
+    with pytest.raises(ParameterError, match='interpolation'):
+        InputSignal(t, u, 'cubic')
+    with pytest.raises(ParameterError, match='increasing'):
+        InputSignal(t[::-1], u, 'linear')
+
+
+# -- integrator ---------------------------------------------------------------------------
+def test_spectral_radius_limits():
+    assert np.isclose(spectral_radius(0.9, 1e6), 0.9, atol=1e-4)
+    assert np.isclose(spectral_radius(1.0, 10.0), 1.0, atol=1e-12)
+    assert 1 - spectral_radius(0.9, 0.05) < 1e-8
+
+
+def test_two_arm_torque_input_matches_an_ode_solver():
+    """Generic path (torque input enters as B u) vs scipy's Radau on M(q) v' = f + B u."""
+    model = TwoArm()
+    t_u = np.linspace(0.0, 1.0, 201)
+    u = 0.05 * np.sin(2 * np.pi * t_u) * np.sin(np.pi * t_u)
+    res = simulate(model, t_u, u, 1.0, interpolation='simpson', step=1e-3)
+    sig = InputSignal(t_u, u, 'simpson')
+
+    def rhs(t, x):
+        q, v = x[None, :2], x[None, 2:]
+        f = model.forces(q, v, np.array([t]))[0] + model.input_matrix(q)[0] @ sig(t)[0]
+        return np.concatenate([x[2:], np.linalg.solve(model.mass_matrix(q)[0], f)])
+
+    ref = solve_ivp(rhs, (0.0, 1.0), np.zeros(4), method='Radau', rtol=1e-10, atol=1e-12,
+                    t_eval=res.t[::100])
+    z_ref = ref.y[0] + ref.y[1] / 2                       # L1 = L2: z = alpha + beta/2
+    assert np.abs(res.z[::100, 0] - z_ref).max() < 1e-5
+    assert np.abs(res.z[::100, 0]).max() > 1e-2          # it did move
+
+
+def test_second_order_convergence():
+    model = AncfManipulator(2)
+    t_u, u = RigidBeamInverse(TRAJ).samples()
+    z = {h: simulate(model, t_u, u, 1.0, step=h).z[-1, 0] for h in (1e-2, 5e-3, 1.25e-3)}
+    e1, e2 = abs(z[1e-2] - z[1.25e-3]), abs(z[5e-3] - z[1.25e-3])
+    assert 2.5 < e1 / e2 < 6.0                             # ~4 for a second-order method
+
+
+def test_velocity_source_imposes_the_joint_angle_and_pin():
+    model = AncfManipulator(3)
+    sim = Simulator(model).reset(model.equilibrium(np.array([0.2])))
+    sim.advance(0.1, [0.5])
+    gam = model.actuated_coordinate(sim.q[None])[0][0, 0]
+    assert np.isclose(gam, 0.2 + 0.5 * 0.1, atol=1e-9)
+    assert np.abs(model.constraints(sim.q[None])).max() < 1e-12
+    assert np.isclose(sim.t, 0.1) and sim.q.shape == (model.n,) and sim.z.shape == (1,)
+
+
+def test_stepping_api_equals_batch_zoh():
+    """advance(t_k+1, u_k) per sample is what 'zoh' means in the batch simulation."""
+    model = AncfManipulator(2)
+    t_u = np.arange(0.0, 0.5 + 1e-12, 0.01)
+    u = RigidBeamInverse(TRAJ)(t_u)[:, 0] * 2.0
+    res = simulate(model, t_u, u, 0.5, interpolation='zoh', step=2.5e-3)
+    sim = Simulator(model, step=2.5e-3).reset(model.equilibrium(np.zeros(1)))
+    for k in range(t_u.size - 1):
+        sim.advance(t_u[k + 1], u[k])
+    assert np.allclose(sim.q, res.q[-1], atol=1e-9)
+
+
+def test_corotated_reuse_does_not_change_the_solution():
+    model = AncfManipulator(3)
+    t_u, u = RigidBeamInverse(TRAJ).samples()
+    out = []
+    for corot in (True, False):
+        sim = Simulator(model, step=5e-3).reset(model.equilibrium(np.zeros(1)))
+        sim._corot = corot
+        sim.run(1.0, lambda t: TRAJ(np.array([t]))[0])
+        out.append(sim.q)
+    assert np.allclose(out[0], out[1], atol=1e-7)
+
+
+def test_energy_is_conserved_with_rho_inf_one():
+    """Free vibration of the held arm (u = 0), released from a tip load, 10 s."""
+    model = AncfManipulator(2)
+    q0 = static_tip_load(model, [0.0, 50.0], load_steps=2)
+    energy = lambda s: (model.kinetic_energy(s.v[None]) + model.strain_energy(s.q[None]))[0]  # noqa: E731,E501
+    sim = Simulator(model, rho_inf=1.0).reset(q0)
+    E0 = energy(sim)
+    assert E0 > 1.0
+    drift = []
+    for t in np.arange(0.5, 10.0 + 1e-9, 0.5):
+        sim.advance(t, [0.0])
+        drift.append(energy(sim) / E0 - 1)
+    assert np.abs(drift).max() <= 1e-3
+    # the dissipative default loses energy instead, but little
+    sim = Simulator(model, rho_inf=0.9).reset(q0)
+    sim.advance(10.0, [0.0])
+    assert -5e-2 < energy(sim) / E0 - 1 < 0.0
+
+
+def test_rigid_input_leaves_the_documented_residual_oscillation():
+    """numerics.md Sec. 4: ~5.4 deg residual amplitude, ~6.5 deg max error (N = 10)."""
+    model = AncfManipulator(10)
+    t_u, u = RigidBeamInverse(TRAJ).samples()
+    res = simulate(model, t_u, u, 3.0, z_d=TRAJ)
+    e = np.degrees(res.tracking_error[:, 0])
+    assert 6.2 < np.abs(e).max() < 6.9
+    assert 5.0 < np.abs(e[res.t >= 1.0]).max() < 5.8
+    assert res.q.shape == (res.t.size, model.n) and np.all(np.isfinite(res.q))
+    assert res.extras['shapes'].shape[1:] == (41, 2)
+    assert np.allclose(res.extras['gamma'][:, 0], TRAJ(res.t)[:, 0], atol=1e-8)
+
+
+def test_divergence_raises_simulation_error():
+    model = AncfManipulator(2)
+    t_u = np.array([0.0, 0.01, 0.02])
+    with pytest.raises(SimulationError):
+        simulate(model, t_u, np.full(3, 5e4), 0.02, step=1e-2)
+
+
+def test_bad_simulator_arguments():
+    model = AncfManipulator(2)
+    with pytest.raises(ParameterError, match='rho_inf'):
+        Simulator(model, rho_inf=1.5)
+    with pytest.raises(ParameterError, match='step'):
+        Simulator(model, step=-1.0)
+    with pytest.raises(SimulationError, match='reset'):
+        Simulator(model).advance(0.1, [0.0])
+    q = model.equilibrium(np.zeros(1))
+    q[0] = 0.1
+    with pytest.raises(ParameterError, match='constraints'):
+        Simulator(model).reset(q)
+
+
+# -- CLI -----------------------------------------------------------------------------------
+def test_cli_simulate_rigid_and_from_file(tmp_path, capsys):
+    out = tmp_path / 'rigid.npz'
+    assert main(['simulate', 'ancf', '--elements', '4', '--input', 'rigid', '--t-end', '1.5',
+                 '--out', str(out)]) == 0
+    text = capsys.readouterr().out
+    assert 'max |z - z_d|' in text and 'residual oscillation' in text and 'wall time' in text
+    rigid = Result.load_npz(out)
+    # a solver-like file: nodes and midpoints, u = z_d', its tf in meta
+    t = np.linspace(-0.3, 1.3, 161)
+    res = Result(t=t, u=TRAJ(t, 1), q=np.zeros((t.size, 30)), v=np.zeros((t.size, 30)),
+                 z=TRAJ(t), z_d=TRAJ(t), meta={'trajectory': {'tf': 1.0},
+                                               'model': {'input_kind': 'velocity'}})
+    path = res.save_npz(tmp_path / 'ffw.npz')
+    out2 = tmp_path / 'sim.npz'
+    assert main(['simulate', 'ancf', '--elements', '4', '--input', str(path), '--t-end', '1.5',
+                 '--out', str(out2), '--plot', str(tmp_path / 'plots')]) == 0
+    sim = Result.load_npz(out2)
+    assert np.isclose(sim.t[0], -0.3)
+    # same motion as the rigid run where both are defined (u = 0 before t0)
+    zi = np.interp(rigid.t, sim.t, sim.z[:, 0])
+    assert np.abs(zi - rigid.z[:, 0]).max() < 1e-5
+    assert (tmp_path / 'plots' / 'simulation_xy.png').is_file()
+
+
+@pytest.mark.parametrize('argv, word', [
+    (['--input', 'rigid', '--elements', '0'], 'elements'),
+    (['--input', 'missing.npz'], 'missing.npz'),
+    (['--input', 'rigid', '--duration', '-1'], 'duration'),
+    (['--input', 'rigid', '--interpolation', 'zoh', '--rho-inf', '2'], 'rho_inf'),
+    (['--input', 'rigid', '--t-end', '-1'], 't_end'),
+])
+def test_cli_simulate_errors(tmp_path, capsys, argv, word):
+    code = main(['simulate', 'ancf', *argv, '--out', str(tmp_path / 'x.npz')])
+    assert code != 0
+    assert word in capsys.readouterr().err
