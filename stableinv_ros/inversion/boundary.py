@@ -89,6 +89,24 @@ def selection(indices, nx: int, x_ref: np.ndarray, names=None) -> LinearRows:
     return LinearRows(R, x_ref, names)
 
 
+def default_selection(inv: InverseModel, q_eq: np.ndarray) -> np.ndarray:
+    """Default approximated selection: every position the algebraic constraints leave free.
+
+    The p = nc + m coordinates that the geometric and servo constraints determine
+    are found by column-pivoted QR of G = [C; H] at rest (never pin a coordinate
+    a constraint fixes); all other positions are pinned. Two-link arm: pins beta
+    (paper eq. 27). ANCF arm: all nodal coordinates except the joint position
+    (e1, e2) and the tip's r2.
+    """
+    import scipy.linalg as sla
+
+    q = q_eq[None, :]
+    G = np.vstack([inv.model.constraint_jacobian(q)[0], inv.model.output_jacobian(q)[0]])
+    _, _, piv = sla.qr(G, pivoting=True, mode='economic')
+    determined = set(piv[:G.shape[0]].tolist())
+    return np.array([i for i in range(inv.n) if i not in determined])
+
+
 def eigenspace_rows(left: np.ndarray, mask: np.ndarray, nx: int, x_ref: np.ndarray) -> LinearRows:
     """Real rows that zero the components of x - x_ref along the eigenvalues in ``mask``.
 

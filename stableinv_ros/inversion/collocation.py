@@ -15,6 +15,8 @@ Equations, in this order:
        y_{i+1} - y_i - h/6 (g_i + 4 g_m + g_{i+1}) = 0          (Simpson)
        y_m - (y_i + y_{i+1})/2 - h/8 (g_i - g_{i+1}) = 0       (Hermite midpoint)
 3. the boundary conditions (``boundary.BoundaryConditions``), rows at T0 then Tf.
+Rows are then stored in time order (``_time_ordered_rows``) so that the Jacobian is
+block-banded.
 
 The Jacobian is assembled from its block structure: the collocation part is
 constant and built once, the point blocks are scattered from dense per-point
@@ -88,7 +90,9 @@ class Discretisation:
             self._simpson(q, v, h), self._hermite(q, v, h),
             self._simpson(v, w, h), self._hermite(v, w, h)], axis=1).ravel()
         bc = self.bc.residual(P[0], P[-1])
-        return np.concatenate([point, colloc, bc])
+        F = np.empty(self.size)
+        F[self._row_position] = np.concatenate([point, colloc, bc])
+        return F
 
     @staticmethod
     def _simpson(y, g, h):
@@ -108,8 +112,28 @@ class Discretisation:
         cols = points[:, None] * self.nx + col_off + jj[None, :]
         return rows.ravel(), cols.ravel(), (ii, jj)
 
+    def _time_ordered_rows(self) -> np.ndarray:
+        """Position of every equation in time order: T0 rows, then per point its point
+        equations followed (after each node j > 0) by the collocation rows of the
+        interval it closes, then the Tf rows. The Jacobian is then block-banded in
+        its natural order, so LU without column reordering has fill only inside the
+        band (README "Linear algebra")."""
+        n, p = self.n, self.p
+        order = [np.arange(self.bc_row0, self.bc_row0 + self.bc.k0)]
+        for j in range(self.npts):
+            order.append(np.arange(j * (n + p), (j + 1) * (n + p)))
+            if j % 2 == 0 and j > 0:
+                r0 = self.n_point_rows + 4 * n * (j // 2 - 1)
+                order.append(np.arange(r0, r0 + 4 * n))
+        order.append(np.arange(self.bc_row0 + self.bc.k0, self.size))
+        order = np.concatenate(order)
+        position = np.empty_like(order)
+        position[order] = np.arange(order.size)
+        return position
+
     def _build_structure(self):
         n, p, nx, K, h = self.n, self.p, self.nx, self.grid.K, self.grid.h
+        self._row_position = self._time_ordered_rows()
         pat = self.inv.patterns()
         all_pts = np.arange(self.npts)
         alg_pts = all_pts[0::2] if self.position_level else all_pts
@@ -161,7 +185,7 @@ class Discretisation:
         brow = np.repeat(self.bc_row0 + np.arange(kb), nx)
         bcol0 = np.tile(np.arange(nx), kb)
         bcolf = bcol0 + (self.npts - 1) * nx
-        all_rows = np.concatenate(rows + [crow, brow, brow])
+        all_rows = self._row_position[np.concatenate(rows + [crow, brow, brow])]
         all_cols = np.concatenate(cols + [ccol, bcol0, bcolf])
         self._n_const = crow.size
         # Fixed CSC layout: remember where each COO entry lands.

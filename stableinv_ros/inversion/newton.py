@@ -1,9 +1,10 @@
-"""Damped Newton for the discrete BVP, with sparse LU and a backtracking line search.
+"""Damped Newton for the discrete BVP: sparse LU and Deuflhard's natural-monotonicity damping.
 
 Rows are equilibrated once (each row of the initial Jacobian scaled to unit max
 norm) so that residuals of different units are comparable; the merit function is
-the 2-norm of the scaled residual and convergence means it is below ``tol``. The
-step norms (relative to 1 + |X0|) are recorded alongside.
+the 2-norm of the scaled residual and convergence means it is below ``tol``.
+Steps are damped by halving until the simplified Newton correction shrinks
+(the natural monotonicity test); step norms relative to 1 + |X0| are recorded.
 """
 from __future__ import annotations
 
@@ -35,8 +36,10 @@ class NewtonReport:
 
 
 def _factor(J):
+    """Sparse LU in the natural (time) order: the block-banded Jacobian then fills
+    only inside its band; COLAMD was 40x slower on the ANCF problem."""
     try:
-        return spla.splu(J, permc_spec='COLAMD', options={'SymmetricMode': False})
+        return spla.splu(J, permc_spec='NATURAL')
     except RuntimeError as exc:  # "Factor is exactly singular"
         raise SingularInverseError(f'the discrete inverse-model Jacobian is singular ({exc}); '
                                    'check the boundary-condition selection') from None
@@ -73,13 +76,24 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
         if not np.all(np.isfinite(dX)):
             raise SingularInverseError(f'{name}: the Newton step is not finite (singular Jacobian)')
         step_norm = float(np.max(np.abs(dX) / xscale))
-        # Backtracking (Armijo) on ||D F||_2.
+        # Natural monotonicity test (Deuflhard): the simplified Newton correction
+        # with the same LU, dXbar = -J^-1 F(X + alpha dX), must shrink. It is
+        # affine invariant, so the merit does not depend on how rows are scaled
+        # (a plain residual test rejected good full steps on the ANCF arm).
+        dnorm = np.linalg.norm(dX / xscale)
         alpha = 1.0
         while True:
             X_try = X + alpha * dX
             F_try = residual(X_try)
-            f_try = np.linalg.norm(D * F_try) if np.all(np.isfinite(F_try)) else np.inf
-            if f_try <= (1.0 - 1e-4 * alpha) * fnorm or alpha < 1e-4:
+            if np.all(np.isfinite(F_try)):
+                f_try = np.linalg.norm(D * F_try)
+                dbar = lu.solve(-(D * F_try))
+                theta = np.linalg.norm(dbar / xscale) / max(dnorm, 1e-300)
+                if theta <= 1.0 - alpha / 4.0 or f_try < tol:
+                    break
+            else:
+                f_try = np.inf
+            if alpha < 1e-4:
                 break
             alpha *= 0.5
         X, F, fnorm = X_try, F_try, f_try

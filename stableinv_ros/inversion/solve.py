@@ -25,7 +25,8 @@ from ..errors import ConvergenceError, ParameterError, SingularInverseError
 from ..models.base import MultibodyModel
 from ..results import Result
 from ..trajectories import RestToRest
-from .boundary import BoundaryConditions, ServoConsistency, eigenspace_rows, selection
+from .boundary import (BoundaryConditions, ServoConsistency, default_selection,
+                       eigenspace_rows, selection)
 from .collocation import Discretisation, SimpsonGrid
 from .inverse_model import InverseModel
 from .newton import newton
@@ -99,9 +100,10 @@ def build_boundary_conditions(inv: InverseModel, zd: ZeroDynamics, kind: str, T0
         bc.start.append(ServoConsistency(inv, T0, 'velocity'))
         bc.end.append(ServoConsistency(inv, Tf, 'velocity'))
     if kind == 'approx':
-        if select_start is None or select_end is None:
-            raise ParameterError(f'model {inv.model.name} has no default selection for the '
-                                 'approximated boundary conditions; give select_start/select_end')
+        if select_start is None:
+            select_start = default_selection(inv, x0_eq[:inv.n])
+        if select_end is None:
+            select_end = default_selection(inv, xf_eq[:inv.n])
         bc.start.append(_pinned_rows(inv, select_start, x0_eq, 'T0'))
         bc.end.append(_pinned_rows(inv, select_end, xf_eq, 'Tf'))
         bc.description = {'pinned_T0': bc.start[-1].names, 'pinned_Tf': bc.end[-1].names}

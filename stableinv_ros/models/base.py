@@ -138,18 +138,22 @@ class MultibodyModel(ABC):
         """z'' = H(q) w + (dH/dq v) v, with its q, v and w Jacobians.
 
         Returns (value (K, m), d/dq (K, m, n), d/dv (K, m, n), d/dw (K, m, n)).
-        Used by the acceleration-level (index-1) servo constraint.
+        Used by the acceleration-level servo constraint and the velocity-level
+        consistency rows. The default builds it from ``output_jacobian`` and
+        ``output_curvature``: with S(v) = v^T h'' v, dS/dv = 2 h'' v, so
+        d(H w)/dq = h'' w = (dS/dv at v = w) / 2.
         """
-        raise NotImplementedError(f'{self.name}: acceleration-level output not available')
+        val, dq, dv = self.output_curvature(q, v)
+        H = self.output_jacobian(q)
+        Hw_q = 0.5 * self.output_curvature(q, w)[2]
+        return val + np.einsum('kij,kj->ki', H, w), dq + Hw_q, dv, H
 
     def constraint_acceleration(self, q, v, w):
-        """c'' = C(q) w + (dC/dq v) v with its q, v and w Jacobians (as output_acceleration).
-
-        The default is exact for constraints with a constant Jacobian C.
-        """
+        """c'' = C(q) w + (dC/dq v) v with its q, v and w Jacobians (as output_acceleration)."""
         val, dq, dv = self.constraint_curvature(q, v)
         C = self.constraint_jacobian(q)
-        return val + np.einsum('kij,kj->ki', C, w), dq, dv, C
+        Cw_q = 0.5 * self.constraint_curvature(q, w)[2]
+        return val + np.einsum('kij,kj->ki', C, w), dq + Cw_q, dv, C
 
     # -- rest configurations -------------------------------------------------
     @abstractmethod

@@ -160,8 +160,8 @@ class TwoArm(MultibodyModel):
                         reaction_q=np.zeros((2, 2), dtype=bool))
 
     def inversion_defaults(self):
-        """Index-1 servo constraint; approximated BCs beta(T0) = beta(Tf) = 0 (paper eq. 27)."""
-        return {'level': 'acceleration', 'select_start': [1], 'select_end': [1]}
+        """Index-1 servo constraint (numerics notes: the index-3 form has a near-free input mode)."""
+        return {'level': 'acceleration'}
 
     def coordinate_names(self):
         return ['alpha', 'beta']
