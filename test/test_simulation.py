@@ -107,19 +107,20 @@ def test_corotated_reuse_does_not_change_the_solution():
     t_u, u = RigidBeamInverse(TRAJ).samples()
     out = []
     for corot in (True, False):
-        sim = Simulator(model, step=5e-3).reset(model.equilibrium(np.zeros(1)))
+        sim = Simulator(model, step=5e-3, tol=1e-12).reset(model.equilibrium(np.zeros(1)))
         sim._corot = corot
         sim.run(1.0, lambda t: TRAJ(np.array([t]))[0])
         out.append(sim.q)
-    assert np.allclose(out[0], out[1], atol=1e-7)
+    assert np.allclose(out[0], out[1], atol=1e-8)
 
 
 def test_energy_is_conserved_with_rho_inf_one():
-    """Free vibration of the held arm (u = 0), released from a tip load, 10 s."""
+    """Free vibration of the held arm (u = 0), released from a tip load, 10 s, h = 2.5 ms
+    (at 5 ms the undamped stiff modes with rho_inf = 1 drift to ~1.4e-3)."""
     model = AncfManipulator(2)
     q0 = static_tip_load(model, [0.0, 50.0], load_steps=2)
     energy = lambda s: (model.kinetic_energy(s.v[None]) + model.strain_energy(s.q[None]))[0]  # noqa: E731,E501
-    sim = Simulator(model, rho_inf=1.0).reset(q0)
+    sim = Simulator(model, rho_inf=1.0, step=2.5e-3).reset(q0)
     E0 = energy(sim)
     assert E0 > 1.0
     drift = []
@@ -128,7 +129,7 @@ def test_energy_is_conserved_with_rho_inf_one():
         drift.append(energy(sim) / E0 - 1)
     assert np.abs(drift).max() <= 1e-3
     # the dissipative default loses energy instead, but little
-    sim = Simulator(model, rho_inf=0.9).reset(q0)
+    sim = Simulator(model, rho_inf=0.9, step=2.5e-3).reset(q0)
     sim.advance(10.0, [0.0])
     assert -5e-2 < energy(sim) / E0 - 1 < 0.0
 

@@ -96,7 +96,7 @@ def spectral_radius(rho_inf, omega_h):
 class Simulator:
     """Stateful forward simulation of any MultibodyModel (the ROS plant node's core).
 
-    ``Simulator(model, step=None, rho_inf=0.9, tol=1e-9, max_iter=8)``;
+    ``Simulator(model, step=None, rho_inf=0.9, tol=1e-8, max_iter=8)``;
     ``step`` [s] is the largest internal step (default ``default_step(model)``).
     Use ``reset(q0, v0=None, t0=0.0)`` and then ``advance(t_next, u_hold)``, which
     holds the input constant over [t, t_next] like a velocity interface holding the
@@ -105,7 +105,7 @@ class Simulator:
     effort), ``gamma_ref`` (velocity input), ``stats``.
     """
 
-    def __init__(self, model: MultibodyModel, step=None, rho_inf=0.9, tol=1e-9, max_iter=8):
+    def __init__(self, model: MultibodyModel, step=None, rho_inf=0.9, tol=1e-8, max_iter=8):
         if not isinstance(model, MultibodyModel):
             raise ParameterError(f'model must be a MultibodyModel, got {type(model).__name__}')
         self.model = model
@@ -128,6 +128,7 @@ class Simulator:
         self._M = model.mass_matrix(np.zeros((1, model.n)))[0] if model.constant_mass else None
         self._lu = None
         self._lu_h = None
+        self._theta = 0.5
         # co-rotated reuse of the Newton matrix for models whose coordinates and joint
         # constraints are planar vectors (they expose frame_angle(q), e.g. the ANCF arm)
         self._corot = callable(getattr(model, 'frame_angle', None))
@@ -307,9 +308,11 @@ class Simulator:
         q = q0 + h * v0 + h * h * ((0.5 - beta) * a0 + beta * a)
         v = v0 + h * ((1 - gam) * a0 + gam * a)
         lam = self._lam.copy()
-        if fresh or self._lu is None or self._lu_h != h:
+        # a stale matrix of a slightly different h only slows the contraction down
+        if fresh or self._lu is None or abs(self._lu_h - h) > 1e-6 * h:
             self._iteration_matrix(q, v, vdot, lam, t1, tau1, h)
-        scale = self.tol * (1.0 + np.max(np.abs(q)))
+            self._theta = 0.5
+        scale = self.tol * (1.0 + abs(q).max())
         prev = None
         for it in range(self.max_iter):
             r, g = self._residual(q, v, vdot, lam, t1, tau1, gref1)
@@ -320,17 +323,19 @@ class Simulator:
             vdot = vdot + bp * dq
             lam = lam + bp * dx[n:]
             self.stats['newton_iterations'] += 1
-            err = np.max(np.abs(dq))
+            err = abs(dq).max()
             if not np.isfinite(err):
                 return None
             # Hairer-Wanner stopping: the remaining error of a contraction with rate
-            # theta is about theta/(1 - theta) times the last increment
-            theta = err / prev if prev else None
-            if err <= 1e-3 * scale or (theta is not None and theta < 1.0
-                                       and theta / (1.0 - theta) * err <= scale):
+            # theta is about theta/(1 - theta) times the last increment; in the first
+            # iteration theta is the rate seen in the previous step
+            theta = err / prev if prev else self._theta
+            if err <= 1e-3 * scale or (theta < 1.0 and theta / (1.0 - theta) * err <= scale):
+                if prev:
+                    self._theta = max(theta, 1e-3)
                 a = ((1 - af) * vdot + af * vd0 - am * a0) / (1 - am)
                 return q, v, vdot, a, lam
-            if theta is not None and theta > self.max_rate:   # too slow: refresh
+            if prev and theta > self.max_rate:   # too slow for modified Newton: refresh
                 return None
             prev = err
         return None
@@ -394,5 +399,12 @@ class Simulator:
 
 
 def default_step(model: MultibodyModel):
-    """Default internal step [s]: 2.5 ms for the ANCF arm, 1 ms otherwise."""
-    return 2.5e-3 if model.name == 'ancf' else 1e-3
+    """Default internal step [s]: 5 ms for the ANCF arm, 1 ms otherwise.
+
+    For the ANCF arm (N = 10) driven by a stable-inversion input, 5 ms keeps the tip
+    angle within 3e-3 deg of a 0.25 ms reference; the large residual oscillation of
+    the rigid-beam input (5.4 deg) needs 2.5 ms for 8e-3 deg (0.03 deg at 5 ms): the
+    error is the O((omega h)^2) period error of the bending modes
+    (benchmarks/simulate_ancf.py).
+    """
+    return 5e-3 if model.name == 'ancf' else 1e-3

@@ -158,8 +158,13 @@ class AncfManipulator(MultibodyModel):
         return f
 
     def element_coordinates(self, q):
-        """Nodal matrices of every element: q (K, n) -> (K, N, 6, 2)."""
-        return q[:, self._elem_idx].reshape(q.shape[0], self.N, 6, 2)
+        """Nodal matrices of every element: q (K, n) -> (K, N, 6, 2) (a read-only view
+        for contiguous q: element e is q[:, 6e : 6e + 12])."""
+        q = np.ascontiguousarray(q, dtype=float)
+        s0, s1 = q.strides
+        return np.lib.stride_tricks.as_strided(q, shape=(q.shape[0], self.N, 6, 2),
+                                               strides=(s0, 6 * s1, 2 * s1, s1),
+                                               writeable=False)
 
     def _scatter_vector(self, Fe):
         """Element vectors (K, N, 12) -> global (K, n) (sum at shared nodes)."""
@@ -241,7 +246,8 @@ class AncfManipulator(MultibodyModel):
 
     def constraint_jacobian(self, q):
         C = np.zeros((q.shape[0], 2, self.n))
-        C[:, 0, 0] = C[:, 1, 1] = 1.0
+        C[:, 0, 0] = 1.0
+        C[:, 1, 1] = 1.0
         return C
 
     # -- actuator (paper eq. 37) --------------------------------------------------
