@@ -15,7 +15,6 @@ crash (even SIGKILL) the file still reads up to its last flushed chunk.
 """
 from __future__ import annotations
 
-import os
 import threading
 import time
 from pathlib import Path
@@ -120,8 +119,7 @@ class BagWriter:
 
     def _flush_locked(self):
         self._writer.flush()
-        self._file.flush()
-        os.fsync(self._file.fileno())
+        self._file.flush()  # into the OS: survives SIGKILL of this process (no fsync: slow)
         self._last_flush = time.monotonic()
 
     def flush(self):
@@ -167,8 +165,6 @@ class BagWriter:
             self._writer.add_metadata('rosbag2', {
                 'serialized_metadata': yaml.safe_dump(self.metadata(), sort_keys=False)})
             self._writer.finish()
-            self._file.flush()
-            os.fsync(self._file.fileno())
             self._file.close()
             self._closed = True
 

@@ -1,0 +1,94 @@
+"""Node parameters from ``stableinv_ros.params`` tables: descriptors and validation.
+
+``declare(node, params)`` declares each ``Param`` with a ParameterDescriptor
+(type, description with unit, integer/floating-point range, read-only flag) and
+installs one on-set-parameters callback that rejects wrong types and out-of-range
+values with the reason ``Param.check`` gives (e.g. "step must be >= 0.0001 and
+<= 0.2 s, got 0.5").
+"""
+from __future__ import annotations
+
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType, SetParametersResult)
+from rclpy.parameter import Parameter
+
+from ..errors import ParameterError
+from ..params import Param
+
+_TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+          float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING,
+          list: ParameterType.PARAMETER_STRING_ARRAY}
+
+
+def descriptor(p: Param, read_only=False) -> ParameterDescriptor:
+    unit = f' [{p.unit}]' if p.unit else ''
+    d = ParameterDescriptor(name=p.name, type=_TYPES[p.type],
+                            description=f'{p.help}{unit}', read_only=read_only,
+                            additional_constraints=p.range_text())
+    if p.type is int and (p.min is not None or p.max is not None):
+        lo = int(p.min if p.min is not None else -2 ** 62)
+        d.integer_range = [IntegerRange(from_value=lo + (1 if p.min_exclusive else 0),
+                                        to_value=int(p.max if p.max is not None else 2 ** 62),
+                                        step=1)]
+    elif p.type is float and (p.min is not None or p.max is not None):
+        d.floating_point_range = [FloatingPointRange(
+            from_value=float(p.min if p.min is not None else -1e308),
+            to_value=float(p.max if p.max is not None else 1e308), step=0.0)]
+    return d
+
+
+def check(p: Param, value):
+    """Param.check, plus lists of strings (not covered by params.py)."""
+    if p.type is list:
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+            raise ParameterError(f'{p.name} must be a list of strings, got {value!r}')
+        return list(value)
+    if p.type is float and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if p.type is float and not isinstance(value, float):
+        raise ParameterError(f'{p.name} must be of type float ({p.range_text()}), got {value!r}')
+    if p.type is int and not isinstance(value, int):
+        raise ParameterError(f'{p.name} must be of type int ({p.range_text()}), got {value!r}')
+    if p.type is str and not isinstance(value, str):
+        raise ParameterError(f'{p.name} must be a string ({p.range_text()}), got {value!r}')
+    return p.check(value)
+
+
+def declare(node, params, read_only=(), on_change=None):
+    """Declare ``params`` (iterable of Param) on ``node``; returns {name: Param}."""
+    table = {p.name: p for p in params}
+    for p in table.values():
+        default = list(p.default) if p.type is list else p.default
+        node.declare_parameter(p.name, default, descriptor(p, p.name in read_only))
+
+    def _on_set(parameters):
+        for param in parameters:
+            p = table.get(param.name)
+            if p is None:
+                continue
+            if param.type_ == Parameter.Type.NOT_SET:
+                return SetParametersResult(successful=False,
+                                           reason=f'{param.name} cannot be undeclared')
+            try:
+                check(p, param.value)
+            except ParameterError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        if on_change is not None:
+            reason = on_change(parameters)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(_on_set)
+    # Values given at start-up (--params-file, -p) bypass the callback: check them now.
+    for p in table.values():
+        value = node.get_parameter(p.name).value
+        try:
+            check(p, value)
+        except ParameterError as exc:
+            raise ParameterError(f'{node.get_name()}: {exc}') from None
+    return table
+
+
+def values(node, table) -> dict:
+    return {name: node.get_parameter(name).value for name in table}

@@ -1,0 +1,295 @@
+"""plant_node: the simulated manipulator; it owns time and publishes ``/clock``.
+
+Model: ``model`` = 'ancf' (``elements`` N = 10 by default; velocity actuator, the
+command is u = gamma_dot [rad/s] of the root cross-section) or 'two_arm' (torque
+actuator, the command is the joint torque [N m]).
+
+Commands: std_msgs/Float64MultiArray on ``command_topic`` ('' =
+``/velocity_controller/commands`` for ANCF, ``/effort_controller/commands`` for the
+two-link arm; ros2_control's forward_command_controller convention, one value per
+actuated joint). Each command is held until the next (an ideal actuator, zero-order
+hold). Non-finite or wrong-length commands are rejected with a warning and the
+last good command stays.
+
+Out: ``/clock`` (rosgraph_msgs/Clock, every ``step``), ``/joint_states``
+(sensor_msgs/JointState: two-link alpha, beta; ANCF the actuated root joint gamma),
+``~/output`` (sensor_msgs/JointState, name ``z``, position = the output z [rad],
+stamped: the tip angle seen from the joint), ``~/beam`` (visualization_msgs/Marker
+LINE_STRIP of the arm's centreline in frame ``frame_id``), ``/diagnostics``
+(achieved real-time factor). Service ``~/reset`` (Trigger): back to rest at
+``z0_deg`` with a zero command; time keeps running (ROS time never goes back).
+
+Stepping: ``real_time_factor`` 1.0 = real time; 0 = as fast as possible. In
+``lockstep`` mode, while commands are arriving, each step waits (at most
+``lockstep_timeout`` s of wall time) for the command of that step, so a player
+that answers each ``/clock`` tick with one command (player_node with
+use_sim_time at rate = 1/``step``) is met exactly however busy the machine is.
+When a stream begins, the plant first holds time until the commands answering
+the ticks it published while running free have all arrived (20 ms of silence),
+so that every later command is the answer to the latest tick.
+"""
+from __future__ import annotations
+
+import sys
+import threading
+import time
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import Marker
+
+from .. import params as P
+from ..errors import StableInvError
+from ..params import Param
+from ..recording.views import joint_view, make_model, shape_points
+from ..simulation import Simulator, default_step
+from ._params import declare
+
+COMMAND_TOPICS = {'velocity': '/velocity_controller/commands',
+                  'torque': '/effort_controller/commands'}
+
+PARAMS = (
+    Param('model', str, 'ancf', choices=('ancf', 'two_arm'), help='plant model', group='plant'),
+    Param('elements', int, 10, '', P.get('elements').min, P.get('elements').max,
+          help='number of ANCF elements of the plant', group='plant'),
+    Param('step', float, 0.001, 's', 1e-5, 0.1,
+          help='time step of the plant loop (clock period; input held over it)', group='plant'),
+    Param('substeps', int, 4, '', 1, 100,
+          help='integrator steps per plant step (a held input jumps at each plant step; '
+               'the integrator resolves a jump to within one of its own steps)', group='plant'),
+    Param('real_time_factor', float, 1.0, '', 0.0, 1000.0,
+          help='simulated seconds per wall second; 0 = as fast as possible', group='plant'),
+    Param('lockstep', bool, False, help='while commands arrive, wait for one each step',
+          group='plant'),
+    Param('lockstep_timeout', float, 0.05, 's', 0.0, 10.0,
+          help='longest wall-time wait for a command in lockstep mode', group='plant'),
+    Param('command_topic', str, '', help="'' = by input kind (velocity/effort controller)",
+          group='plant'),
+    Param('publish_period', float, 0.01, 's', 1e-4, 10.0,
+          help='period of /joint_states and ~/output (sim time)', group='plant'),
+    Param('marker_period', float, 0.05, 's', 1e-3, 10.0,
+          help='period of the ~/beam marker (sim time)', group='plant'),
+    Param('z0_deg', float, 0.0, 'deg', -180.0, 180.0, help='output of the rest state at start',
+          group='plant'),
+    Param('frame_id', str, 'world', help='frame of the marker', group='plant'),
+)
+
+
+def _time_msg(seconds: float) -> Time:
+    ns = int(round(seconds * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+class PlantNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__('plant_node', **kwargs)
+        ro = ('model', 'elements', 'command_topic', 'step', 'substeps', 'frame_id')
+        self._table = declare(self, PARAMS, read_only=ro)
+        if self.get_parameter('use_sim_time').value:
+            self.get_logger().warn('plant_node owns the clock: use_sim_time is ignored')
+            self.set_parameters([rclpy.parameter.Parameter('use_sim_time', value=False)])
+        g = self.get_parameter
+        self.model = make_model(g('model').value, g('elements').value)
+        self.h = g('step').value
+        sub = self.h / g('substeps').value
+        self._sim = Simulator(self.model, step=min(sub, default_step(self.model)))
+        self._lock = threading.Lock()
+        self._cmd_event = threading.Event()
+        self._u = np.zeros(self.model.m)
+        self.commands_received = 0
+        self.commands_rejected = 0
+        self._streaming = False
+        self._entering = False
+        self._reset_state(0.0)
+        topic = g('command_topic').value or COMMAND_TOPICS[self.model.input_kind]
+        self._cmd_group = MutuallyExclusiveCallbackGroup()
+        self.create_subscription(Float64MultiArray, topic, self._on_command, 10,
+                                 callback_group=self._cmd_group)
+        self._clock_pub = self.create_publisher(Clock, '/clock', 10)
+        self._js_pub = self.create_publisher(JointState, '/joint_states', 10)
+        self._z_pub = self.create_publisher(JointState, '~/output', 100)
+        self._marker_pub = self.create_publisher(Marker, '~/beam', 10)
+        self._diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.rtf = float('nan')
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name='plant_loop', daemon=True)
+        self._thread.start()
+        self.get_logger().info(
+            f'{self.model.name} plant ({self.model.input_kind} input on {topic}), '
+            f'step {self.h:g} s, real-time factor {g("real_time_factor").value:g}')
+
+    # -- state --------------------------------------------------------------------
+    def _reset_state(self, t0):
+        z0 = np.radians(np.full(self.model.m, self.get_parameter('z0_deg').value))
+        self._sim.reset(self.model.equilibrium(z0), None, t0)
+        self._u = np.zeros(self.model.m)
+        self._next_pub = t0
+        self._next_marker = t0
+
+    @property
+    def t(self) -> float:
+        return self._sim.t
+
+    @property
+    def z(self):
+        with self._lock:
+            return self._sim.z.copy()
+
+    def _on_command(self, msg):
+        u = np.asarray(msg.data, dtype=float)
+        if u.shape != (self.model.m,) or not np.all(np.isfinite(u)):
+            self.commands_rejected += 1
+            why = (f'{len(msg.data)} values, expected {self.model.m}'
+                   if u.shape != (self.model.m,) else f'non-finite values {list(msg.data)}')
+            self.get_logger().warn(f'command rejected ({why}); holding the last good command',
+                                   throttle_duration_sec=1.0)
+            return
+        with self._lock:
+            self._u = u
+            self.commands_received += 1
+            if not self._streaming:
+                self._entering = True
+            self._streaming = True
+        self._cmd_event.set()
+
+    def _on_reset(self, request, response):
+        with self._lock:
+            self._reset_state(self._sim.t)
+        response.success = True
+        response.message = f'reset to rest at z0 = {self.get_parameter("z0_deg").value:g} deg'
+        return response
+
+    # -- loop ------------------------------------------------------------------------
+    def _loop(self):
+        g = self.get_parameter
+        anchor_wall, anchor_sim = time.monotonic(), self._sim.t
+        rtf_wall, rtf_sim = anchor_wall, anchor_sim
+        self._publish(force=True)
+        while not self._stop.is_set() and self.context.ok():
+            rtf = g('real_time_factor').value
+            if rtf > 0:
+                due = anchor_wall + (self._sim.t + self.h - anchor_sim) / rtf
+                now = time.monotonic()
+                if due - now > 0:
+                    time.sleep(due - now)
+                elif now - due > 0.05:  # too far behind: do not try to catch up in a burst
+                    anchor_wall, anchor_sim = now, self._sim.t
+            else:
+                anchor_wall, anchor_sim = time.monotonic(), self._sim.t
+            if g('lockstep').value and self._streaming:
+                if self._entering:
+                    # The first commands of a stream answer ticks published while the plant
+                    # ran free. Hold time until the player has answered them all, so that
+                    # from here on each command is the answer to the latest tick.
+                    self._entering = False
+                    while self._cmd_event.wait(0.02):
+                        self._cmd_event.clear()
+                elif not self._cmd_event.wait(g('lockstep_timeout').value):
+                    with self._lock:
+                        self._streaming = False
+            self._cmd_event.clear()
+            try:
+                with self._lock:
+                    self._sim.advance(self._sim.t + self.h, self._u)
+            except StableInvError as exc:
+                self.get_logger().error(f'simulation failed ({exc}); resetting to rest')
+                with self._lock:
+                    self._reset_state(self._sim.t + self.h)
+            self._publish()
+            now = time.monotonic()
+            if now - rtf_wall >= 1.0:
+                self.rtf = (self._sim.t - rtf_sim) / (now - rtf_wall)
+                rtf_wall, rtf_sim = now, self._sim.t
+                self._report()
+
+    def _publish(self, force=False):
+        with self._lock:
+            t, q, v, z = self._sim.t, self._sim.q, self._sim.v, self._sim.z
+        stamp = _time_msg(t)
+        try:
+            self._clock_pub.publish(Clock(clock=stamp))
+            if force or t >= self._next_pub - 1e-9:
+                self._next_pub = t + self.get_parameter('publish_period').value
+                names, pos, vel = joint_view(self.model, q, v)
+                js = JointState(name=names, position=pos, velocity=vel)
+                js.header.stamp = stamp
+                self._js_pub.publish(js)
+                out = JointState(name=['z'] if self.model.m == 1 else
+                                 [f'z{i}' for i in range(self.model.m)],
+                                 position=[float(x) for x in z])
+                out.header.stamp = stamp
+                self._z_pub.publish(out)
+            if force or t >= self._next_marker - 1e-9:
+                self._next_marker = t + self.get_parameter('marker_period').value
+                self._marker_pub.publish(self._marker(q, stamp))
+        except Exception:  # noqa: BLE001 - the context went down under us
+            if self.context.ok():
+                raise
+
+    def _marker(self, q, stamp):
+        mk = Marker(ns='beam', id=0, type=Marker.LINE_STRIP, action=Marker.ADD)
+        mk.header.frame_id = self.get_parameter('frame_id').value
+        mk.header.stamp = stamp
+        mk.pose.orientation.w = 1.0
+        mk.scale.x = 0.01
+        mk.color.r, mk.color.g, mk.color.b, mk.color.a = 0.1, 0.4, 0.9, 1.0
+        mk.points = [Point(x=float(x), y=float(y), z=float(zz))
+                     for x, y, zz in shape_points(self.model, q)]
+        return mk
+
+    def _report(self):
+        st = DiagnosticStatus(name='plant_node: simulation', hardware_id='plant_node',
+                              level=DiagnosticStatus.OK)
+        st.message = f't = {self._sim.t:.3f} s, real-time factor {self.rtf:.3f}'
+        st.values = [KeyValue(key='sim_time_s', value=f'{self._sim.t:.6f}'),
+                     KeyValue(key='real_time_factor', value=f'{self.rtf:.4f}'),
+                     KeyValue(key='commands_received', value=str(self.commands_received)),
+                     KeyValue(key='commands_rejected', value=str(self.commands_rejected))]
+        msg = DiagnosticArray(status=[st])
+        msg.header.stamp = _time_msg(self._sim.t)
+        try:
+            self._diag.publish(msg)
+        except Exception:  # noqa: BLE001
+            if self.context.ok():
+                raise
+
+    def destroy_node(self):
+        self._stop.set()
+        if self._thread.is_alive() and self._thread is not threading.current_thread():
+            self._thread.join(timeout=2.0)
+        return super().destroy_node()
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = PlantNode()
+        executor = SingleThreadedExecutor()  # short callbacks: lowest latency
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except StableInvError as exc:
+        print(f'plant_node: error: {exc}', file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

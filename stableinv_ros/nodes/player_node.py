@@ -1,0 +1,265 @@
+"""player_node: streams a feedforward u_ffw sample by sample into the plant, on ROS time.
+
+Where the trajectory comes from (parameter ``trajectory_file``):
+  ''          the latched ``~/feedforward`` topic (trajectory_msgs/JointTrajectory,
+              TRANSIENT_LOCAL + RELIABLE + KEEP_LAST 1; remap it to the solver's
+              ``/solver_node/feedforward``)
+  *.npz       a Result written by ``stableinv solve``
+  *.mcap      the (last) JointTrajectory feedforward in a recording
+Services: ``~/start`` (Trigger) streams from T0 (pre-actuation first), ``~/stop``.
+Topics out: commands (std_msgs/Float64MultiArray) on ``command_topic`` ('' =
+``/velocity_controller/commands`` for a velocity input, ``/effort_controller/commands``
+for a torque input), ``~/desired_output`` (sensor_msgs/JointState, name ``z_d``,
+position = z_d [rad], stamped with the sample's ROS time), ``/diagnostics``
+(status ``player_node: stream`` with ``samples_sent``).
+
+Timing: with ``use_sim_time`` the node follows the plant's ``/clock`` messages and
+sends the sample that is due at each tick (sample k at start + k / rate); without
+it a wall timer at ``rate`` does. What each sample holds (midpoint of its hold
+interval, 1 kHz by default) is explained in ``stableinv_ros.recording.stream``.
+"""
+from __future__ import annotations
+
+import sys
+import threading
+
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from ..errors import StableInvError
+from ..params import Param
+from ..recording.convert import feedforward_from_msg, feedforward_from_npz, output_names
+from ..recording.stream import StreamSchedule
+from ._params import declare
+
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+COMMAND_TOPICS = {'velocity': '/velocity_controller/commands',
+                  'torque': '/effort_controller/commands'}
+
+PARAMS = (
+    Param('trajectory_file', str, '', help="'' = the ~/feedforward topic; else a .npz or .mcap",
+          group='player'),
+    Param('rate', float, 1000.0, 'Hz', 1.0, 20000.0, help='streaming rate', group='player'),
+    Param('sample_at', str, 'midpoint', choices=('midpoint', 'start'),
+          help='where in its hold interval each sample takes the feedforward', group='player'),
+    Param('command_topic', str, '', help="'' = by input kind (velocity/effort controller)",
+          group='player'),
+    Param('min_subscribers', int, 1, '', 0, 100,
+          help='~/start refuses while fewer subscribers match the command topic',
+          group='player'),
+    Param('autostart', bool, False, help='start streaming as soon as a trajectory is there',
+          group='player'),
+)
+
+
+def _time_msg(seconds: float) -> Time:
+    ns = int(round(seconds * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+class PlayerNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__('player_node', **kwargs)
+        self._table = declare(self, PARAMS, read_only=('command_topic', 'trajectory_file'))
+        self._lock = threading.Lock()
+        self._ff = None
+        self._schedule = None
+        self._start_ns = None      # ROS time of sample 0 (set at the first tick after start)
+        self._armed = False
+        self._next = 0
+        self.samples_sent = 0
+        self.samples_skipped = 0
+        self._cmd_pubs = {}
+        self._stream_group = MutuallyExclusiveCallbackGroup()
+        self._srv_group = ReentrantCallbackGroup()
+        self._zd_pub = self.create_publisher(JointState, '~/desired_output', 100)
+        self._diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(JointTrajectory, '~/feedforward', self._on_feedforward, LATCHED,
+                                 callback_group=self._srv_group)
+        self.create_service(Trigger, '~/start', self._on_start, callback_group=self._srv_group)
+        self.create_service(Trigger, '~/stop', self._on_stop, callback_group=self._srv_group)
+        if self.get_parameter('use_sim_time').value:
+            # depth 1: act on the newest tick only, never on a backlog of stale ones
+            self.create_subscription(Clock, '/clock', self._on_clock, 1,
+                                     callback_group=self._stream_group)
+        else:
+            self.create_timer(1.0 / self.get_parameter('rate').value, self._on_timer,
+                              callback_group=self._stream_group)
+        self.create_timer(1.0, self._report, callback_group=self._srv_group)
+        path = self.get_parameter('trajectory_file').value
+        if path:
+            self._load_file(path)
+
+    # -- trajectory in ---------------------------------------------------------
+    def _load_file(self, path):
+        if path.endswith('.mcap'):
+            from ..recording.reader import read_recording
+            rec = read_recording(path)
+            msgs = [m for t in rec.topics_of_type('trajectory_msgs/msg/JointTrajectory')
+                    for _, _, m in rec.messages(t)]
+            if not msgs:
+                raise StableInvError(f'{path}: no trajectory_msgs/JointTrajectory in the recording')
+            ff = feedforward_from_msg(msgs[-1])
+        else:
+            ff = feedforward_from_npz(path)
+        self._set_feedforward(ff, f'file {path}')
+
+    def _on_feedforward(self, msg):
+        try:
+            ff = feedforward_from_msg(msg)
+        except (StableInvError, ValueError) as exc:
+            self.get_logger().warn(f'ignoring feedforward: {exc}')
+            return
+        self._set_feedforward(ff, 'topic')
+
+    def _set_feedforward(self, ff, where):
+        with self._lock:
+            if self._armed:
+                self.get_logger().warn('new feedforward while streaming: used from the next start')
+            self._ff = ff
+            topic = self.get_parameter('command_topic').value or COMMAND_TOPICS[ff.input_kind]
+            if topic not in self._cmd_pubs:
+                self._cmd_pubs[topic] = self.create_publisher(Float64MultiArray, topic, 10)
+            self._cmd_pub = self._cmd_pubs[topic]
+        self.get_logger().info(f'feedforward from {where}: {len(ff.t)} points over '
+                               f'{ff.duration:.3f} s, {ff.input_kind} input on {topic}')
+        if self.get_parameter('autostart').value:
+            ok, text = self.start()
+            self.get_logger().info(text)
+
+    @property
+    def feedforward(self):
+        return self._ff
+
+    @property
+    def streaming(self) -> bool:
+        return self._armed
+
+    # -- services --------------------------------------------------------------
+    def start(self):
+        with self._lock:
+            if self._ff is None:
+                return False, 'no feedforward yet (nothing on ~/feedforward and no trajectory_file)'
+            if self._armed:
+                return False, f'busy: streaming, {self.samples_sent} samples sent so far'
+            need = self.get_parameter('min_subscribers').value
+            have = self._cmd_pub.get_subscription_count()
+            if have < need:
+                return False, (f'{self._cmd_pub.topic_name} has {have} subscriber(s), '
+                               f'min_subscribers is {need}: is the plant running?')
+            try:
+                self._schedule = StreamSchedule.build(
+                    self._ff, self.get_parameter('rate').value,
+                    self.get_parameter('sample_at').value)
+            except StableInvError as exc:
+                return False, str(exc)
+            self._start_ns = None
+            self._next = 0
+            self.samples_sent = 0
+            self.samples_skipped = 0
+            self._armed = True
+            s = self._schedule
+        self._report()
+        return True, (f'streaming {len(s)} samples at {s.rate:g} Hz over {s.duration:.3f} s '
+                      f'on {self._cmd_pub.topic_name}')
+
+    def _on_start(self, request, response):
+        response.success, response.message = self.start()
+        return response
+
+    def _on_stop(self, request, response):
+        with self._lock:
+            was = self._armed
+            self._armed = False
+        response.success = True
+        response.message = (f'stopped after {self.samples_sent} samples' if was
+                            else 'not streaming')
+        self._report()
+        return response
+
+    # -- streaming -------------------------------------------------------------
+    def _on_clock(self, msg):
+        self._tick(msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
+
+    def _on_timer(self):
+        self._tick(self.get_clock().now().nanoseconds)
+
+    def _tick(self, now_ns):
+        done = False
+        with self._lock:
+            if not self._armed:
+                return
+            s = self._schedule
+            if self._start_ns is None:
+                self._start_ns = now_ns
+            k = s.index_due((now_ns - self._start_ns) * 1e-9)
+            if k < self._next:
+                return
+            self.samples_skipped += k - self._next
+            cmd = Float64MultiArray(data=[float(x) for x in s.commands[k]])
+            self._cmd_pub.publish(cmd)
+            zd = JointState(name=output_names(s.z_d.shape[1]),
+                            position=[float(x) for x in s.z_d[k]])
+            zd.header.stamp = _time_msg(self._start_ns * 1e-9 + s.times[k])
+            self._zd_pub.publish(zd)
+            self.samples_sent += 1
+            self._next = k + 1
+            if self._next >= len(s):
+                self._armed = False
+                done = True
+        if done:
+            self.get_logger().info(f'stream done: {self.samples_sent} samples sent, '
+                                   f'{self.samples_skipped} skipped')
+            self._report()
+
+    def _report(self):
+        st = DiagnosticStatus(name='player_node: stream', hardware_id='player_node')
+        st.level = DiagnosticStatus.OK
+        state = 'streaming' if self._armed else ('idle' if self._ff is None or
+                                                 self._schedule is None else 'done')
+        st.message = f'{state}: {self.samples_sent} samples sent'
+        st.values = [KeyValue(key='state', value=state),
+                     KeyValue(key='samples_sent', value=str(self.samples_sent)),
+                     KeyValue(key='samples_skipped', value=str(self.samples_skipped)),
+                     KeyValue(key='rate_hz', value=str(self.get_parameter('rate').value)),
+                     KeyValue(key='samples_total',
+                              value=str(len(self._schedule) if self._schedule else 0))]
+        msg = DiagnosticArray(status=[st])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diag.publish(msg)
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = PlayerNode()
+        executor = SingleThreadedExecutor()  # short callbacks: lowest latency
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except StableInvError as exc:
+        print(f'player_node: error: {exc}', file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,256 @@
+"""The main job: solve, stream into the plant, record, report.
+
+``run_pipeline(...)`` starts the four nodes as separate processes on this machine
+(``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and one ``ROS_DOMAIN_ID`` for all of
+them), asks ``solver_node`` for the feedforward through ``~/compute``, lets
+``player_node`` stream it into ``plant_node`` on the plant's clock while
+``recorder_node`` writes every topic to one MCAP file, then stops everything
+(SIGINT, bounded wait, SIGTERM, SIGKILL) and returns the report of the recording.
+
+    python -m stableinv_ros.pipeline [--model two_arm|ancf] [--output bags/demo_run.mcap]
+
+This module does not import rclpy itself; the client that calls the services
+lives in ``stableinv_ros.nodes.orchestrator`` and runs in a child process too.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from . import params as P
+from .errors import StableInvError
+
+DEFAULT_OUTPUT = 'bags/demo_run.mcap'
+DEFAULT_MODEL = 'two_arm'   # 'ancf' once its inversion is wired (the lead owns `make demo`)
+COMMAND_TOPICS = {'ancf': '/velocity_controller/commands', 'two_arm': '/effort_controller/commands'}
+_REPO = Path(__file__).resolve().parent.parent
+
+
+class PipelineError(StableInvError):
+    exit_code = 7
+
+
+def _env(domain_id):
+    env = dict(os.environ)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['PYTHONPATH'] = os.pathsep.join(p for p in (str(_REPO), env.get('PYTHONPATH')) if p)
+    env.setdefault('MPLBACKEND', 'Agg')
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+def _ros_args(params: dict, remaps=()):
+    args = ['--ros-args']
+    for k, v in params.items():
+        if isinstance(v, bool):
+            v = 'true' if v else 'false'
+        elif isinstance(v, float):
+            v = repr(v)
+        args += ['-p', f'{k}:={v}']
+    for a, b in remaps:
+        args += ['-r', f'{a}:={b}']
+    return args
+
+
+def stop_process(proc, name='', sigint_wait=8.0, sigterm_wait=4.0):
+    """SIGINT, wait; SIGTERM, wait; SIGKILL. Returns the exit code."""
+    if proc.poll() is not None:
+        return proc.returncode
+    for sig, wait in ((signal.SIGINT, sigint_wait), (signal.SIGTERM, sigterm_wait)):
+        try:
+            proc.send_signal(sig)
+            return proc.wait(timeout=wait)
+        except subprocess.TimeoutExpired:
+            continue
+        except ProcessLookupError:
+            return proc.poll()
+    proc.kill()
+    return proc.wait(timeout=5.0)
+
+
+class Processes:
+    """Child processes with their logs; ``stop()`` in reverse start order."""
+
+    def __init__(self, env, log_dir):
+        self.env, self.log_dir = env, Path(log_dir)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.procs = []
+
+    def start(self, name, argv):
+        log = open(self.log_dir / f'{name}.log', 'wb')
+        proc = subprocess.Popen([sys.executable, *argv], env=self.env, stdout=log,
+                                stderr=subprocess.STDOUT, cwd=os.getcwd())
+        self.procs.append((name, proc, log))
+        return proc
+
+    def check_alive(self):
+        for name, proc, _ in self.procs:
+            if proc.poll() is not None:
+                raise PipelineError(f'{name} exited early with code {proc.returncode}: '
+                                    f'{self.tail(name)}')
+
+    def tail(self, name, n=1500):
+        try:
+            return (self.log_dir / f'{name}.log').read_text(errors='replace')[-n:]
+        except OSError:
+            return ''
+
+    def stop(self, names=None):
+        codes = {}
+        for name, proc, log in reversed(self.procs):
+            if names is None or name in names:
+                codes[name] = stop_process(proc, name)
+                log.close()
+        return codes
+
+
+def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=1000.0,
+                 real_time_factor=1.0, lockstep=True, settle=1.0, domain_id=None,
+                 plant_elements=10, cache_dir='', log_dir=None, timeout=600.0,
+                 verbose=True) -> dict:
+    """Run the whole job once; returns the report dict (and 'output', 'solver', 'log_dir').
+
+    ``problem``: further solver parameters (params.py names); ``model`` picks the
+    inverse model and the plant ('two_arm' or 'ancf'; the ANCF plant has
+    ``plant_elements`` elements). ``settle``: simulated seconds recorded after the
+    stream ends (residual oscillation). ``domain_id``: default $ROS_DOMAIN_ID or 42.
+    """
+    from .recording.analysis import metrics, run_data
+
+    values = dict(problem or {})
+    values['model'] = model
+    values = P.validate(values)
+    domain_id = int(domain_id if domain_id is not None else os.environ.get('ROS_DOMAIN_ID', 42))
+    if not 0 <= domain_id <= 232:
+        raise PipelineError(f'domain_id must be 0..232, got {domain_id}')
+    output = Path(output).resolve()
+    output.parent.mkdir(parents=True, exist_ok=True)
+    if output.exists():
+        output.unlink()
+    log_dir = Path(log_dir) if log_dir else Path(tempfile.mkdtemp(prefix='stableinv_run_'))
+    say = print if verbose else (lambda *a, **k: None)
+    procs = Processes(_env(domain_id), log_dir)
+    sim = {'use_sim_time': True}
+    cmd_topic = COMMAND_TOPICS[model]
+    try:
+        procs.start('recorder_node', ['-m', 'stableinv_ros.nodes.recorder_node',
+                                      *_ros_args({**sim, 'output': str(output)})])
+        procs.start('plant_node', ['-m', 'stableinv_ros.nodes.plant_node', *_ros_args({
+            'model': model, 'elements': int(plant_elements), 'real_time_factor':
+            float(real_time_factor), 'lockstep': bool(lockstep), 'step': 1.0 / float(rate)})])
+        procs.start('player_node', ['-m', 'stableinv_ros.nodes.player_node', *_ros_args(
+            {**sim, 'rate': float(rate), 'min_subscribers': 2},
+            remaps=[('/player_node/feedforward', '/solver_node/feedforward')])])
+        procs.start('solver_node', ['-m', 'stableinv_ros.nodes.solver_node', *_ros_args(
+            {**values, 'cache_dir': cache_dir})])
+        client = subprocess.run(
+            [sys.executable, '-m', 'stableinv_ros.pipeline', '--client',
+             '--timeout', str(timeout), '--settle', str(settle), '--rtf', str(real_time_factor),
+             '--command-topic', cmd_topic],
+            env=procs.env, capture_output=True, text=True, timeout=timeout + 120)
+        procs.check_alive()
+        if client.returncode != 0:
+            raise PipelineError(f'run failed: {client.stderr.strip()[-1500:]}')
+        info = json.loads(client.stdout.strip().splitlines()[-1])
+        say(f'solver: {info["solver"]}')
+        say(f'player: {info["start"]}')
+    except BaseException:
+        procs.stop()
+        raise
+    codes = procs.stop()
+    bad = {k: v for k, v in codes.items() if v not in (0, -2, -15, 130)}
+    if bad:
+        say(f'warning: exit codes {bad} (logs in {log_dir})')
+    rep = metrics(run_data(output))
+    rep.update(output=str(output), solver=info['solver'], log_dir=str(log_dir),
+               exit_codes=codes, bag_bytes=output.stat().st_size)
+    say(format_report(rep))
+    return rep
+
+
+def format_report(rep: dict) -> str:
+    return '\n'.join([
+        f'recording: {rep.get("output", "")} ({rep.get("bag_bytes", 0) / 1024:.1f} KiB)',
+        f'max |z - z_d|            {rep["max_abs_error_deg"]:.4f} deg',
+        f'RMS |z - z_d|            {rep["rms_error_deg"]:.4f} deg',
+        f'residual after tf        {rep["residual_oscillation_deg"]:.4f} deg '
+        f'(tf = {rep["tf_s"]:.3f} s)',
+        f'samples sent / recorded  {rep["samples_sent"]} / {rep["samples_recorded"]}'])
+
+
+def _client_main(args) -> int:
+    """Child process: drive the run through the services (rclpy lives here only)."""
+    from .nodes.orchestrator import run_session
+
+    def steps(c):
+        c.wait_for(lambda: c.compute_cli.service_is_ready() and c.start_cli.service_is_ready(),
+                   60.0, 'the solver and player services')
+        solver = c.compute(timeout=args.timeout)
+        c.wait_recording({args.command_topic, '/plant_node/output',
+                          '/player_node/desired_output', '/solver_node/feedforward', '/clock'},
+                         timeout=30.0)
+        c.spin_for(0.5)  # let the recorder's new subscriptions match their publishers
+        start = c.start_stream(timeout=30.0)
+        total = float(c.player_state().get('samples_total', 0) or 0)
+        rtf = args.rtf if args.rtf > 0 else 1.0
+        state = c.wait_stream_done(timeout=60.0 + 3.0 * total / 1000.0 / rtf)
+        c.spin_for(args.settle / rtf)
+        return {'solver': solver, 'start': start, 'player': state}
+
+    try:
+        info = run_session(steps)
+    except StableInvError as exc:
+        print(f'{exc}', file=sys.stderr)
+        return exc.exit_code
+    print(json.dumps(info))
+    return 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog='python -m stableinv_ros.pipeline', description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('--output', default=DEFAULT_OUTPUT, help='MCAP file to record')
+    ap.add_argument('--model', default=DEFAULT_MODEL, choices=('two_arm', 'ancf'))
+    ap.add_argument('--rate', type=float, default=1000.0, help='streaming rate [Hz]')
+    ap.add_argument('--rtf', type=float, default=1.0, help='plant real-time factor (0 = fast)')
+    ap.add_argument('--no-lockstep', action='store_true', help='plant does not wait for commands')
+    ap.add_argument('--settle', type=float, default=1.0, help='seconds recorded after the stream')
+    ap.add_argument('--plant-elements', type=int, default=10)
+    ap.add_argument('--domain-id', type=int, default=None)
+    ap.add_argument('--cache-dir', default='')
+    ap.add_argument('--log-dir', default=None)
+    ap.add_argument('--timeout', type=float, default=600.0)
+    ap.add_argument('--json', action='store_true', help='print the report as JSON')
+    ap.add_argument('--client', action='store_true', help=argparse.SUPPRESS)
+    ap.add_argument('--command-topic', default='', help=argparse.SUPPRESS)
+    P.add_cli_arguments(ap, [n for n in ('z_start_deg', 'z_end_deg', 'duration', 'bc', 'pre',
+                                         'post', 'step', 'tol', 'max_iter', 'elements')])
+    args = ap.parse_args(argv)
+    if args.client:
+        return _client_main(args)
+    problem = {n: getattr(args, n) for n in ('z_start_deg', 'z_end_deg', 'duration', 'bc', 'pre',
+                                             'post', 'step', 'tol', 'max_iter', 'elements')}
+    try:
+        rep = run_pipeline(output=args.output, model=args.model, problem=problem, rate=args.rate,
+                           real_time_factor=args.rtf, lockstep=not args.no_lockstep,
+                           settle=args.settle, domain_id=args.domain_id,
+                           plant_elements=args.plant_elements, cache_dir=args.cache_dir,
+                           log_dir=args.log_dir, timeout=args.timeout, verbose=not args.json)
+    except StableInvError as exc:
+        print(f'pipeline: error: {exc}', file=sys.stderr)
+        return exc.exit_code
+    if args.json:
+        print(json.dumps(rep, indent=2))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,66 @@
+"""What the player streams: the feedforward resampled for a zero-order-hold actuator.
+
+The plant holds each command until the next one arrives (zero-order hold, ZOH).
+Holding the solver's own 100 Hz node samples lags the motion by half a sample,
+about dz_d/dt_max * h / 2 = 0.3 deg for the paper's 0 -> 30 deg in 1 s. The player
+therefore streams at ``rate`` (1 kHz by default) and sends, for the hold interval
+[t_k, t_k + 1/rate), the feedforward linearly interpolated at the *middle* of that
+interval, t_k + 1/(2 rate). A ZOH of midpoint samples has no half-sample lag (its
+error is second order in 1/rate), so the closed loop meets an offline simulation
+with linear interpolation of the solver samples.
+
+Sample k is due at ROS time start + t_k with t_k = k / rate, k = 0 ... N - 1 where
+t_{N-1} is the last t_k < duration; one final sample at t = duration carries the
+rest value u(Tf) (zero for rest-to-rest), so the plant is left at rest.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ParameterError
+from .convert import Feedforward
+
+
+def _interp(t_new, t, y):
+    return np.stack([np.interp(t_new, t, y[:, j]) for j in range(y.shape[1])], axis=1)
+
+
+@dataclass
+class StreamSchedule:
+    """Sample times (from T0) with the command and the desired output for each."""
+
+    times: np.ndarray     # (N,) [s] from T0
+    commands: np.ndarray  # (N, m)
+    z_d: np.ndarray       # (N, m) desired output at times [rad]
+    rate: float
+    sample_at: str
+
+    @classmethod
+    def build(cls, ff: Feedforward, rate: float = 1000.0, sample_at: str = 'midpoint'):
+        if not (np.isfinite(rate) and rate > 0):
+            raise ParameterError(f'stream rate must be > 0 Hz, got {rate!r}')
+        if sample_at not in ('midpoint', 'start'):
+            raise ParameterError(f"sample_at must be 'midpoint' or 'start', got {sample_at!r}")
+        h = 1.0 / rate
+        T = ff.duration
+        n = int(np.ceil(T * rate - 1e-9))
+        times = np.append(np.arange(n) * h, T)
+        at = times + (0.5 * h if sample_at == 'midpoint' else 0.0)
+        at[-1] = T
+        at = np.minimum(at, T) + ff.t[0]
+        return cls(times=times, commands=_interp(at, ff.t, ff.u),
+                   z_d=_interp(times + ff.t[0], ff.t, ff.z_d), rate=float(rate),
+                   sample_at=sample_at)
+
+    def __len__(self):
+        return len(self.times)
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1])
+
+    def index_due(self, elapsed: float) -> int:
+        """Index of the last sample due at ``elapsed`` seconds after start (-1: none)."""
+        return int(np.searchsorted(self.times, elapsed + 1e-9, side='right')) - 1

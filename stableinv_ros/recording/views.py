@@ -1,0 +1,56 @@
+"""What the plant shows of a model state: joint states and the arm's shape (no rclpy).
+
+* ``joint_view``: the two-link arm reports both joints (alpha actuated, beta
+  passive); the ANCF arm reports its actuated root joint gamma = Gamma(q) (its
+  nodal coordinates are no joints).
+* ``shape_points``: the arm's centreline in the x-y plane, (P, 3) [m], for a
+  visualization_msgs/Marker LINE_STRIP.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .convert import joint_names_for
+
+
+def joint_view(model, q, v):
+    """(names, positions, velocities) of the joints the plant publishes on /joint_states."""
+    q = np.asarray(q, dtype=float).reshape(1, -1)
+    v = np.asarray(v, dtype=float).reshape(1, -1)
+    if getattr(model, 'name', '') == 'two_arm':
+        return list(model.coordinate_names()), q[0].tolist(), v[0].tolist()
+    names = joint_names_for(getattr(model, 'name', ''), model.m)
+    try:
+        gamma, dgamma = model.actuated_coordinate(q)
+        rate = np.einsum('kmn,kn->km', dgamma, v)
+    except NotImplementedError:
+        B = model.input_matrix(q)[0]
+        gamma, rate = q @ B, v @ B
+    return names, np.ravel(gamma).tolist(), np.ravel(rate).tolist()
+
+
+def shape_points(model, q) -> np.ndarray:
+    """Centreline of the arm, shape (P, 3), z = 0."""
+    q = np.asarray(q, dtype=float).reshape(1, -1)
+    if hasattr(model, 'centreline'):
+        xy = np.asarray(model.centreline(q))[0]
+    elif getattr(model, 'name', '') == 'two_arm':
+        a, b = q[0, 0], q[0, 1]
+        elbow = model.L1 * np.array([np.cos(a), np.sin(a)])
+        tip = elbow + model.L2 * np.array([np.cos(a + b), np.sin(a + b)])
+        xy = np.stack([np.zeros(2), elbow, tip])
+    else:
+        return np.zeros((0, 3))
+    return np.column_stack([xy, np.zeros(len(xy))])
+
+
+def make_model(name: str, elements: int = 10):
+    """The plant's model by name ('ancf' with ``elements``, or 'two_arm')."""
+    if name == 'two_arm':
+        from ..models.two_arm import TwoArm
+        return TwoArm()
+    if name == 'ancf':
+        from ..models.ancf.manipulator import AncfManipulator
+        return AncfManipulator(elements=int(elements))
+    from ..errors import ParameterError
+    raise ParameterError(f"model must be 'ancf' or 'two_arm', got {name!r}")
