@@ -225,12 +225,15 @@ class Simulator:
     def _constraint_parts(self, q, gref):
         """g(q, t) (r,) and G = dg/dq (r, n): joint constraints, then the drive."""
         m = self.model
-        g = m.constraints(q[None])[0]
-        G = m.constraint_jacobian(q[None])[0]
+        nc, qk = m.nc, q[None]
+        g = np.empty(self.r)
+        G = np.empty((self.r, m.n))
+        g[:nc] = m.constraints(qk)[0]
+        G[:nc] = m.constraint_jacobian(qk)[0]
         if self.velocity:
-            gam, dgam = m.actuated_coordinate(q[None])
-            g = np.concatenate([g, gam[0] - gref])
-            G = np.vstack([G, dgam[0]])
+            gam, dgam = m.actuated_coordinate(qk)
+            g[nc:] = gam[0] - gref
+            G[nc:] = dgam[0]
         return g, G
 
     def _residual(self, q, v, vdot, lam, t, tau, gref):

@@ -20,6 +20,8 @@ coordinates, also damps rigid-body motion.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ...errors import ParameterError
@@ -158,19 +160,16 @@ class AncfManipulator(MultibodyModel):
         return f
 
     def element_coordinates(self, q):
-        """Nodal matrices of every element: q (K, n) -> (K, N, 6, 2) (a read-only view
-        for contiguous q: element e is q[:, 6e : 6e + 12])."""
-        q = np.ascontiguousarray(q, dtype=float)
-        s0, s1 = q.strides
-        return np.lib.stride_tricks.as_strided(q, shape=(q.shape[0], self.N, 6, 2),
-                                               strides=(s0, 6 * s1, 2 * s1, s1),
-                                               writeable=False)
+        """Nodal matrices of every element: q (K, n) -> (K, N, 6, 2); element e is
+        q[:, 6e : 6e + 12]."""
+        return q[:, self._elem_idx].reshape(q.shape[0], self.N, 6, 2)
 
     def _scatter_vector(self, Fe):
         """Element vectors (K, N, 12) -> global (K, n) (sum at shared nodes)."""
         K = Fe.shape[0]
-        F = np.zeros((K, self.N + 1, 6))
-        F[:, :-1] += Fe[:, :, :6]
+        F = np.empty((K, self.N + 1, 6))
+        F[:, :-1] = Fe[:, :, :6]
+        F[:, -1] = 0.0
         F[:, 1:] += Fe[:, :, 6:]
         return F.reshape(K, self.n)
 
@@ -263,6 +262,13 @@ class AncfManipulator(MultibodyModel):
         return np.arctan2(-e5, e6), g, h
 
     def actuated_coordinate(self, q):
+        if q.shape[0] == 1:          # the simulator's per-iteration call: scalar math
+            e5, e6 = float(q[0, 4]), float(q[0, 5])
+            r2 = e5 * e5 + e6 * e6
+            dG = np.zeros((1, 1, self.n))
+            dG[0, 0, 4] = -e6 / r2
+            dG[0, 0, 5] = e5 / r2
+            return np.array([[math.atan2(-e5, e6)]]), dG
         e5, e6 = q[:, 4], q[:, 5]
         r2 = e5 * e5 + e6 * e6
         dG = np.zeros((q.shape[0], 1, self.n))
