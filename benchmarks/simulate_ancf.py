@@ -8,8 +8,8 @@
    case, a 5.4 deg residual oscillation) or the input of a solver result (--input).
 2. First bending frequency of the held arm for N = 1, 2, 4, 8, 10, 16
    (Timoshenko, shear factor 1: 1.66174 Hz; numerics.md Sec. 3).
-3. Tip deflection under the large tip load P L^2 / EI = 10 for the same N
-   (inextensible Euler-Bernoulli elastica: vertical 0.8106 L).
+3. Tip deflection under 1 N (Timoshenko 5.1011e-3 m) and under the large tip load
+   P L^2 / EI = 10 for the same N (inextensible Euler-Bernoulli elastica: 0.8106 L).
 """
 from __future__ import annotations
 
@@ -69,13 +69,15 @@ def frequency_table():
     return rows
 
 
-def large_load_table():
+def load_table():
+    """(N, 1 N tip deflection [m], u_x/L and u_y/L under P L^2/EI = 10)."""
     rows = []
     for N in (1, 2, 4, 8, 10, 16):
         m = AncfManipulator(N)
+        small = tip_deflection(m, [0.0, 1.0])[1]
         P = 10.0 * m.E * m.second_moment / m.length ** 2
         d = tip_deflection(m, [0.0, P], load_steps=10)
-        rows.append((N, d[0] / m.length, d[1] / m.length))
+        rows.append((N, small, d[0] / m.length, d[1] / m.length))
     return rows
 
 
@@ -100,10 +102,12 @@ def main(argv=None):
     for N, f1, fa in frequency_table():
         print(f'{N:>4} {f1:>10.5f} {f1 / F1_REF - 1:>11.2e} {fa:>11.4f}')
 
-    print('\n3. Tip deflection under P L^2/EI = 10 (elastica, inextensible EB: v/L = 0.8106)')
-    print(f'{"N":>4} {"u_x/L":>10} {"u_y/L":>10}')
-    for N, ux, uy in large_load_table():
-        print(f'{N:>4} {ux:>10.5f} {uy:>10.5f}')
+    print('\n3. Tip deflection: 1 N (Timoshenko 5.1011e-3 m) and P L^2/EI = 10 '
+          '(elastica, inextensible EB: v/L = 0.8106)')
+    print(f'{"N":>4} {"1 N: v [m]":>12} {"v/ref - 1":>10} {"large: u_x/L":>13} '
+          f'{"large: u_y/L":>13}')
+    for N, small, ux, uy in load_table():
+        print(f'{N:>4} {small:>12.5e} {small / 5.1011e-3 - 1:>10.2e} {ux:>13.5f} {uy:>13.5f}')
     return 0
 
 
