@@ -171,6 +171,7 @@ class Simulator:
 
         ``u0``, ``du0``: input and its rate at t0 (default 0), for the initial
         acceleration level. Raises ParameterError for inconsistent q0 (|c| > 1e-8).
+        Clears the stored Newton matrix and ``stats``. Returns self.
         """
         m = self.model
         q0 = np.asarray(q0, dtype=float).reshape(m.n).copy()
@@ -183,6 +184,8 @@ class Simulator:
                                  f'(max |c| = {np.max(np.abs(c)):.3g})')
         self._t = float(t0)
         self._q, self._v = q0, v0
+        self._lu, self._lu_h, self._theta = None, None, 0.5      # a new run: fresh matrix
+        self.stats = dict.fromkeys(self.stats, 0)
         u0 = np.zeros(m.m) if u0 is None else np.asarray(u0, dtype=float).reshape(m.m)
         du0 = np.zeros(m.m) if du0 is None else np.asarray(du0, dtype=float).reshape(m.m)
         self._tau = np.zeros(m.m) if self.velocity else u0.copy()
