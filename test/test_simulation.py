@@ -204,3 +204,20 @@ def test_cli_simulate_errors(tmp_path, capsys, argv, word):
     code = main(['simulate', 'ancf', *argv, '--out', str(tmp_path / 'x.npz')])
     assert code != 0
     assert word in capsys.readouterr().err
+
+
+def test_zoh_imposes_the_left_riemann_sum_and_lags():
+    """A 100 Hz zero-order hold drives gamma(t_k) = sum_{j<k} u_j dt exactly; its half-sample
+    lag costs a few tenths of a degree at the tip (numerics.md Sec. 4: ~0.3 deg)."""
+    model = AncfManipulator(4)
+    t_u = np.arange(0.0, 1.0 + 1e-9, 0.01)
+    u = TRAJ(t_u, 1)
+    zoh = simulate(model, t_u, u, 1.5, interpolation='zoh', z_d=TRAJ)
+    smp = simulate(model, t_u, u, 1.5, interpolation='simpson', z_d=TRAJ)
+    assert smp.meta['simulation']['interpolation'] == 'simpson'
+    k = np.searchsorted(zoh.t, t_u[1:] - 1e-9)
+    riemann = np.cumsum(u[:-1, 0]) * 0.01
+    assert np.allclose(zoh.extras['gamma'][k, 0], riemann, atol=1e-10)
+    assert np.allclose(smp.extras['gamma'][k, 0], TRAJ(t_u[1:])[:, 0], atol=1e-6)
+    lag = np.degrees(np.abs(zoh.z - smp.z).max())
+    assert 0.25 < lag < 0.8
