@@ -19,6 +19,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
@@ -30,7 +31,7 @@ from ._params import declare
 
 PARAMS = (
     Param('output', str, 'bags/run.mcap', help='MCAP file to write', group='recorder'),
-    Param('topics', list, [], help='topics to record; empty = every topic discovered',
+    Param('topics', list, [''], help="topics to record; [''] = every topic discovered",
           group='recorder'),
     Param('exclude', list, ['/rosout', '/parameter_events'], help='topics never recorded',
           group='recorder'),
@@ -77,7 +78,7 @@ class RecorderNode(Node):
     def _discover(self):
         if self._writer.closed:
             return
-        wanted = self.get_parameter('topics').value
+        wanted = [t for t in (self.get_parameter('topics').value or []) if t]
         exclude = set(self.get_parameter('exclude').value)
         for topic, types in self.get_topic_names_and_types():
             if topic in self._subs or topic in exclude or (wanted and topic not in wanted):
@@ -145,7 +146,7 @@ def main(args=None):
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except StableInvError as exc:
+    except (StableInvError, ParameterException) as exc:
         print(f'recorder_node: error: {exc}', file=sys.stderr)
         return 2
     finally:

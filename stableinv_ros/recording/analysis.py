@@ -143,9 +143,13 @@ def tracking_error(run: RunData):
 
 def metrics(run: RunData) -> dict:
     """The report's figures (keys REPORT_KEYS, plus tf_s and the time window)."""
-    t, e = tracking_error(run)
+    note = ' (the file is truncated: it ends before its summary)' if run.truncated else ''
+    try:
+        t, e = tracking_error(run)
+    except RecordingError as exc:
+        raise RecordingError(f'{exc}{note}') from None
     if len(t) == 0:
-        raise RecordingError('no plant output after the stream started')
+        raise RecordingError(f'no plant output after the stream started{note}')
     err = np.degrees(np.abs(e)).max(axis=1)
     tf = final_time(run)
     after = err[t > tf]

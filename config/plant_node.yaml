@@ -1,0 +1,15 @@
+# plant_node: the simulated manipulator; it publishes /clock.
+plant_node:
+  ros__parameters:
+    model: two_arm          # 'ancf' (velocity input) | 'two_arm' (torque input)
+    elements: 10            # ANCF elements of the plant
+    step: 0.001             # plant step = clock period [s]; each command held over it
+    substeps: 4             # integrator steps per plant step
+    real_time_factor: 1.0   # 0 = as fast as possible
+    lockstep: true          # wait for each step's command while a stream runs
+    lockstep_timeout: 0.05  # [s] wall time
+    command_topic: ''       # '' = /velocity_controller/commands or /effort_controller/commands
+    publish_period: 0.01    # /joint_states and ~/output [s]
+    marker_period: 0.05     # ~/beam [s]
+    z0_deg: 0.0
+    frame_id: world

@@ -1,0 +1,68 @@
+"""The ROS half of replay: publish a Recording's raw CDR with its timing and QoS."""
+from __future__ import annotations
+
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+from ..errors import StableInvError
+from .reader import Recording
+from .ros import message_class, qos_from_dict
+
+
+def replay(rec: Recording, rate=1.0, topics=None, loop=False, wait=0.5, context=None) -> int:
+    """Publish every message of ``rec`` (or of ``topics``); returns the number published."""
+    own = context is None
+    ctx = context or rclpy.context.Context()
+    if own:
+        rclpy.init(context=ctx)
+    node = None
+    count = 0
+    try:
+        node = rclpy.create_node('stableinv_replay', context=ctx)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        pubs = {}
+        for name, info in rec.topics.items():
+            if topics and name not in topics:
+                continue
+            try:
+                cls = message_class(info.type)
+            except (ImportError, AttributeError, ValueError) as exc:
+                raise StableInvError(f'cannot replay {name}: type {info.type} '
+                                     f'is not installed ({exc})') from None
+            qos = qos_from_dict(info.offered_qos_profiles[0] if info.offered_qos_profiles
+                                else {})
+            pubs[name] = node.create_publisher(cls, name, qos)
+        end = time.monotonic() + wait
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.02)
+        rows = [r for r in rec.raw if r[0] in pubs]
+        while True:
+            if not rows:
+                break
+            t_first = rows[0][1]
+            wall0 = time.monotonic()
+            for topic, log_ns, _pub, data in rows:
+                due = wall0 + (log_ns - t_first) * 1e-9 / rate
+                while True:
+                    left = due - time.monotonic()
+                    if left <= 0:
+                        break
+                    ex.spin_once(timeout_sec=min(left, 0.01)) if left > 0.002 else time.sleep(left)
+                pubs[topic].publish(data)  # raw CDR bytes: published as recorded
+                count += 1
+            if not loop:
+                break
+        end = time.monotonic() + 0.3  # let reliable samples go out before the node ends
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.02)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if own:
+            ctx.try_shutdown()
+    return count
