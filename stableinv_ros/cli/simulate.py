@@ -48,7 +48,7 @@ def _model(args):
 
 
 def _input(args, model):
-    """(t_u, u, z_d callable, tf, source description)."""
+    """(t_u, u, z_d, tf, source description, trajectory metadata)."""
     from ..results import Result
     from ..trajectories import RestToRest
 
@@ -60,7 +60,7 @@ def _input(args, model):
         vals = P.validate({k: getattr(args, k) for k in _TRAJ})
         tr = RestToRest.from_degrees(vals['z_start_deg'], vals['z_end_deg'], vals['duration'])
         t_u, u = RigidBeamInverse(tr).samples()
-        return t_u, u, tr, tr.tf, 'rigid'
+        return t_u, u, tr, tr.tf, 'rigid', tr.describe()
     path = Path(args.input)
     if path.suffix != '.npz':
         raise ParameterError(f"input must be 'rigid' or a .npz result file, got {args.input!r}")
@@ -72,10 +72,9 @@ def _input(args, model):
     if kind and kind != model.input_kind:
         raise ParameterError(f'{path}: input kind {kind!r} does not fit the {model.name} model '
                              f'({model.input_kind!r})')
-    tf = res.meta.get('trajectory', {}).get('tf') if isinstance(res.meta.get('trajectory'),
-                                                                  dict) else None
-    tf = float(res.t[-1]) if tf is None else float(tf)
-    return res.t, res.u, (res.t, res.z_d), tf, str(path)
+    traj = res.meta.get('trajectory') if isinstance(res.meta.get('trajectory'), dict) else {}
+    tf = float(res.t[-1]) if traj.get('tf') is None else float(traj['tf'])
+    return res.t, res.u, (res.t, res.z_d), tf, str(path), {**traj, 'tf': tf}
 
 
 def summary(res, tf):
@@ -93,7 +92,7 @@ def run(args) -> int:
     from ..simulation import simulate
 
     model = _model(args)
-    t_u, u, z_d, tf, source = _input(args, model)
+    t_u, u, z_d, tf, source, traj = _input(args, model)
     t_end = tf + 2.0 if args.t_end is None else float(args.t_end)
     if not (np.isfinite(t_end) and t_end > t_u[0]):
         raise ParameterError(f't_end must be > the first input time {t_u[0]:g} s, '
@@ -105,7 +104,7 @@ def run(args) -> int:
     res = simulate(model, t_u, u, t_end, interpolation=args.interpolation, step=args.step,
                    z_d=z_d, rho_inf=args.rho_inf)
     res.meta['input_source'] = source
-    res.meta['trajectory'] = {'tf': tf}
+    res.meta['trajectory'] = traj
     s = summary(res, tf)
     res.meta['summary'] = s
     res.save_npz(args.out)

@@ -276,7 +276,7 @@ class Simulator:
         else:
             lu = scipy.sparse.linalg.splu(scipy.sparse.csc_matrix(A))
             self._lu_solve = lu.solve
-        self._lu, self._lu_h = True, h
+        self._lu, self._lu_h = lu, h
         self._lu_angle = self._frame_angle(q) if self._corot else 0.0
 
     def _frame_angle(self, q):
