@@ -118,15 +118,15 @@ class Discretisation:
         interval it closes, then the Tf rows. The Jacobian is then block-banded in
         its natural order, so LU without column reordering has fill only inside the
         band (README "Linear algebra")."""
-        n, p = self.n, self.p
-        order = [np.arange(self.bc_row0, self.bc_row0 + self.bc.k0)]
-        for j in range(self.npts):
-            order.append(np.arange(j * (n + p), (j + 1) * (n + p)))
-            if j % 2 == 0 and j > 0:
-                r0 = self.n_point_rows + 4 * n * (j // 2 - 1)
-                order.append(np.arange(r0, r0 + 4 * n))
-        order.append(np.arange(self.bc_row0 + self.bc.k0, self.size))
-        order = np.concatenate(order)
+        n, p, K = self.n, self.p, self.grid.K
+        # per interval i: point rows of its midpoint and right node, then its collocation rows
+        pt = lambda j: j[:, None] * (n + p) + np.arange(n + p)[None, :]
+        mids, right = 2 * np.arange(K) + 1, 2 * np.arange(K) + 2
+        colloc = self.n_point_rows + 4 * n * np.arange(K)[:, None] + np.arange(4 * n)[None, :]
+        body = np.concatenate([pt(mids), pt(right), colloc], axis=1).ravel()
+        order = np.concatenate([np.arange(self.bc_row0, self.bc_row0 + self.bc.k0),
+                                np.arange(n + p), body,
+                                np.arange(self.bc_row0 + self.bc.k0, self.size)])
         position = np.empty_like(order)
         position[order] = np.arange(order.size)
         return position
@@ -161,22 +161,23 @@ class Discretisation:
                 ccol += [mids * nx + 3 * n + k, (mids - 1) * nx + 3 * n + k,
                          (mids + 1) * nx + 3 * n + k]
                 cval += [np.ones(K), -0.5 * np.ones(K), -0.5 * np.ones(K)]
-        eye = np.arange(n)
-        for i in range(K):
-            r0 = self.n_point_rows + 4 * n * i
-            jn, jm, jn1 = 2 * i, 2 * i + 1, 2 * i + 2
-            for blk, (yo, go) in enumerate(((0, n), (0, n), (n, 2 * n), (n, 2 * n))):
-                r = r0 + blk * n + eye
-                if blk % 2 == 0:   # Simpson
-                    entries = ((jn1, yo, 1.0), (jn, yo, -1.0), (jn, go, -h / 6.0),
-                               (jm, go, -4.0 * h / 6.0), (jn1, go, -h / 6.0))
-                else:              # Hermite midpoint
-                    entries = ((jm, yo, 1.0), (jn, yo, -0.5), (jn1, yo, -0.5),
-                               (jn, go, -h / 8.0), (jn1, go, h / 8.0))
-                for j, off, val in entries:
-                    crow.append(r)
-                    ccol.append(j * nx + off + eye)
-                    cval.append(np.full(n, val))
+        # collocation rows of interval i: block b (Simpson q, Hermite q, Simpson v,
+        # Hermite v) holds rows r0_i + b n + (0..n-1); entries (point, offset, value)
+        eye = np.arange(n)[None, :]
+        r0 = self.n_point_rows + 4 * n * np.arange(K)[:, None]
+        jn, jm, jn1 = (2 * np.arange(K))[:, None], (2 * np.arange(K) + 1)[:, None], \
+            (2 * np.arange(K) + 2)[:, None]
+        for blk, (yo, go) in enumerate(((0, n), (0, n), (n, 2 * n), (n, 2 * n))):
+            if blk % 2 == 0:   # Simpson
+                entries = ((jn1, yo, 1.0), (jn, yo, -1.0), (jn, go, -h / 6.0),
+                           (jm, go, -4.0 * h / 6.0), (jn1, go, -h / 6.0))
+            else:              # Hermite midpoint
+                entries = ((jm, yo, 1.0), (jn, yo, -0.5), (jn1, yo, -0.5),
+                           (jn, go, -h / 8.0), (jn1, go, h / 8.0))
+            for j, off, val in entries:
+                crow.append((r0 + blk * n + eye).ravel())
+                ccol.append((j * nx + off + eye).ravel())
+                cval.append(np.full(K * n, val))
         crow = np.concatenate(crow)
         ccol = np.concatenate(ccol)
         self._const_vals = np.concatenate(cval)

@@ -5,6 +5,10 @@ norm) so that residuals of different units are comparable; the merit function is
 the 2-norm of the scaled residual and convergence means it is below ``tol``.
 Steps are damped by halving until the simplified Newton correction shrinks
 (the natural monotonicity test); step norms relative to 1 + |X0| are recorded.
+While full steps contract by at least CHORD_CONTRACTION the LU factor is kept
+(simplified Newton); when a kept factor stops contracting it is refreshed.
+(A watchdog that took one untested full step was tried and dropped: on the
+10-element ANCF arm it led Newton to a spurious discrete solution.)
 """
 from __future__ import annotations
 
@@ -26,13 +30,20 @@ class NewtonReport:
     step: list = field(default_factory=list)
     damping: list = field(default_factory=list)
     iterations: int = 0
+    factorisations: int = 0
     time_s: float = 0.0
     factor_time_s: float = 0.0
 
     def as_dict(self) -> dict:
-        return {'iterations': self.iterations, 'residual': self.residual, 'step': self.step,
+        return {'iterations': self.iterations, 'factorisations': self.factorisations,
+                'residual': self.residual, 'step': self.step,
                 'damping': self.damping, 'time_s': self.time_s,
                 'factor_time_s': self.factor_time_s}
+
+
+#: keep the LU factor for the next step while a full step contracts at least this much
+CHORD_CONTRACTION = 0.1
+
 
 
 def _factor(J):
@@ -45,7 +56,8 @@ def _factor(J):
                                    'check the boundary-condition selection') from None
 
 
-def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='BVP'):
+def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='BVP',
+           weights=None):
     """Solve residual(X) = 0 from X0. Returns (X, NewtonReport, last LU factor, row scale).
 
     ``progress(iteration, residual_norm)`` is called after every iteration.
@@ -64,27 +76,34 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
         raise SingularInverseError(f'{name}: {int((row_max == 0).sum())} Jacobian rows are zero')
     D = 1.0 / row_max
     Dm = sp.diags(D)
-    xscale = 1.0 + np.abs(X)
+    xscale = (1.0 + np.abs(X)) / (1.0 if weights is None else weights)
     fnorm = np.linalg.norm(D * F)
     rep.residual.append(float(fnorm))
     lu = None
-    for it in range(1, max_iter + 1):
-        tf0 = time.perf_counter()
-        lu = _factor((Dm @ J).tocsc())
-        rep.factor_time_s += time.perf_counter() - tf0
+    fresh = True        # factorise a new Jacobian before the next step
+    it = 0
+    while it < max_iter:
+        if fresh:
+            if lu is not None:
+                J = jacobian(X)
+            tf0 = time.perf_counter()
+            lu = _factor((Dm @ J).tocsc())
+            rep.factor_time_s += time.perf_counter() - tf0
+            rep.factorisations += 1
         dX = lu.solve(-(D * F))
         if not np.all(np.isfinite(dX)):
             raise SingularInverseError(f'{name}: the Newton step is not finite (singular Jacobian)')
-        step_norm = float(np.max(np.abs(dX) / xscale))
+        step_norm = float(np.max(np.abs(dX) / (1.0 + np.abs(X0))))
         # Natural monotonicity test (Deuflhard): the simplified Newton correction
         # with the same LU, dXbar = -J^-1 F(X + alpha dX), must shrink. It is
-        # affine invariant, so the merit does not depend on how rows are scaled
-        # (a plain residual test rejected good full steps on the ANCF arm).
+        # affine invariant, so it does not depend on how rows are scaled (a plain
+        # residual test rejected good full steps on the ANCF arm).
         dnorm = np.linalg.norm(dX / xscale)
         alpha = 1.0
         while True:
             X_try = X + alpha * dX
             F_try = residual(X_try)
+            theta = np.inf
             if np.all(np.isfinite(F_try)):
                 f_try = np.linalg.norm(D * F_try)
                 dbar = lu.solve(-(D * F_try))
@@ -93,9 +112,13 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
                     break
             else:
                 f_try = np.inf
-            if alpha < 1e-4:
+            if alpha < 1e-4 or not fresh:
                 break
             alpha *= 0.5
+        if not fresh and (theta > CHORD_CONTRACTION and f_try >= tol):
+            fresh = True          # the old factor no longer contracts: refactorise
+            continue
+        it += 1
         X, F, fnorm = X_try, F_try, f_try
         rep.residual.append(float(fnorm))
         rep.step.append(step_norm)
@@ -103,11 +126,10 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
         rep.iterations = it
         if progress is not None:
             progress(it, fnorm)
-        if not np.isfinite(fnorm):
+        if not np.isfinite(fnorm) or fnorm < tol:
             break
-        if fnorm < tol:
-            break
-        J = jacobian(X)
+        # Keep the factor (chord step) while full steps contract fast.
+        fresh = not (alpha == 1.0 and theta <= CHORD_CONTRACTION)
     rep.time_s = time.perf_counter() - t_start
     if not (np.isfinite(fnorm) and fnorm < tol):
         hist = rep.residual if len(rep.residual) <= 6 else rep.residual[:3] + rep.residual[-3:]

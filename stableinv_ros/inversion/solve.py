@@ -53,6 +53,7 @@ class Problem:
     max_iter: int = 30
     initial_guess: np.ndarray | None = None   # (2K+1, nx) or None: rigid motion
     progress: Callable | None = None          # progress(stage: str, fraction: float)
+    estimate_condition: bool = False          # 1-norm condition estimate into meta
     meta: dict = field(default_factory=dict)
 
     def defaults(self) -> dict:
@@ -197,7 +198,8 @@ def solve(problem: Problem) -> Result:
     try:
         X, rep, lu, D = newton(disc.residual, disc.jacobian, X0, tol=problem.tol,
                                max_iter=problem.max_iter, progress=progress,
-                               name=f'stable inversion of {problem.model.name}')
+                               name=f'stable inversion of {problem.model.name}',
+                               weights=step_weights(inv, grid))
     except ConvergenceError as exc:
         # Best diagnostic: does the last iterate run into the singular inverse?
         if exc.last is not None and np.all(np.isfinite(exc.last)):
@@ -215,13 +217,42 @@ def solve(problem: Problem) -> Result:
     report('done', 1.0)
     meta = {'model': problem.model.describe(), 'trajectory': problem.z_d.describe(),
             'input_kind': problem.model.input_kind, 'solver': 'simpson_bvp',
-            **info, 'unknowns': disc.size, 'nnz': int(disc.jacobian(X).nnz),
+            **info, 'unknowns': disc.size, 'lu_nnz': int(lu.L.nnz + lu.U.nnz),
             'newton': rep.as_dict(), 'setup_time_s': t_setup,
+            'condition_estimate': (condition_estimate(lu, D, disc, X)
+                                   if problem.estimate_condition else None),
             'solve_time_s': time.perf_counter() - t_start, **problem.meta}
+    # The servo constraint holds exactly at the nodes (position level) or along
+    # the grid (acceleration level); its size at the midpoints measures the
+    # discretisation error and flags a spurious discrete solution.
+    meta['midpoint_servo_error_deg'] = float(np.degrees(
+        np.abs(problem.model.output(q[1::2]) - problem.z_d(grid.t[1::2])).max()))
     extras = {'w': Pts[:, 2 * inv.n:3 * inv.n], 'effort': Pts[:, 3 * inv.n + inv.nc:],
               'lam': Pts[:, 3 * inv.n:3 * inv.n + inv.nc], 'u_dot': du}
     return Result(t=grid.t, u=u, q=q, v=v, z=problem.model.output(q), z_d=problem.z_d(grid.t),
                   meta=meta, extras=extras)
+
+
+def step_weights(inv: InverseModel, grid: SimpsonGrid) -> np.ndarray:
+    """Newton step norm weights: 1 on the differential unknowns (q, v), 1e-300 on w, mu.
+
+    The algebraic unknowns follow from (q, v); their first corrections carry the
+    unresolved stiff modes and would dominate an unweighted norm.
+    """
+    w = np.full((grid.npts, inv.nx), 1e-300)
+    w[:, :2 * inv.n] = 1.0
+    return w.ravel()
+
+
+def condition_estimate(lu, D, disc, X) -> float:
+    """1-norm condition estimate of the row-scaled Jacobian (Hager/Higham, via the LU)."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    J = (sp.diags(D) @ disc.jacobian(X)).tocsc()
+    inv = spla.LinearOperator(J.shape, matvec=lu.solve, rmatvec=lambda b: lu.solve(b, 'T'),
+                              dtype=float)
+    return float(spla.onenormest(J) * spla.onenormest(inv))
 
 
 def check_regular(inv: InverseModel, t, Pts, ratio: float = 0.05):
@@ -267,4 +298,5 @@ def problem_from_params(values: dict, progress=None) -> Problem:
     z_d = RestToRest.from_degrees(v['z_start_deg'], v['z_end_deg'], v['duration'])
     return Problem(model=model, z_d=z_d, pre=v['pre'], post=v['post'], step=v['step'],
                    bc=v['bc'], tol=v['tol'], max_iter=v['max_iter'], progress=progress,
+                   estimate_condition=True,
                    meta={'params': v})

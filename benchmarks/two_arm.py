@@ -1,0 +1,73 @@
+"""Two-link benchmark: wall time of the h = 0.01 s, dT = 0.5 s stable inversion (from
+the DAE alone) next to scipy's solve_bvp on the hand-derived explicit internal
+dynamics, at equal accuracy, measured in the same run.
+
+Accuracy = max |beta - beta_ref| over [T0, Tf] against a fine solve_bvp reference
+(tol 1e-10). For solve_bvp the loosest tolerance that reaches our accuracy is
+chosen from a sweep. Times are the median of repeated runs.
+
+    .venv/bin/python benchmarks/two_arm.py
+"""
+import statistics
+import time
+
+import numpy as np
+
+from stableinv_ros.inversion.solve import Problem, solve
+from stableinv_ros.models.two_arm import TwoArm
+from stableinv_ros.reference.two_arm_internal import TwoArmInternalDynamics
+from stableinv_ros.trajectories import RestToRest
+
+
+def timed(fn, repeats=7):
+    times, out = [], None
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times), out
+
+
+def main():
+    z_d = RestToRest.from_degrees(0.0, 30.0, 1.0)
+    ref = TwoArmInternalDynamics(z_d)
+    fine = ref.solve(-0.5, 1.5, tol=1e-10, nodes=2001, max_nodes=10**6)
+    tt = np.linspace(-0.5, 1.5, 4001)
+
+    def ours():
+        return solve(Problem(TwoArm(), z_d, pre=0.5, post=0.5, step=0.01, bc='original'))
+
+    solve(Problem(TwoArm(), z_d, pre=0.5, post=0.5, step=0.01, bc='original'))  # warm-up
+    t_ours, res = timed(ours)
+    beta_ref = fine.sol(res.t)[0]
+    err_ours = np.abs(res.q[:, 1] - beta_ref).max()
+    _, _, u_ref = ref.evaluate(fine, res.t)
+    err_u = np.abs(res.u[:, 0] - u_ref).max()
+    t_approx, _ = timed(lambda: solve(Problem(TwoArm(), z_d, pre=0.5, post=0.5, step=0.01,
+                                              bc='approx')))
+    print('two-link stable inversion, 0 -> 30 deg in 1 s, dT = 0.5 s, h = 0.01 s')
+    print(f'  stableinv (DAE, original BCs): {1e3 * t_ours:7.2f} ms   max|dbeta| = '
+          f'{err_ours:.2e} rad, max|du| = {err_u:.2e} N m, '
+          f"{res.meta['newton']['iterations']} Newton iterations")
+    print(f'  stableinv (DAE, approx BCs):   {1e3 * t_approx:7.2f} ms')
+    rows = []
+    for tol in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9):
+        t_b, sol = timed(lambda: ref.solve(-0.5, 1.5, tol=tol, nodes=201), repeats=5)
+        err = np.abs(sol.sol(tt)[0] - fine.sol(tt)[0]).max()
+        rows.append((tol, t_b, err))
+        print(f'  solve_bvp tol {tol:.0e}:           {1e3 * t_b:7.2f} ms   max|dbeta| = {err:.2e} rad')
+    equal = [r for r in rows if r[2] <= err_ours]
+    if equal:
+        tol, t_b, err = equal[0]
+        print(f'equal accuracy: solve_bvp needs tol {tol:.0e} ({1e3 * t_b:.2f} ms): '
+              f'stableinv is {t_b / t_ours:.2f}x the speed of solve_bvp')
+    else:
+        print('equal accuracy: no solve_bvp tolerance in the sweep reaches stableinv accuracy; '
+              f'tightest: {rows[-1][2]:.2e} rad in {1e3 * rows[-1][1]:.2f} ms '
+              f'(ratio {rows[-1][1] / t_ours:.2f})')
+    print(f'  for scale (issue text, not measured here): CasADi + IPOPT index-1 '
+          f'Hermite-Simpson about 14 ms -> ratio {0.014 / t_ours:.2f}')
+
+
+if __name__ == '__main__':
+    main()
