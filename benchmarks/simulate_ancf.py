@@ -10,6 +10,7 @@
    (Timoshenko, shear factor 1: 1.66174 Hz; numerics.md Sec. 3).
 3. Tip deflection under 1 N (Timoshenko 5.1011e-3 m) and under the large tip load
    P L^2 / EI = 10 for the same N (inextensible Euler-Bernoulli elastica: 0.8106 L).
+4. Energy drift of the undamped free vibration with rho_inf = 1.
 """
 from __future__ import annotations
 
@@ -24,10 +25,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from stableinv_ros.models.ancf.manipulator import AncfManipulator  # noqa: E402
 from stableinv_ros.models.ancf.modes import first_of_kind, held_modes  # noqa: E402
-from stableinv_ros.models.ancf.statics import tip_deflection  # noqa: E402
+from stableinv_ros.models.ancf.statics import static_tip_load, tip_deflection  # noqa: E402
 from stableinv_ros.models.rigid_beam import RigidBeamInverse  # noqa: E402
 from stableinv_ros.results import Result  # noqa: E402
-from stableinv_ros.simulation import default_step, simulate  # noqa: E402
+from stableinv_ros.simulation import Simulator, default_step, simulate  # noqa: E402
 from stableinv_ros.trajectories import RestToRest  # noqa: E402
 
 F1_REF = 1.66174
@@ -81,6 +82,26 @@ def load_table():
     return rows
 
 
+def energy_table():
+    """Relative energy drift max |E(t)/E(0) - 1| over 10 s of free vibration (u = 0,
+    rho_inf = 1), released from the static deflection under a 50 N tip load."""
+    rows = []
+    for N in (2, 10):
+        m = AncfManipulator(N)
+        q0 = static_tip_load(m, [0.0, 50.0], load_steps=2)
+        for h in (2.5e-3, 5e-3):
+            sim = Simulator(m, step=h, rho_inf=1.0).reset(q0)
+
+            def energy():
+                return (m.kinetic_energy(sim.v[None]) + m.strain_energy(sim.q[None]))[0]
+            E0, drift = energy(), 0.0
+            for t in np.arange(0.1, 10.0 + 1e-9, 0.1):
+                sim.advance(t, [0.0])
+                drift = max(drift, abs(energy() / E0 - 1))
+            rows.append((N, h, E0, drift))
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--input', help='solver result .npz (default: rigid-beam input)')
@@ -108,6 +129,11 @@ def main(argv=None):
           f'{"large: u_y/L":>13}')
     for N, small, ux, uy in load_table():
         print(f'{N:>4} {small:>12.5e} {small / 5.1011e-3 - 1:>10.2e} {ux:>13.5f} {uy:>13.5f}')
+
+    print('\n4. Energy drift, free vibration 10 s, rho_inf = 1, released from a 50 N tip load')
+    print(f'{"N":>4} {"step [s]":>9} {"E0 [J]":>9} {"max|E/E0-1|":>12}')
+    for N, h, E0, drift in energy_table():
+        print(f'{N:>4} {h:>9.4g} {E0:>9.4f} {drift:>12.2e}')
     return 0
 
 
