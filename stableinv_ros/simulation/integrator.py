@@ -121,7 +121,7 @@ class Simulator:
             raise ParameterError(f'tol must be > 0, got {tol!r}')
         self.tol, self.max_iter = float(tol), int(max_iter)
         #: largest accepted contraction rate of the (modified) Newton increments
-        self.max_rate = 0.5
+        self.max_rate = 0.25
         self.extrapolate = True
         self.velocity = model.input_kind == 'velocity'
         self.r = model.nc + (model.m if self.velocity else 0)
@@ -341,8 +341,12 @@ class Simulator:
                     self._theta = max(theta, 1e-3)
                 a = ((1 - af) * vdot + af * vd0 - am * a0) / (1 - am)
                 return q, v, vdot, a, lam
-            if prev and theta > self.max_rate:   # too slow for modified Newton: refresh
-                return None
+            if prev and theta > self.max_rate:   # too slow for modified Newton
+                if fresh or theta >= 1.0:
+                    return None                   # diverging: restart or halve the step
+                # refresh the matrix at the current iterate and go on from there
+                self._iteration_matrix(q, v, vdot, lam, t1, tau1, h)
+                self._theta, fresh, err = 0.5, True, None
             prev = err
         return None
 
