@@ -38,9 +38,14 @@ with beta' = (1 - alpha_m)/(h^2 beta (1 - alpha_f)), gamma' = gamma/(h beta):
     [ beta' G                                           0         ] [dmu] = [ -beta' g]
 
 (the scaling of Arnold & Bruls keeps it well conditioned as h -> 0). Modified
-Newton: the factorised iteration matrix is reused across steps while the
-increments contract fast enough, and refreshed otherwise; steps are halved if even
-a fresh matrix does not converge.
+Newton: the factorised iteration matrix (dense LAPACK LU up to 400 unknowns, SuperLU
+above) is reused across steps while the increments contract with a rate <= 0.25,
+and refreshed at the current iterate otherwise; iterations stop by the
+Hairer-Wanner estimate theta/(1 - theta) |dq| <= tol (1 + |q|_inf); steps are halved
+(6 levels) if even a fresh matrix does not converge. For models whose coordinates
+are planar vectors (they expose ``frame_angle(q)``, as the ANCF arm does), the
+stored matrix is co-rotated by the change of frame angle, A(R q) = T A(q) T^T, so
+a large rigid rotation alone never forces a refresh.
 """
 from __future__ import annotations
 
