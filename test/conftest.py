@@ -1,0 +1,109 @@
+"""Shared fixtures of the ROS tests: discovery on this machine, one domain id per module.
+
+Each ROS test module gets its own ROS_DOMAIN_ID (71..101, from DOMAINS or a hash
+of the module name) so modules running side by side do not see each other, and
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST keeps all DDS traffic on this machine.
+Child processes inherit both through ``ros_env``.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import threading
+import zlib
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+DOMAINS = {'test_ros_nodes': 71, 'test_ros_system': 72, 'test_mcap_recorder': 73,
+           'test_colcon': 74, 'test_ros_convert': 75, 'test_mcap_bag': 76}
+
+
+def _domain(module_name: str) -> int:
+    short = module_name.rsplit('.', 1)[-1]
+    return DOMAINS.get(short, 77 + zlib.crc32(short.encode()) % 25)
+
+
+@pytest.fixture(scope='module')
+def ros_env(request):
+    """Environment of this module's ROS processes (also exported to os.environ)."""
+    env = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+           'ROS_DOMAIN_ID': str(_domain(request.module.__name__)),
+           'PYTHONPATH': os.pathsep.join(p for p in (str(REPO), os.environ.get('PYTHONPATH'))
+                                         if p),
+           'PYTHONUNBUFFERED': '1', 'MPLBACKEND': 'Agg'}
+    old = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    yield dict(os.environ)
+    for k, v in old.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
+
+
+@pytest.fixture
+def ros_context(ros_env):
+    """A fresh rclpy Context per test, shut down afterwards."""
+    import rclpy
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    ctx.try_shutdown()
+
+
+class Spinner:
+    """Spin nodes in a background executor (MultiThreadedExecutor) of one context."""
+
+    def __init__(self, ctx, *nodes, threads=4):
+        from rclpy.executors import MultiThreadedExecutor
+        self.ctx, self.nodes = ctx, list(nodes)
+        self.executor = MultiThreadedExecutor(num_threads=threads, context=ctx)
+        for n in self.nodes:
+            self.executor.add_node(n)
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self):
+        from rclpy.executors import ExternalShutdownException
+        try:
+            self.executor.spin()
+        except ExternalShutdownException:
+            pass
+
+    def stop(self):
+        self.executor.shutdown(timeout_sec=5.0)
+        for n in self.nodes:
+            n.destroy_node()
+        self.thread.join(timeout=5.0)
+
+
+@pytest.fixture
+def spinner(ros_context):
+    made = []
+
+    def make(*nodes, threads=4):
+        s = Spinner(ros_context, *nodes, threads=threads)
+        made.append(s)
+        return s
+    yield make
+    for s in made:
+        s.stop()
+
+
+def wait_until(predicate, timeout, step=0.02):
+    """Poll ``predicate`` until true or ``timeout`` seconds; returns its last value."""
+    import time
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(step)
+    return predicate()
+
+
+@pytest.fixture
+def python():
+    return sys.executable

@@ -1,0 +1,183 @@
+"""The MCAP layout rosbag2 writes, read back by independent readers (no rclpy here)."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from mcap.reader import make_reader
+from mcap_ros2._dynamic import serialize_dynamic
+
+from stableinv_ros.recording.analysis import metrics, run_data
+from stableinv_ros.recording.bag import BagWriter, qos_profile_dict
+from stableinv_ros.recording.reader import RecordingError, read_recording
+from stableinv_ros.recording.schema import SEPARATOR, schema_text, type_hash
+
+REPO = Path(__file__).resolve().parent.parent
+F64 = 'std_msgs/msg/Float64MultiArray'
+JS = 'sensor_msgs/msg/JointState'
+
+
+def encoder(type_name):
+    return serialize_dynamic(type_name, schema_text(type_name))[type_name]
+
+
+def js(t, pos):
+    sec = int(np.floor(t))
+    return {'header': {'stamp': {'sec': sec, 'nanosec': int(round((t - sec) * 1e9))},
+                       'frame_id': ''}, 'name': ['z'], 'position': list(pos), 'velocity': [],
+            'effort': []}
+
+
+def write_run(path, n=200, flush_every=None):
+    """A synthetic run: commands, z_d and z at 1 kHz, z = z_d + a known error."""
+    enc_f, enc_j = encoder(F64), encoder(JS)
+    w = BagWriter(path, chunk_size=1 << 20, flush_period=1e9)
+    w.add_topic('/effort_controller/commands', F64)
+    w.add_topic('/player_node/desired_output', JS,
+                [qos_profile_dict(depth=100)])
+    w.add_topic('/plant_node/output', JS, [qos_profile_dict(depth=100)])
+    t = 1.0 + 1e-3 * np.arange(n)
+    zd = np.radians(10.0) * np.clip((t - 1.0) / (0.5 * n * 1e-3), 0, 1)
+    err = np.radians(0.01) * np.sin(40 * t)
+    for k in range(n):
+        ns = int(round(t[k] * 1e9))
+        w.write('/effort_controller/commands', enc_f({'layout': {'dim': [], 'data_offset': 0},
+                                                      'data': [float(k)]}), ns)
+        w.write('/player_node/desired_output', enc_j(js(t[k], [zd[k]])), ns)
+        w.write('/plant_node/output', enc_j(js(t[k], [zd[k] + err[k]])), ns)
+        if flush_every and (k + 1) % flush_every == 0:
+            w.flush()
+    return w, t, zd, err
+
+
+def test_schema_text_lists_each_dependency_once_depth_first():
+    text = schema_text('trajectory_msgs/msg/JointTrajectory')
+    blocks = text.split(SEPARATOR + '\n')
+    names = [b.splitlines()[0] for b in blocks[1:]]
+    assert names == ['MSG: std_msgs/Header', 'MSG: builtin_interfaces/Time',
+                     'MSG: trajectory_msgs/JointTrajectoryPoint',
+                     'MSG: builtin_interfaces/Duration']
+    assert type_hash(F64).startswith('RIHS01_') and len(type_hash(F64)) == 7 + 64
+
+
+def test_file_has_the_rosbag2_layout(tmp_path):
+    path = tmp_path / 'run.mcap'
+    w, *_ = write_run(path, n=50)
+    w.close()
+    with open(path, 'rb') as f:
+        reader = make_reader(f)
+        assert reader.get_header().profile == 'ros2'
+        summary = reader.get_summary()
+        assert summary.statistics.message_count == 150
+        assert summary.statistics.channel_count == 3
+        for schema in summary.schemas.values():
+            assert schema.encoding == 'ros2msg' and schema.name.count('/msg/') == 1
+        for ch in summary.channels.values():
+            assert ch.message_encoding == 'cdr'
+            assert ch.metadata['topic_type_hash'].startswith('RIHS01_')
+            qos = yaml.safe_load(ch.metadata['offered_qos_profiles'])
+            assert qos[0]['reliability'] == 'reliable' and qos[0]['history'] == 'keep_last'
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+    info = yaml.safe_load(meta['rosbag2']['serialized_metadata'])['rosbag2_bagfile_information']
+    assert info['storage_identifier'] == 'mcap' and info['message_count'] == 150
+    counts = {e['topic_metadata']['name']: e['message_count']
+              for e in info['topics_with_message_count']}
+    assert counts == {'/effort_controller/commands': 50, '/player_node/desired_output': 50,
+                      '/plant_node/output': 50}
+
+
+def test_independent_readers_agree_value_for_value(tmp_path):
+    from mcap_ros2.reader import read_ros2_messages
+    from rosbags.highlevel import AnyReader
+    path = tmp_path / 'run.mcap'
+    w, t, zd, err = write_run(path, n=120)
+    w.close()
+    ours = [(topic, ns, msg) for topic, ns, msg in read_recording(path).messages()]
+    theirs = [(m.channel.topic, m.log_time_ns, m.ros_msg)
+              for m in read_ros2_messages(str(path))]
+    with AnyReader([path]) as ar:
+        rb = [(c.topic, ns, ar.deserialize(raw, c.msgtype)) for c, ns, raw in ar.messages()]
+    assert len(ours) == len(theirs) == len(rb) == 360
+    ours.sort(key=lambda r: (r[1], r[0]))
+    theirs.sort(key=lambda r: (r[1], r[0]))
+    rb.sort(key=lambda r: (r[1], r[0]))
+    for (a, b, c) in zip(ours, theirs, rb):
+        assert a[0] == b[0] == c[0] and a[1] == b[1] == c[1]
+        if a[0].endswith('/commands'):
+            assert list(a[2].data) == list(b[2].data) == list(c[2].data)
+        else:
+            assert list(a[2].position) == list(b[2].position) == list(c[2].position)
+            assert a[2].header.stamp.nanosec == c[2].header.stamp.nanosec
+
+
+def test_metrics_of_a_known_run(tmp_path):
+    path = tmp_path / 'run.mcap'
+    w, t, zd, err = write_run(path, n=400)
+    w.close()
+    rep = metrics(run_data(path))
+    assert rep['max_abs_error_deg'] == pytest.approx(np.degrees(np.abs(err)).max(), rel=1e-9)
+    assert rep['rms_error_deg'] == pytest.approx(np.sqrt(np.mean(np.degrees(err) ** 2)),
+                                                 rel=1e-9)
+    after = t > t[200]
+    assert rep['residual_oscillation_deg'] == pytest.approx(
+        np.degrees(np.abs(err[after])).max(), rel=1e-9)
+    assert rep['samples_recorded'] == 400 and rep['samples_sent'] is None
+
+
+def test_killed_writer_leaves_a_file_readable_up_to_its_last_chunk(tmp_path):
+    """A child writes, flushes twice, writes more, then is SIGKILLed."""
+    path = tmp_path / 'killed.mcap'
+    code = f'''
+import os, signal, sys
+sys.path.insert(0, {str(REPO)!r}); sys.path.insert(0, {str(Path(__file__).parent)!r})
+from test_mcap_bag import write_run
+w, *_ = write_run({str(path)!r}, n=250, flush_every=100)
+os.kill(os.getpid(), signal.SIGKILL)
+'''
+    proc = subprocess.run([sys.executable, '-c', code], timeout=60)
+    assert proc.returncode == -9
+    rec = read_recording(path)
+    assert rec.truncated
+    # 2 flushes x 100 samples x 3 topics reached the file; the last 50 samples did not
+    assert rec.count('/effort_controller/commands') == 200
+    assert len(rec.raw) == 600
+    data = [m.data[0] for _, _, m in rec.messages('/effort_controller/commands')]
+    assert data == [float(k) for k in range(200)]
+
+
+@pytest.mark.parametrize('content,why', [(None, 'does not exist'), (b'', 'not a readable MCAP'),
+                                         (b'garbage' * 10, 'invalid magic')])
+def test_missing_or_corrupt_file_is_a_clear_error(tmp_path, content, why):
+    path = tmp_path / 'bad.mcap'
+    if content is not None:
+        path.write_bytes(content)
+    with pytest.raises(RecordingError, match=why):
+        read_recording(path)
+    proc = subprocess.run([sys.executable, '-c', 'import sys; from stableinv_ros.cli import main;'
+                           ' sys.exit(main())', 'report', str(path), '--json'],
+                          capture_output=True, text=True, timeout=60, cwd=REPO)
+    assert proc.returncode == 6
+    assert 'stableinv report: error:' in proc.stderr and why in proc.stderr
+    assert 'Traceback' not in proc.stderr
+
+
+def test_report_json_has_exactly_the_contract_keys(tmp_path):
+    import json
+    path = tmp_path / 'run.mcap'
+    w, *_ = write_run(path, n=100)
+    w.close()
+    proc = subprocess.run([sys.executable, '-c', 'import sys; from stableinv_ros.cli import main;'
+                           ' sys.exit(main())', 'report', str(path), '--json', '--plot',
+                           str(tmp_path / 'plots')],
+                          capture_output=True, text=True, timeout=120, cwd=REPO)
+    assert proc.returncode == 0, proc.stderr
+    rep = json.loads(proc.stdout)
+    assert list(rep) == ['max_abs_error_deg', 'rms_error_deg', 'residual_oscillation_deg',
+                         'samples_sent', 'samples_recorded']
+    assert rep['samples_recorded'] == 100
+    assert sorted(p.name for p in (tmp_path / 'plots').iterdir()) == [
+        'run_error.png', 'run_input.png', 'run_output.png', 'run_shapes.png']

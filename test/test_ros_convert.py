@@ -1,0 +1,83 @@
+"""Result <-> JointTrajectory and the stream schedule (message classes, no DDS)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stableinv_ros.errors import ParameterError
+from stableinv_ros.inversion.solve import problem_from_params, solve
+from stableinv_ros.models.two_arm import TwoArm
+from stableinv_ros.recording.convert import (Feedforward, feedforward_from_msg,
+                                             feedforward_from_result, result_to_trajectory,
+                                             trajectory_to_result)
+from stableinv_ros.recording.stream import StreamSchedule
+
+
+@pytest.fixture(scope='module')
+def two_arm_result():
+    return solve(problem_from_params({'model': 'two_arm'}))
+
+
+def test_two_arm_result_to_trajectory_and_back(two_arm_result):
+    res = two_arm_result
+    msg = result_to_trajectory(res, TwoArm())
+    assert msg.joint_names == ['alpha', 'z_d']
+    assert len(msg.points) == len(res.t)
+    p = msg.points[-1]
+    assert p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec == pytest.approx(
+        res.t[-1] - res.t[0], abs=1e-9)
+    # torque input: u_ffw is the effort; positions are the joint angle alpha
+    assert [pt.effort[0] for pt in msg.points] == pytest.approx(res.u[:, 0].tolist(), abs=0)
+    assert [pt.positions[0] for pt in msg.points] == pytest.approx(res.q[:, 0].tolist(), abs=0)
+    assert [pt.velocities[0] for pt in msg.points] == pytest.approx(res.v[:, 0].tolist(), abs=0)
+    back = trajectory_to_result(msg)
+    assert back.meta['input_kind'] == 'torque'
+    np.testing.assert_allclose(back.t, res.t - res.t[0], atol=1e-9)
+    np.testing.assert_array_equal(back.u, res.u)
+    np.testing.assert_array_equal(back.z_d, res.z_d)
+
+
+def test_velocity_input_puts_u_in_velocities_and_its_derivative_in_accelerations():
+    t = np.linspace(0.0, 1.0, 201)
+    u = np.sin(2 * np.pi * t)[:, None]
+    ff = Feedforward(t=t, u=u, z_d=0.1 * t[:, None], input_kind='velocity',
+                     joint_names=['gamma'], positions=(1 - np.cos(2 * np.pi * t))[:, None])
+    from stableinv_ros.recording.convert import feedforward_to_msg
+    msg = feedforward_to_msg(ff)
+    assert msg.joint_names == ['gamma', 'z_d']
+    assert all(len(p.effort) == 0 for p in msg.points)
+    acc = np.array([p.accelerations[0] for p in msg.points])
+    np.testing.assert_allclose(acc[5:-5], 2 * np.pi * np.cos(2 * np.pi * t[5:-5]), atol=2e-3)
+    back = feedforward_from_msg(msg)
+    assert back.input_kind == 'velocity'
+    np.testing.assert_array_equal(back.u, u)
+
+
+def test_malformed_trajectories_are_refused_with_the_reason():
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+    msg = JointTrajectory(joint_names=['alpha'])
+    msg.points = [JointTrajectoryPoint(positions=[0.0]), JointTrajectoryPoint(positions=[1.0])]
+    with pytest.raises(ParameterError, match='feedforward layout'):
+        feedforward_from_msg(msg)
+    msg = JointTrajectory(joint_names=['alpha', 'z_d'])
+    msg.points = [JointTrajectoryPoint(positions=[0.0, 0.0], velocities=[0.0, 0.0])]
+    with pytest.raises(ParameterError, match='>= 2'):
+        feedforward_from_msg(msg)
+    with pytest.raises(ParameterError, match='non-finite'):
+        Feedforward(t=[0.0, 1.0], u=[0.0, np.nan], z_d=[0, 0], input_kind='torque',
+                    joint_names=['a'])
+
+
+def test_schedule_holds_midpoint_samples(two_arm_result):
+    ff = feedforward_from_result(two_arm_result, TwoArm())
+    s = StreamSchedule.build(ff, rate=1000.0)
+    n = int(np.ceil(ff.duration * 1000 - 1e-9))
+    assert len(s) == n + 1
+    np.testing.assert_allclose(s.times[:-1], 1e-3 * np.arange(n), atol=1e-12)
+    assert s.times[-1] == pytest.approx(ff.duration)
+    mid = np.interp(s.times[:-1] + 5e-4, ff.t, ff.u[:, 0])
+    np.testing.assert_allclose(s.commands[:-1, 0], mid, atol=0)
+    assert s.commands[-1, 0] == pytest.approx(ff.u[-1, 0])
+    assert s.index_due(0.0) == 0 and s.index_due(0.0015) == 1 and s.index_due(99.0) == n
+    with pytest.raises(ParameterError):
+        StreamSchedule.build(ff, rate=0.0)

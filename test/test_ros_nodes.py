@@ -1,0 +1,197 @@
+"""The nodes in one process over DDS: services, parameters, latched result, bad input."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from conftest import wait_until
+
+pytestmark = pytest.mark.timeout(120)
+
+
+def _call(node, client, timeout=30.0, request=None):
+    """Call a service from a node spun elsewhere; bounded wait."""
+    from std_srvs.srv import Trigger
+    assert client.wait_for_service(timeout_sec=10.0), f'{client.srv_name} not available'
+    fut = client.call_async(request or Trigger.Request())
+    assert wait_until(fut.done, timeout), f'{client.srv_name}: no answer in {timeout} s'
+    return fut.result()
+
+
+def _solver(ctx, tmp_path, **params):
+    from rclpy.parameter import Parameter
+    from stableinv_ros.nodes.solver_node import SolverNode
+    params.setdefault('model', 'two_arm')
+    params.setdefault('cache_dir', str(tmp_path / 'cache'))
+    return SolverNode(context=ctx, parameter_overrides=[Parameter(k, value=v)
+                                                        for k, v in params.items()])
+
+
+def _set(node_client, name, value):
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    req = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+    return node_client(req).results[0]
+
+
+def test_solver_parameters_have_ranges_and_refuse_bad_values(ros_context, spinner, tmp_path):
+    import rclpy
+    from rcl_interfaces.msg import ParameterType
+    from rcl_interfaces.srv import SetParameters
+    solver = _solver(ros_context, tmp_path)
+    d = solver.describe_parameter('step')
+    assert d.type == ParameterType.PARAMETER_DOUBLE
+    assert (d.floating_point_range[0].from_value, d.floating_point_range[0].to_value) == \
+        (1e-4, 0.2)
+    assert solver.describe_parameter('max_iter').integer_range[0].to_value == 500
+    assert 'one of' in solver.describe_parameter('bc').additional_constraints
+    client = rclpy.create_node('param_client', context=ros_context)
+    spinner(solver, client)
+    cli = client.create_client(SetParameters, '/solver_node/set_parameters')
+    call = lambda req: _call(client, cli, request=req)  # noqa: E731
+    bad = [('step', 0.5, 'out of range'), ('step', 'big', 'type'), ('bc', 'other', 'one of'),
+           ('max_iter', 0, 'out of range'), ('tol', 1e-14, 'tol must be > 1e-14'),
+           ('model', 'three_arm', 'one of')]
+    for name, value, why in bad:
+        r = _set(call, name, value)
+        assert not r.successful and why in r.reason, (name, value, r.reason)
+    assert solver.get_parameter('step').value == 0.01        # last good value kept
+    r = _set(call, 'z_end_deg', 20.0)
+    assert r.successful and solver.get_parameter('z_end_deg').value == 20.0
+
+
+
+def test_compute_publishes_a_latched_feedforward_and_caches_it(ros_context, spinner, tmp_path):
+    import rclpy
+    from std_srvs.srv import Trigger
+    from trajectory_msgs.msg import JointTrajectory
+    from stableinv_ros.nodes.solver_node import LATCHED
+    solver = _solver(ros_context, tmp_path)
+    client = rclpy.create_node('client', context=ros_context)
+    spinner(solver, client)
+    cli = client.create_client(Trigger, '/solver_node/compute')
+    r = _call(client, cli)
+    assert r.success, r.message
+    assert 'Newton iterations' in r.message and 'residual' in r.message and 'dT' in r.message
+    assert '(from cache)' not in r.message
+    # a subscriber that comes later still gets it (TRANSIENT_LOCAL)
+    got = []
+    client.create_subscription(JointTrajectory, '/solver_node/feedforward', got.append, LATCHED)
+    assert wait_until(lambda: got, 10.0)
+    msg = got[0]
+    assert msg.joint_names == ['alpha', 'z_d']
+    assert len(msg.points) == len(solver.last_result.t)
+    assert msg.points[-1].positions[1] == pytest.approx(np.radians(30.0), abs=1e-12)
+    # identical request: from the cache, in memory and on disk
+    r2 = _call(client, cli)
+    assert r2.success and r2.message.endswith('(from cache)') and solver.solves == 1
+    assert len(list((tmp_path / 'cache').glob('*.npz'))) == 1
+    fresh = _solver(ros_context, tmp_path)
+    ok, text = fresh.compute()
+    assert ok and text.endswith('(from cache)') and fresh.solves == 0
+    fresh.destroy_node()
+
+
+def test_second_request_during_a_solve_is_busy_and_parameters_still_answer(
+        ros_context, spinner, tmp_path):
+    import rclpy
+    from rcl_interfaces.srv import GetParameters
+    from std_srvs.srv import Trigger
+    solver = _solver(ros_context, tmp_path, step=0.001, use_cache=False)  # a ~1 s solve
+    client = rclpy.create_node('client', context=ros_context)
+    spinner(solver, client, threads=6)
+    cli = client.create_client(Trigger, '/solver_node/compute')
+    pcli = client.create_client(GetParameters, '/solver_node/get_parameters')
+    assert cli.wait_for_service(timeout_sec=10) and pcli.wait_for_service(timeout_sec=10)
+    first = cli.call_async(Trigger.Request())
+    assert wait_until(lambda: solver._busy.locked(), 10.0)
+    t0 = time.monotonic()
+    second = cli.call_async(Trigger.Request())
+    params = pcli.call_async(GetParameters.Request(names=['step']))
+    assert wait_until(second.done, 10.0) and wait_until(params.done, 10.0)
+    assert not first.done(), 'the solve ended before the busy answer: no test'
+    assert time.monotonic() - t0 < 2.0
+    assert not second.result().success and second.result().message.startswith('busy')
+    assert params.result().values[0].double_value == 0.001
+    assert wait_until(first.done, 60.0) and first.result().success
+
+
+def test_failing_solve_gives_the_reason_and_the_node_keeps_working(ros_context, spinner,
+                                                                   tmp_path):
+    import rclpy
+    from std_srvs.srv import Trigger
+    from rclpy.parameter import Parameter
+    solver = _solver(ros_context, tmp_path, max_iter=1, use_cache=False)
+    client = rclpy.create_node('client', context=ros_context)
+    spinner(solver, client)
+    cli = client.create_client(Trigger, '/solver_node/compute')
+    r = _call(client, cli)
+    assert not r.success and r.message.startswith('ConvergenceError'), r.message
+    solver.set_parameters([Parameter('max_iter', value=30)])
+    r = _call(client, cli)
+    assert r.success, r.message
+
+
+def test_plant_rejects_bad_commands_and_holds_the_last_good_one(ros_context, spinner):
+    import rclpy
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Float64MultiArray
+    from std_srvs.srv import Trigger
+    from stableinv_ros.nodes.plant_node import PlantNode
+    plant = PlantNode(context=ros_context, parameter_overrides=[
+        Parameter('model', value='two_arm'), Parameter('real_time_factor', value=1.0)])
+    client = rclpy.create_node('client', context=ros_context)
+    spinner(plant, client)
+    pub = client.create_publisher(Float64MultiArray, '/effort_controller/commands', 10)
+    assert wait_until(lambda: pub.get_subscription_count() >= 1, 10.0)
+    pub.publish(Float64MultiArray(data=[0.01]))
+    assert wait_until(lambda: plant.commands_received == 1, 5.0)
+    for bad in ([float('nan')], [float('inf')], [0.1, 0.2], []):
+        pub.publish(Float64MultiArray(data=bad))
+    assert wait_until(lambda: plant.commands_rejected == 4, 5.0)
+    assert plant._u.tolist() == [0.01]
+    t0 = plant.t
+    # a flood: 3000 commands as fast as possible; the plant keeps stepping and answering
+    for k in range(3000):
+        pub.publish(Float64MultiArray(data=[0.0]))
+    assert wait_until(lambda: plant.t > t0 + 0.2, 10.0)
+    cli = client.create_client(Trigger, '/plant_node/reset')
+    r = _call(client, cli)
+    assert r.success and 'rest' in r.message
+    assert abs(plant.z[0]) < 1e-12
+    assert plant._u.tolist() == [0.0]
+
+
+def test_player_streams_a_result_file_and_answers_busy(ros_context, spinner, tmp_path):
+    import rclpy
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Float64MultiArray
+    from std_srvs.srv import Trigger
+    from stableinv_ros.nodes.player_node import PlayerNode
+    empty = PlayerNode(context=ros_context)
+    ok, text = empty.start()
+    assert not ok and 'no feedforward' in text
+    empty.destroy_node()
+    res = _solver(ros_context, tmp_path)
+    assert res.compute()[0]
+    path = res.last_result.save_npz(tmp_path / 'ff.npz')
+    res.destroy_node()
+    player = PlayerNode(context=ros_context, parameter_overrides=[
+        Parameter('trajectory_file', value=str(path)), Parameter('rate', value=200.0)])
+    client = rclpy.create_node('client', context=ros_context)
+    got = []
+    client.create_subscription(Float64MultiArray, '/effort_controller/commands', got.append, 1000)
+    spinner(player, client)
+    assert wait_until(lambda: player._cmd_pub.get_subscription_count() >= 1, 10.0)
+    cli = client.create_client(Trigger, '/player_node/start')
+    r = _call(client, cli)
+    assert r.success and 'streaming' in r.message
+    r2 = _call(client, cli)
+    assert not r2.success and r2.message.startswith('busy')
+    total = len(player._schedule)
+    assert wait_until(lambda: not player.streaming, 20.0)
+    assert wait_until(lambda: len(got) == player.samples_sent, 5.0)
+    assert player.samples_sent + player.samples_skipped == total
+    np.testing.assert_array_equal([m.data[0] for m in got[:5]],
+                                  player._schedule.commands[:5, 0])
