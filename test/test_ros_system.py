@@ -1,0 +1,123 @@
+"""The whole job as separate processes: solve -> stream -> plant -> record -> report, replay."""
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from stableinv_ros.recording.analysis import run_data
+from stableinv_ros.recording.reader import read_recording
+
+pytestmark = pytest.mark.timeout(300)
+
+
+@pytest.fixture(scope='module')
+def demo(ros_env, tmp_path_factory):
+    from stableinv_ros.pipeline import run_pipeline
+    tmp = tmp_path_factory.mktemp('run')
+    rep = run_pipeline(output=tmp / 'run.mcap', model='two_arm', cache_dir=str(tmp / 'cache'),
+                       log_dir=tmp / 'logs', domain_id=int(ros_env['ROS_DOMAIN_ID']),
+                       settle=0.5, verbose=False)
+    return rep, tmp
+
+
+def test_closed_loop_reproduces_the_offline_simulation(demo):
+    from stableinv_ros.inversion.solve import problem_from_params, solve
+    from stableinv_ros.models.two_arm import TwoArm
+    from stableinv_ros.simulation import simulate
+    rep, tmp = demo
+    assert rep['samples_sent'] == rep['samples_recorded'] > 2000
+    assert rep['exit_codes'] and all(c == 0 for c in rep['exit_codes'].values()), rep
+    run = run_data(rep['output'])
+    res = solve(problem_from_params({'model': 'two_arm'}))
+    off = simulate(TwoArm(), res.t, res.u, res.t[-1] + 0.5, interpolation='linear', step=1e-3)
+    # recorded times -> the solver's time axis: the first streamed sample is at T0
+    t = run.t_z - run.t_zd[0] + res.t[0]
+    keep = (t >= off.t[0]) & (t <= off.t[-1])
+    assert keep.sum() > 200
+    diff = np.degrees(np.abs(run.z[keep, 0] - np.interp(t[keep], off.t, off.z[:, 0])))
+    assert diff.max() < 0.05, diff.max()
+    # and the plant really moved: 30 deg, tracked
+    assert np.degrees(run.z[-1, 0]) == pytest.approx(30.0, abs=0.05)
+    assert rep['max_abs_error_deg'] < 0.05 and rep['residual_oscillation_deg'] < 0.01
+    # the streamed samples are the recorded ones, in order
+    assert len(run.t_cmd) == rep['samples_sent']
+    assert run.feedforward is not None and run.feedforward.input_kind == 'torque'
+
+
+def test_recording_reads_back_with_rosbags_message_for_message(demo):
+    from mcap_ros2.reader import read_ros2_messages
+    from rosbags.highlevel import AnyReader
+    rep, _ = demo
+    path = rep['output']
+    rec = read_recording(path)
+    assert not rec.truncated
+    assert {'/clock', '/joint_states', '/plant_node/output', '/plant_node/beam',
+            '/player_node/desired_output', '/solver_node/feedforward',
+            '/effort_controller/commands', '/diagnostics'} <= set(rec.topics)
+    ours = [m.ros_msg for m in read_ros2_messages(path, topics=['/plant_node/output'])]
+    from pathlib import Path
+    with AnyReader([Path(path)]) as ar:
+        counts = {c.topic: c.msgcount for c in ar.connections}
+        conns = [c for c in ar.connections if c.topic == '/plant_node/output']
+        theirs = [ar.deserialize(raw, c.msgtype) for c, _, raw in ar.messages(connections=conns)]
+        conns = [c for c in ar.connections if c.topic == '/solver_node/feedforward']
+        (traj,) = [ar.deserialize(raw, c.msgtype) for c, _, raw in ar.messages(connections=conns)]
+    assert counts == {t: rec.count(t) for t in rec.topics}
+    assert [list(m.position) for m in ours] == [m.position.tolist() for m in theirs]
+    assert [m.header.stamp.nanosec for m in ours] == [m.header.stamp.nanosec for m in theirs]
+    assert len(traj.points) == len(run_data(path).feedforward.t)
+
+
+def test_report_cli_on_the_recording(demo):
+    import json
+    rep, tmp = demo
+    proc = subprocess.run([sys.executable, '-c', 'import sys; from stableinv_ros.cli import main;'
+                           ' sys.exit(main())', 'report', rep['output'], '--json'],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out['samples_sent'] == out['samples_recorded'] == rep['samples_sent']
+    assert out['max_abs_error_deg'] == pytest.approx(rep['max_abs_error_deg'])
+
+
+def test_replay_republishes_with_timing_and_qos(demo, ros_env, tmp_path):
+    rep, _ = demo
+    out = tmp_path / 'replayed.mcap'
+    log = open(tmp_path / 'rec.log', 'wb')
+    topics = "['/effort_controller/commands','/solver_node/feedforward','/plant_node/output']"
+    rec_proc = subprocess.Popen(
+        [sys.executable, '-m', 'stableinv_ros.nodes.recorder_node', '--ros-args',
+         '-p', f'output:={out}', '-p', f'topics:={topics}'],
+        env=ros_env, stdout=log, stderr=subprocess.STDOUT)
+    try:
+        time.sleep(1.0)
+        proc = subprocess.run(
+            [sys.executable, '-c', 'import sys; from stableinv_ros.cli import main; '
+             'sys.exit(main())', 'replay', rep['output'], '--rate', '2', '--wait', '3.0',
+             '--topics', '/effort_controller/commands', '/solver_node/feedforward',
+             '/plant_node/output'],
+            env=ros_env, capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 0, proc.stderr
+        time.sleep(0.5)
+    finally:
+        rec_proc.send_signal(signal.SIGINT)
+        rec_proc.wait(timeout=20)
+        log.close()
+    orig, again = read_recording(rep['output']), read_recording(out)
+    for topic in ('/effort_controller/commands', '/plant_node/output'):
+        a = [r[3] for r in orig.raw if r[0] == topic]
+        b = [r[3] for r in again.raw if r[0] == topic]
+        assert b == a, f'{topic}: {len(b)} of {len(a)} replayed messages recorded'
+    assert again.count('/solver_node/feedforward') == 1
+    assert again.topics['/solver_node/feedforward'].offered_qos_profiles[0]['durability'] == \
+        'transient_local'
+    # timing: the spacing of the output samples is kept, divided by --rate
+    t_a = np.array([r[1] for r in orig.raw if r[0] == '/plant_node/output']) * 1e-9
+    t_b = np.array([r[1] for r in again.raw if r[0] == '/plant_node/output']) * 1e-9
+    ratio = (t_a[-1] - t_a[0]) / (t_b[-1] - t_b[0])
+    assert ratio == pytest.approx(2.0, rel=0.1)
