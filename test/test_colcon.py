@@ -1,0 +1,131 @@
+"""colcon build of a copy of the package: the layout `ros2 run` needs, and params files."""
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+EXES = ('solver_node', 'plant_node', 'player_node', 'recorder_node')
+pytestmark = pytest.mark.timeout(240)
+
+
+@pytest.fixture(scope='module')
+def workspace(tmp_path_factory, ros_env):
+    ws = tmp_path_factory.mktemp('ws')
+    src = ws / 'src' / 'stableinv_ros'
+    src.mkdir(parents=True)
+    for name in ('setup.py', 'setup.cfg', 'package.xml', 'resource', 'stableinv_ros', 'config',
+                 'launch'):
+        p = REPO / name
+        (shutil.copytree(p, src / name, ignore=shutil.ignore_patterns('__pycache__'))
+         if p.is_dir() else shutil.copy2(p, src / name))
+    colcon = Path(sys.executable).parent / 'colcon'
+    env = {k: v for k, v in ros_env.items() if k != 'PYTHONPATH'}
+    listing = subprocess.run([str(colcon), 'list', '--base-paths', str(ws / 'src')],
+                             capture_output=True, text=True, env=env, cwd=ws, timeout=120)
+    assert '(ros.ament_python)' in listing.stdout, listing.stdout + listing.stderr
+    build = subprocess.run([str(colcon), 'build', '--base-paths', str(ws / 'src'),
+                            '--build-base', str(ws / 'build'), '--install-base',
+                            str(ws / 'install')],
+                           capture_output=True, text=True, env=env, cwd=ws, timeout=200)
+    assert build.returncode == 0, build.stdout[-2000:] + build.stderr[-2000:]
+    return ws
+
+
+def _installed_env(ws, ros_env):
+    """What `source install/setup.bash` gives: the workspace on AMENT_PREFIX_PATH/PYTHONPATH."""
+    env = dict(ros_env)
+    prefix = ws / 'install' / 'stableinv_ros'
+    site = prefix / 'lib' / f'python{sys.version_info.major}.{sys.version_info.minor}' / \
+        'site-packages'
+    env['AMENT_PREFIX_PATH'] = str(prefix)
+    env['PYTHONPATH'] = str(site)
+    return env
+
+
+def _ros2_run_lookup(env, exe):
+    """The lookup `ros2 run stableinv_ros <exe>` does (ament index, then lib/<pkg>/<exe>)."""
+    code = ('import os, sys; from ament_index_python.packages import get_package_prefix; '
+            'p = get_package_prefix("stableinv_ros"); '
+            f'x = os.path.join(p, "lib", "stableinv_ros", "{exe}"); '
+            'print(x if os.path.isfile(x) and os.access(x, os.X_OK) else "")')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         env=env, timeout=60)
+    assert out.returncode == 0, out.stderr
+    return out.stdout.strip()
+
+
+def test_colcon_installs_every_executable_and_the_index_marker(workspace, ros_env):
+    prefix = workspace / 'install' / 'stableinv_ros'
+    assert (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' /
+            'stableinv_ros').is_file()
+    assert (prefix / 'share' / 'stableinv_ros' / 'package.xml').is_file()
+    for name in EXES:
+        assert (prefix / 'share' / 'stableinv_ros' / 'config' / f'{name}.yaml').is_file()
+    assert (prefix / 'share' / 'stableinv_ros' / 'launch' / 'stableinv_demo.launch.py').is_file()
+    env = _installed_env(workspace, ros_env)
+    for exe in EXES:
+        found = _ros2_run_lookup(env, exe)
+        assert found == str(prefix / 'lib' / 'stableinv_ros' / exe), (exe, found)
+
+
+def test_installed_executables_run_with_params_files(workspace, ros_env, tmp_path):
+    env = _installed_env(workspace, ros_env)
+    share = workspace / 'install' / 'stableinv_ros' / 'share' / 'stableinv_ros' / 'config'
+    procs = []
+    for exe in EXES:
+        extra = ['-p', f'output:={tmp_path / "x.mcap"}'] if exe == 'recorder_node' else []
+        log = open(tmp_path / f'{exe}.log', 'wb')
+        procs.append((exe, subprocess.Popen(
+            [_ros2_run_lookup(env, exe), '--ros-args', '--params-file',
+             str(share / f'{exe}.yaml'), *extra], env=env, cwd=tmp_path, stdout=log,
+            stderr=subprocess.STDOUT), log))
+    # the solver answers its parameters from the file: ask through the ROS graph
+    code = '''
+import sys, time, rclpy
+from rcl_interfaces.srv import GetParameters
+rclpy.init(); n = rclpy.create_node("probe")
+c = n.create_client(GetParameters, "/solver_node/get_parameters")
+assert c.wait_for_service(timeout_sec=30), "no solver"
+f = c.call_async(GetParameters.Request(names=["model", "z_end_deg"]))
+rclpy.spin_until_future_complete(n, f, timeout_sec=10)
+v = f.result().values; print(v[0].string_value, v[1].double_value)
+import stableinv_ros; print(stableinv_ros.__file__)
+'''
+    try:
+        out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                             env=env, cwd=tmp_path, timeout=90)
+        assert out.returncode == 0, out.stderr[-2000:]
+        first, where = out.stdout.split('\n')[:2]
+        assert first == 'two_arm 30.0'
+        assert str(workspace / 'install') in where     # the installed copy, not the repo
+        time.sleep(0.5)
+        for exe, proc, _ in procs:
+            assert proc.poll() is None, (exe, (tmp_path / f'{exe}.log').read_text())
+    finally:
+        for _, proc, log in procs:
+            proc.send_signal(signal.SIGINT)
+        codes = {exe: proc.wait(timeout=20) for exe, proc, _ in procs}
+        for _, _, log in procs:
+            log.close()
+    assert codes == {exe: 0 for exe in EXES}, codes
+    for exe in EXES:
+        assert 'Traceback' not in (tmp_path / f'{exe}.log').read_text()
+
+
+def test_out_of_range_parameter_in_a_params_file_is_refused(workspace, ros_env, tmp_path):
+    env = _installed_env(workspace, ros_env)
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('plant_node:\n  ros__parameters:\n    step: 5.0\n')
+    proc = subprocess.run([_ros2_run_lookup(env, 'plant_node'), '--ros-args', '--params-file',
+                           str(bad)], env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert 'plant_node: error:' in proc.stderr and 'step' in proc.stderr
+    assert 'Traceback' not in proc.stderr
