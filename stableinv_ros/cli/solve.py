@@ -40,8 +40,12 @@ def summary(res) -> dict:
         'newton_residuals': m['newton']['residual'],
         'solve_time_s': m['solve_time_s'],
         'slowest_hyperbolic_rate': zd['slowest_hyperbolic_rate'],
-        'lambda_u': float(ev.real[hyp].max()) if hyp.any() else None,
-        'lambda_s': float(ev.real[hyp].min()) if hyp.any() else None,
+        # the slowest hyperbolic pair sets the horizon (two-link: the only pair)
+        'lambda_u': float(ev.real[ev.real > 1e-6].min()) if (ev.real > 1e-6).any() else None,
+        'lambda_s': float(ev.real[ev.real < -1e-6].max()) if (ev.real < -1e-6).any() else None,
+        'n_stable': zd['n_stable'], 'n_unstable': zd['n_unstable'], 'n_centre': zd['n_centre'],
+        'midpoint_servo_error_deg': m['midpoint_servo_error_deg'],
+        'condition_estimate': m.get('condition_estimate'),
         'max_abs_u': float(np.abs(res.u).max()),
         'max_abs_servo_error_rad': float(np.abs(res.z - res.z_d).max()),
     }
@@ -65,12 +69,16 @@ def run(args) -> int:
     else:
         print(f"{s['model']}: bc={s['bc']}, dT = {s['pre_s']:.3f} s / {s['post_s']:.3f} s, "
               f"h = {s['step_s']:g} s, {s['unknowns']} unknowns")
-        print(f"  zero dynamics: lambda_u = {s['lambda_u']:.4f} 1/s, "
-              f"lambda_s = {s['lambda_s']:.4f} 1/s")
+        print(f"  zero dynamics: {s['n_unstable']} unstable, {s['n_stable']} stable, "
+              f"{s['n_centre']} centre eigenvalues; slowest hyperbolic lambda_u = "
+              f"{s['lambda_u']:.4f} 1/s, lambda_s = {s['lambda_s']:.4f} 1/s")
         print(f"  Newton: {s['newton_iterations']} iterations, residuals "
               + ' '.join(f'{r:.1e}' for r in s['newton_residuals'])
               + f"; {s['solve_time_s']:.3f} s")
-        print(f"  max|u_ffw| = {s['max_abs_u']:.5g}, wrote {args.out}")
+        cond = s['condition_estimate']
+        print(f"  max|u_ffw| = {s['max_abs_u']:.5g}; servo error at midpoints "
+              f"{s['midpoint_servo_error_deg']:.2e} deg; condition estimate "
+              + (f'{cond:.1e}' if cond else 'n/a') + f"; wrote {args.out}")
     if args.plot:
         for path in make_plots(res, problem.model, args.plot):
             print(f'  plot {path}', file=sys.stderr)

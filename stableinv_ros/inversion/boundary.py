@@ -107,31 +107,22 @@ def default_selection(inv: InverseModel, q_eq: np.ndarray) -> np.ndarray:
     return np.array([i for i in range(inv.n) if i not in determined])
 
 
-def eigenspace_rows(left: np.ndarray, mask: np.ndarray, nx: int, x_ref: np.ndarray) -> LinearRows:
+def eigenspace_rows(left: np.ndarray, eigenvalues: np.ndarray, mask: np.ndarray, nx: int,
+                    x_ref: np.ndarray) -> LinearRows:
     """Real rows that zero the components of x - x_ref along the eigenvalues in ``mask``.
 
-    ``left`` (n_ev, 2n) are the zero-dynamics coordinate functionals on [dq, dv];
-    a complex-conjugate pair contributes its real and imaginary parts once.
+    ``left`` (n_ev, 2n) are the zero-dynamics coordinate functionals on [dq, dv]
+    (rows of V^-1 for a real matrix, so a conjugate pair has conjugate rows): a real
+    eigenvalue gives its row, a pair lambda, conj(lambda) the real and imaginary
+    parts of the row of the member with Im lambda > 0.
     """
     rows = []
-    sel = np.flatnonzero(mask)
-    done = set()
-    for i in sel:
-        if i in done:
-            continue
-        li = left[i]
-        if abs(li.imag).max() > 1e-12 * max(abs(li).max(), 1e-300):
-            # find its conjugate partner among the selected eigenvalues
-            partner = [j for j in sel if j != i and j not in done
-                       and np.allclose(left[j], li.conj(), rtol=1e-6, atol=1e-12)]
-            rows.append(li.real)
-            rows.append(li.imag)
-            done.add(i)
-            if partner:
-                done.add(partner[0])
-        else:
-            rows.append(li.real)
-            done.add(i)
+    for i in np.flatnonzero(mask):
+        im = eigenvalues[i].imag
+        if abs(im) <= 1e-9 * max(1.0, abs(eigenvalues[i])):
+            rows.append(left[i].real)
+        elif im > 0:
+            rows += [left[i].real, left[i].imag]
     R = np.zeros((len(rows), nx))
     if rows:
         R[:, :left.shape[1]] = np.array(rows)

@@ -25,8 +25,8 @@ from ..errors import ConvergenceError, ParameterError, SingularInverseError
 from ..models.base import MultibodyModel
 from ..results import Result
 from ..trajectories import RestToRest
-from .boundary import (BoundaryConditions, ServoConsistency, default_selection,
-                       eigenspace_rows, selection)
+from .boundary import (BoundaryConditions, LinearRows, ServoConsistency, default_selection,
+                       selection)
 from .collocation import Discretisation, SimpsonGrid
 from .inverse_model import InverseModel
 from .newton import newton
@@ -109,16 +109,28 @@ def build_boundary_conditions(inv: InverseModel, zd: ZeroDynamics, kind: str, T0
         bc.end.append(_pinned_rows(inv, select_end, xf_eq, 'Tf'))
         bc.description = {'pinned_T0': bc.start[-1].names, 'pinned_Tf': bc.end[-1].names}
     elif kind == 'original':
-        if np.any(zd.centre):
-            raise SingularInverseError(
-                f'the zero dynamics have {int(zd.centre.sum())} eigenvalues on the imaginary '
-                'axis: the eigenspace conditions fix only the hyperbolic part '
-                '(use a model with damping, or bc=approx)')
         # Start on the unstable eigenspace: no stable component at T0 (eq. 21);
         # end on the stable eigenspace: no unstable component at Tf (eq. 22).
-        bc.start.append(eigenspace_rows(zd.left, zd.stable, inv.nx, x0_eq))
-        bc.end.append(eigenspace_rows(zd.left, zd.unstable, inv.nx, xf_eq))
-        bc.description = {'stable_rows_T0': bc.start[-1].k, 'unstable_rows_Tf': bc.end[-1].k}
+        # Centre modes (undamped ANCF arm): the eigenspace conditions do not fix
+        # them; we give them to T0 (at rest before the motion, causal), so the
+        # motion excites them and they ring on after Tf (README "Centre modes").
+        R0 = np.zeros((int((zd.stable | zd.centre).sum()), inv.nx))
+        R0[:, :2 * inv.n] = zd.annihilator('unstable')
+        bc.start.append(LinearRows(R0, x0_eq))
+        if zd.hidden_rows.shape[0]:
+            # Relative degree > 2: the linearised z'', ..., z^(r-1) = 0 complete the
+            # count. At Tf: imposed at T0 instead (beside the stable and centre
+            # rows) Newton stalls at a scaled residual ~1e-3 on the 4-element arm.
+            R = np.zeros((zd.hidden_rows.shape[0], inv.nx))
+            R[:, :2 * inv.n] = zd.hidden_rows
+            bc.end.append(LinearRows(R, xf_eq))
+        Rf = np.zeros((int(zd.unstable.sum()), inv.nx))
+        Rf[:, :2 * inv.n] = zd.annihilator('stable+centre')
+        bc.end.append(LinearRows(Rf, xf_eq))
+        bc.description = {'stable_rows_T0': int(zd.stable.sum()),
+                          'centre_rows_T0': int(zd.centre.sum()),
+                          'hidden_rows_Tf': int(zd.hidden_rows.shape[0]),
+                          'unstable_rows_Tf': int(zd.unstable.sum())}
     else:
         raise ParameterError(f"bc must be 'approx' or 'original', got {kind!r}")
     return bc

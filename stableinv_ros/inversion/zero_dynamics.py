@@ -65,6 +65,13 @@ class ZeroDynamics:
     left: np.ndarray
     relative_degree: int
     hyperbolic_tol: float
+    #: (dim Z, 2n) orthonormal rows mapping [dq, dv] to coordinates of Z, and the
+    #: zero-dynamics matrix A_z in those coordinates (for invariant subspaces)
+    to_z: np.ndarray = None
+    A_z: np.ndarray = None
+    #: (r - 2, 2n) linearised hidden servo constraints beyond the velocity level
+    #: (z'', ..., z^(r-1) as rows on [dq, dv]); empty for relative degree <= 2
+    hidden_rows: np.ndarray = None
 
     @property
     def stable(self) -> np.ndarray:
@@ -83,6 +90,25 @@ class ZeroDynamics:
         """min |Re lambda| over the hyperbolic eigenvalues [1/s] (inf if none)."""
         hyp = ~self.centre
         return float(np.min(np.abs(self.eigenvalues.real[hyp]))) if np.any(hyp) else np.inf
+
+    def annihilator(self, keep: str) -> np.ndarray:
+        """Rows R (k, 2n) with R x = 0 exactly for x in an invariant subspace of Z.
+
+        ``keep`` names the subspace: 'unstable' (E^u) or 'stable+centre' (E^s + E^c).
+        Built from an ordered real Schur form A_z = Q T Q^T with the kept
+        eigenvalues first: Q[:, :k] spans the kept subspace, so the remaining
+        orthonormal columns give the rows (no eigenvectors: robust when they are
+        nearly parallel). Paper eqs. 21-22 in the servo-constraint coordinates.
+        """
+        tol = self.hyperbolic_tol
+        if keep == 'unstable':
+            select = lambda re, im: re > tol
+        elif keep == 'stable+centre':
+            select = lambda re, im: re <= tol
+        else:
+            raise ValueError(keep)
+        _, Q, k = sla.schur(self.A_z, output='real', sort=select)
+        return Q[:, k:].T @ self.to_z
 
     def summary(self) -> dict:
         ev = self.eigenvalues
@@ -191,8 +217,10 @@ def zero_dynamics(inv: InverseModel, z_eq, hyperbolic_tol: float = 1e-6) -> Zero
     P = sla.block_diag(N, N)                   # [xi, xi'] -> [dq, dv]
     vectors = P @ (Z @ V)
     left = W @ Z.T @ P.T
+    hidden = O[2:] @ P.T if r > 2 else np.zeros((0, 2 * n))
     return ZeroDynamics(eigenvalues=ev, vectors=vectors, left=left, relative_degree=r,
-                        hyperbolic_tol=hyperbolic_tol)
+                        hyperbolic_tol=hyperbolic_tol, to_z=Z.T @ P.T, A_z=A_z,
+                        hidden_rows=hidden)
 
 
 def zero_dynamics_eigenvalues(inv: InverseModel, z_eq=None) -> np.ndarray:

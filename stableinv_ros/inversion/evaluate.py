@@ -1,0 +1,66 @@
+"""Evaluate a feedforward the way the paper does (Sec. 4.2, Figs. 9-10).
+
+A solver result u_ffw (computed on a coarse model) is applied to a finer model in a
+forward simulation from T0 to tf + ``t_after`` (u = 0 after Tf); so is the rigid
+reference u_rigid = z_d'. The figures are the maximum tracking error and the
+residual oscillation after tf, both in degrees.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..models.rigid_beam import RigidBeamInverse
+from ..results import Result
+from ..trajectories import RestToRest
+
+
+@dataclass
+class Tracking:
+    """Tracking figures of one simulation [deg]."""
+
+    max_abs_error_deg: float
+    rms_error_deg: float
+    residual_oscillation_deg: float
+
+    @classmethod
+    def of(cls, sim: Result, tf: float) -> 'Tracking':
+        e = np.degrees(sim.tracking_error[:, 0])
+        after = sim.t >= tf
+        return cls(float(np.abs(e).max()), float(np.sqrt(np.mean(e ** 2))),
+                   float(np.abs(e[after]).max()) if after.any() else 0.0)
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def trajectory_of(result: Result) -> RestToRest:
+    """The desired output a solver result was computed for (from its meta)."""
+    tr = result.meta['trajectory']
+    return RestToRest(np.radians(tr['z_start_deg']), np.radians(tr['z_end_deg']),
+                      tr['t0'], tr['tf'])
+
+
+def simulate_feedforward(result: Result, plant, t_after=2.0, interpolation='simpson',
+                         step=None):
+    """Apply the solver's u_ffw to ``plant`` from T0 to tf + t_after; (Result, Tracking)."""
+    from ..simulation import simulate
+
+    z_d = trajectory_of(result)
+    sim = simulate(plant, result.t, result.u, z_d.tf + t_after, interpolation=interpolation,
+                   step=step, z_d=z_d)
+    return sim, Tracking.of(sim, z_d.tf)
+
+
+def simulate_rigid(z_d: RestToRest, plant, t_start=None, t_after=2.0, step=None):
+    """Apply u_rigid = z_d' to ``plant``; (Result, Tracking)."""
+    from ..simulation import simulate
+
+    t_u, u = RigidBeamInverse(z_d).samples(step=1e-3)
+    t0 = z_d.t0 if t_start is None else t_start
+    if t0 < t_u[0]:   # start at rest before t0 like the feedforward run
+        t_u = np.concatenate([[t0], t_u])
+        u = np.concatenate([np.zeros((1, u.shape[1])), u])
+    sim = simulate(plant, t_u, u, z_d.tf + t_after, interpolation='linear', step=step, z_d=z_d)
+    return sim, Tracking.of(sim, z_d.tf)
