@@ -28,7 +28,8 @@ from . import params as P
 from .errors import StableInvError
 
 DEFAULT_OUTPUT = 'bags/demo_run.mcap'
-DEFAULT_MODEL = 'two_arm'   # 'ancf' once its inversion is wired (the lead owns `make demo`)
+DEFAULT_MODEL = 'ancf'
+DEFAULT_ELEMENTS = 10        # ANCF: the plant's mesh, and the inverse model's unless given
 COMMAND_TOPICS = {'ancf': '/velocity_controller/commands', 'two_arm': '/effort_controller/commands'}
 _REPO = Path(__file__).resolve().parent.parent
 
@@ -114,19 +115,23 @@ class Processes:
 
 def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=1000.0,
                  real_time_factor=1.0, lockstep=True, settle=1.0, domain_id=None,
-                 plant_elements=10, cache_dir='', log_dir=None, timeout=600.0,
+                 plant_elements=None, cache_dir='', log_dir=None, timeout=600.0,
                  verbose=True) -> dict:
     """Run the whole job once; returns the report dict (and 'output', 'solver', 'log_dir').
 
     ``problem``: further solver parameters (params.py names); ``model`` picks the
-    inverse model and the plant ('two_arm' or 'ancf'; the ANCF plant has
-    ``plant_elements`` elements). ``settle``: simulated seconds recorded after the
+    inverse model and the plant ('two_arm' or 'ancf'). ANCF: the plant has
+    ``plant_elements`` elements (default: the inverse model's ``elements``, and both
+    default to 10). ``settle``: simulated seconds recorded after the
     stream ends (residual oscillation). ``domain_id``: default $ROS_DOMAIN_ID or 42.
     """
     from .recording.analysis import metrics, run_data
 
     values = dict(problem or {})
     values['model'] = model
+    if plant_elements is None:
+        plant_elements = values.get('elements', DEFAULT_ELEMENTS)
+    values.setdefault('elements', int(plant_elements))
     values = P.validate(values)
     domain_id = int(domain_id if domain_id is not None else os.environ.get('ROS_DOMAIN_ID', 42))
     if not 0 <= domain_id <= 232:
@@ -218,12 +223,14 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='python -m stableinv_ros.pipeline', description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--output', default=DEFAULT_OUTPUT, help='MCAP file to record')
-    ap.add_argument('--model', default=DEFAULT_MODEL, choices=('two_arm', 'ancf'))
+    ap.add_argument('--model', default=DEFAULT_MODEL, choices=('two_arm', 'ancf'),
+                    help=f'inverse model and plant (default {DEFAULT_MODEL})')
     ap.add_argument('--rate', type=float, default=1000.0, help='streaming rate [Hz]')
     ap.add_argument('--rtf', type=float, default=1.0, help='plant real-time factor (0 = fast)')
     ap.add_argument('--no-lockstep', action='store_true', help='plant does not wait for commands')
     ap.add_argument('--settle', type=float, default=1.0, help='seconds recorded after the stream')
-    ap.add_argument('--plant-elements', type=int, default=10)
+    ap.add_argument('--plant-elements', type=int, default=None,
+                    help='ANCF elements of the plant (default: --elements)')
     ap.add_argument('--domain-id', type=int, default=None)
     ap.add_argument('--cache-dir', default='')
     ap.add_argument('--log-dir', default=None)
@@ -232,7 +239,8 @@ def main(argv=None) -> int:
     ap.add_argument('--client', action='store_true', help=argparse.SUPPRESS)
     ap.add_argument('--command-topic', default='', help=argparse.SUPPRESS)
     P.add_cli_arguments(ap, [n for n in ('z_start_deg', 'z_end_deg', 'duration', 'bc', 'pre',
-                                         'post', 'step', 'tol', 'max_iter', 'elements')])
+                                         'post', 'step', 'tol', 'max_iter', 'elements')],
+                           overrides={'elements': DEFAULT_ELEMENTS})
     args = ap.parse_args(argv)
     if args.client:
         return _client_main(args)

@@ -77,7 +77,7 @@ def test_schedule_holds_midpoint_samples(two_arm_result):
     assert s.times[-1] == pytest.approx(ff.duration)
     mid = np.interp(s.times[:-1] + 5e-4, ff.t, ff.u[:, 0])
     np.testing.assert_allclose(s.commands[:-1, 0], mid, atol=0)
-    assert s.commands[-1, 0] == pytest.approx(ff.u[-1, 0])
+    assert s.commands[-1, 0] == 0.0        # stop: u = 0 after the last sample
     assert s.index_due(0.0) == 0 and s.index_due(0.0015) == 1 and s.index_due(99.0) == n
     with pytest.raises(ParameterError):
         StreamSchedule.build(ff, rate=0.0)

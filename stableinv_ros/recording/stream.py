@@ -10,8 +10,10 @@ error is second order in 1/rate), so the closed loop meets an offline simulation
 with linear interpolation of the solver samples.
 
 Sample k is due at ROS time start + t_k with t_k = k / rate, k = 0 ... N - 1 where
-t_{N-1} is the last t_k < duration; one final sample at t = duration carries the
-rest value u(Tf) (zero for rest-to-rest), so the plant is left at rest.
+t_{N-1} is the last t_k < duration; one final sample at t = duration is the stop
+command u = 0, held by the plant from then on (as ``simulate`` takes u = 0 after the
+last sample). For a velocity actuator this matters: holding a small non-zero
+u(Tf) would let the joint creep on forever.
 """
 from __future__ import annotations
 
@@ -50,7 +52,9 @@ class StreamSchedule:
         at = times + (0.5 * h if sample_at == 'midpoint' else 0.0)
         at[-1] = T
         at = np.minimum(at, T) + ff.t[0]
-        return cls(times=times, commands=_interp(at, ff.t, ff.u),
+        commands = _interp(at, ff.t, ff.u)
+        commands[-1] = 0.0
+        return cls(times=times, commands=commands,
                    z_d=_interp(times + ff.t[0], ff.t, ff.z_d), rate=float(rate),
                    sample_at=sample_at)
 
