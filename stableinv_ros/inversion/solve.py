@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -198,8 +198,21 @@ def solve(problem: Problem) -> Result:
     report('setup', 0.0)
     inv, zd, grid, bc, info = prepare(problem)
     disc = Discretisation(inv, grid, bc)
-    X0 = (problem.initial_guess if problem.initial_guess is not None
-          else inv.rigid_guess(grid.t)).ravel()
+    continuation = None
+    if problem.initial_guess is not None:
+        X0 = np.asarray(problem.initial_guess, dtype=float).ravel()
+    elif problem.bc == 'original' and (np.any(zd.centre) or zd.relative_degree > 2):
+        # Continuation: the approximated problem on the same grid converges from
+        # the rigid motion; its solution starts the eigenspace problem, which from
+        # the rigid motion stalls on the ANCF arm for some horizons (README).
+        first = replace(problem, bc='approx', pre=info['pre'], post=info['post'],
+                        progress=None, estimate_condition=False)
+        approx = solve(first)
+        X0 = np.concatenate([approx.q, approx.v, approx.extras['w'], approx.extras['lam'],
+                             approx.extras['effort']], axis=1).ravel()
+        continuation = {'from': 'approx', 'newton': approx.meta['newton']}
+    else:
+        X0 = inv.rigid_guess(grid.t).ravel()
     if X0.size != disc.size:
         raise ParameterError(f'initial_guess has {X0.size} entries, the grid needs {disc.size}')
     t_setup = time.perf_counter() - t_start
@@ -230,7 +243,7 @@ def solve(problem: Problem) -> Result:
     meta = {'model': problem.model.describe(), 'trajectory': problem.z_d.describe(),
             'input_kind': problem.model.input_kind, 'solver': 'simpson_bvp',
             **info, 'unknowns': disc.size, 'lu_nnz': int(lu.L.nnz + lu.U.nnz),
-            'newton': rep.as_dict(), 'setup_time_s': t_setup,
+            'newton': rep.as_dict(), 'setup_time_s': t_setup, 'continuation': continuation,
             'condition_estimate': (condition_estimate(lu, D, disc, X)
                                    if problem.estimate_condition else None),
             'solve_time_s': time.perf_counter() - t_start, **problem.meta}
