@@ -55,6 +55,8 @@ def _ros_args(params: dict, remaps=()):
             v = 'true' if v else 'false'
         elif isinstance(v, float):
             v = repr(v)
+        elif isinstance(v, str) and v == '':
+            v = "''"  # an empty string in the YAML the rcl argument parser reads
         args += ['-p', f'{k}:={v}']
     for a, b in remaps:
         args += ['-r', f'{a}:={b}']
@@ -116,7 +118,7 @@ class Processes:
 def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=1000.0,
                  real_time_factor=1.0, lockstep=True, settle=1.0, domain_id=None,
                  plant_elements=None, cache_dir='', log_dir=None, timeout=600.0,
-                 verbose=True) -> dict:
+                 record_sim_time=True, verbose=True) -> dict:
     """Run the whole job once; returns the report dict (and 'output', 'solver', 'log_dir').
 
     ``problem``: further solver parameters (params.py names); ``model`` picks the
@@ -124,6 +126,8 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
     ``plant_elements`` elements (default: the inverse model's ``elements``, and both
     default to 10). ``settle``: simulated seconds recorded after the
     stream ends (residual oscillation). ``domain_id``: default $ROS_DOMAIN_ID or 42.
+    ``record_sim_time``: log times of the recording on the plant's clock (default) or,
+    False, on the wall clock (what benchmarks/stream.py measures jitter with).
     """
     from .recording.analysis import metrics, run_data
 
@@ -142,12 +146,12 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
         output.unlink()
     log_dir = Path(log_dir) if log_dir else Path(tempfile.mkdtemp(prefix='stableinv_run_'))
     say = print if verbose else (lambda *a, **k: None)
-    procs = Processes(_env(domain_id), log_dir)
+    procs = Processes(_env(domain_id), log_dir)   # creates log_dir
     sim = {'use_sim_time': True}
     cmd_topic = COMMAND_TOPICS[model]
     try:
-        procs.start('recorder_node', ['-m', 'stableinv_ros.nodes.recorder_node',
-                                      *_ros_args({**sim, 'output': str(output)})])
+        procs.start('recorder_node', ['-m', 'stableinv_ros.nodes.recorder_node', *_ros_args(
+            {'use_sim_time': bool(record_sim_time), 'output': str(output)})])
         procs.start('plant_node', ['-m', 'stableinv_ros.nodes.plant_node', *_ros_args({
             'model': model, 'elements': int(plant_elements), 'real_time_factor':
             float(real_time_factor), 'lockstep': bool(lockstep), 'step': 1.0 / float(rate)})])
@@ -156,15 +160,29 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
             remaps=[('/player_node/feedforward', '/solver_node/feedforward')])])
         procs.start('solver_node', ['-m', 'stableinv_ros.nodes.solver_node', *_ros_args(
             {**values, 'cache_dir': cache_dir})])
-        client = subprocess.run(
+        client = subprocess.Popen(
             [sys.executable, '-m', 'stableinv_ros.pipeline', '--client',
              '--timeout', str(timeout), '--settle', str(settle), '--rtf', str(real_time_factor),
              '--command-topic', cmd_topic],
-            env=procs.env, capture_output=True, text=True, timeout=timeout + 120)
+            env=procs.env, stdout=open(log_dir / 'client.out', 'wb'),
+            stderr=open(log_dir / 'client.log', 'wb'))
+        deadline = time.monotonic() + timeout + 120
+        try:
+            while client.poll() is None:
+                procs.check_alive()          # a node that died ends the run at once
+                if time.monotonic() > deadline:
+                    raise PipelineError(f'the run did not finish within {timeout + 120:g} s')
+                time.sleep(0.1)
+        finally:
+            if client.poll() is None:
+                stop_process(client, 'client')
+        client.wait(timeout=10)
+        out = (log_dir / 'client.out').read_text(errors='replace')
+        err = (log_dir / 'client.log').read_text(errors='replace')
         procs.check_alive()
         if client.returncode != 0:
-            raise PipelineError(f'run failed: {client.stderr.strip()[-1500:]}')
-        info = json.loads(client.stdout.strip().splitlines()[-1])
+            raise PipelineError(f'run failed: {err.strip()[-1500:]}')
+        info = json.loads(out.strip().splitlines()[-1])
         say(f'solver: {info["solver"]}')
         say(f'player: {info["start"]}')
     except BaseException:

@@ -121,3 +121,31 @@ def test_replay_republishes_with_timing_and_qos(demo, ros_env, tmp_path):
     t_b = np.array([r[1] for r in again.raw if r[0] == '/plant_node/output']) * 1e-9
     ratio = (t_a[-1] - t_a[0]) / (t_b[-1] - t_b[0])
     assert ratio == pytest.approx(2.0, rel=0.1)
+
+
+def test_ancf_closed_loop_reproduces_the_offline_simulation(ros_env, tmp_path):
+    """The velocity-controlled ANCF arm (N = 4 for plant and inverse model, to stay quick)."""
+    from stableinv_ros.models.ancf.manipulator import AncfManipulator
+    from stableinv_ros.pipeline import run_pipeline
+    from stableinv_ros.recording.cache import ResultCache
+    from stableinv_ros.simulation import simulate
+    rep = run_pipeline(output=tmp_path / 'ancf.mcap', model='ancf', problem={'elements': 4},
+                       cache_dir=str(tmp_path / 'cache'), log_dir=tmp_path / 'logs',
+                       domain_id=int(ros_env['ROS_DOMAIN_ID']), settle=0.5, verbose=False)
+    assert rep['samples_sent'] == rep['samples_recorded'] > 1000
+    run = run_data(rep['output'])
+    assert run.feedforward.input_kind == 'velocity'
+    assert run.topics['commands'] == '/velocity_controller/commands'
+    from stableinv_ros import params as P
+    values = P.defaults()
+    values.update(model='ancf', elements=4)
+    res = ResultCache(tmp_path / 'cache').get(values)
+    assert res is not None, 'the solver cached its result under the parameter hash'
+    off = simulate(AncfManipulator(elements=4), res.t, res.u, res.t[-1] + 0.5,
+                   interpolation='linear')
+    t = run.t_z - run.t_zd[0] + res.t[0]
+    keep = (t >= off.t[0]) & (t <= off.t[-1])
+    diff = np.degrees(np.abs(run.z[keep, 0] - np.interp(t[keep], off.t, off.z[:, 0])))
+    assert diff.max() < 0.05, diff.max()
+    assert np.degrees(run.z[-1, 0]) == pytest.approx(30.0, abs=0.05)
+    assert len(run.shapes) > 10 and run.shapes[-1].shape == (4 * 4 + 1, 3)

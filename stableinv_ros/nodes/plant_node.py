@@ -72,7 +72,7 @@ PARAMS = (
           help='simulated seconds per wall second; 0 = as fast as possible', group='plant'),
     Param('lockstep', bool, False, help='while commands arrive, wait for one each step',
           group='plant'),
-    Param('lockstep_timeout', float, 0.05, 's', 0.0, 10.0,
+    Param('lockstep_timeout', float, 1.0, 's', 0.0, 60.0,
           help='longest wall-time wait for a command in lockstep mode', group='plant'),
     Param('command_topic', str, '', help="'' = by input kind (velocity/effort controller)",
           group='plant'),
