@@ -193,5 +193,9 @@ def test_player_streams_a_result_file_and_answers_busy(ros_context, spinner, tmp
     assert wait_until(lambda: not player.streaming, 20.0)
     assert wait_until(lambda: len(got) == player.samples_sent, 5.0)
     assert player.samples_sent + player.samples_skipped == total
-    np.testing.assert_array_equal([m.data[0] for m in got[:5]],
-                                  player._schedule.commands[:5, 0])
+    # what arrived is the schedule, in order (a late wall timer skips samples, never reorders)
+    sched = list(player._schedule.commands[:, 0])
+    pos = -1
+    for m in got:
+        pos = sched.index(m.data[0], pos + 1)
+    assert got[-1].data[0] == 0.0 and pos == len(sched) - 1
