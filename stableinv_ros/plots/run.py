@@ -66,7 +66,12 @@ def plot_run(run: RunData, outdir, snapshots: int = 8) -> list[Path]:
 
     fig, ax = plt.subplots(figsize=(5, 5))
     if run.shapes:
-        idx = np.unique(np.linspace(0, len(run.shapes) - 1, snapshots).round().astype(int))
+        # snapshots spread over the stream (pre-actuation, motion, post-actuation)
+        window = np.arange(len(run.shapes))
+        if len(run.t_zd):
+            inside = np.nonzero((run.t_shape >= run.t_zd[0]) & (run.t_shape <= run.t_zd[-1]))[0]
+            window = inside if len(inside) else window
+        idx = np.unique(window[np.linspace(0, len(window) - 1, snapshots).round().astype(int)])
         cmap = plt.get_cmap('viridis')
         for j, i in enumerate(idx):
             pts = run.shapes[i]
