@@ -51,7 +51,8 @@ class Problem:
     select_end: list | None = None     # approx: indices into [q, v] pinned at Tf
     tol: float = 1e-10
     max_iter: int = 30
-    initial_guess: np.ndarray | None = None   # (2K+1, nx) or None: rigid motion
+    initial_guess: np.ndarray | None = None   # (2K+1, nx); overrides ``guess``
+    guess: str = 'auto'         # 'auto' | 'rigid' | 'paper' | 'coarse' (README "Initial guess")
     progress: Callable | None = None          # progress(stage: str, fraction: float)
     estimate_condition: bool = False          # 1-norm condition estimate into meta
     meta: dict = field(default_factory=dict)
@@ -192,7 +193,32 @@ def prepare(problem: Problem):
 
 
 def solve(problem: Problem) -> Result:
-    """Stable inversion of ``problem``; see the module docstring."""
+    """Stable inversion of ``problem``; see the module docstring.
+
+    With ``guess='auto'`` a failure from the rigid motion on the ANCF arm is
+    retried with mesh continuation and then with the paper's stiff-arm guess
+    (README "Initial guess"); the attempts are listed in meta['attempts'].
+    """
+    if problem.guess != 'auto' or problem.initial_guess is not None \
+            or problem.model.name != 'ancf':
+        return _solve(problem)
+    errors = []
+    for kind in ('rigid', 'coarse', 'paper'):
+        if kind == 'coarse' and problem.model.N <= COARSE_ELEMENTS:
+            continue
+        try:
+            res = _solve(replace(problem, guess=kind))
+        except ConvergenceError as exc:
+            errors.append(f'{kind}: {exc}')
+            continue
+        res.meta['attempts'] = errors + [f'{kind}: converged']
+        return res
+    raise ConvergenceError('stable inversion failed from every initial guess:\n  '
+                           + '\n  '.join(errors))
+
+
+def _solve(problem: Problem) -> Result:
+    """One attempt with the initial guess the problem names."""
     t_start = time.perf_counter()
     report = problem.progress or (lambda stage, frac: None)
     report('setup', 0.0)
@@ -212,7 +238,7 @@ def solve(problem: Problem) -> Result:
                              approx.extras['effort']], axis=1).ravel()
         continuation = {'from': 'approx', 'newton': approx.meta['newton']}
     else:
-        X0 = inv.rigid_guess(grid.t).ravel()
+        X0, continuation = initial_guess(problem, inv, grid, info)
     if X0.size != disc.size:
         raise ParameterError(f'initial_guess has {X0.size} entries, the grid needs {disc.size}')
     t_setup = time.perf_counter() - t_start
@@ -238,6 +264,7 @@ def solve(problem: Problem) -> Result:
         raise SingularInverseError('the solution is not finite')
     check_regular(inv, grid.t, Pts)
     u, du = _input_from_solution(inv, grid, Pts)
+    check_smooth(u)
     q, v = Pts[:, :inv.n], Pts[:, inv.n:2 * inv.n]
     report('done', 1.0)
     meta = {'model': problem.model.describe(), 'trajectory': problem.z_d.describe(),
@@ -256,6 +283,65 @@ def solve(problem: Problem) -> Result:
               'lam': Pts[:, 3 * inv.n:3 * inv.n + inv.nc], 'u_dot': du}
     return Result(t=grid.t, u=u, q=q, v=v, z=problem.model.output(q), z_d=problem.z_d(grid.t),
                   meta=meta, extras=extras)
+
+
+GUESSES = ('auto', 'rigid', 'paper', 'coarse')
+#: mesh continuation: the coarse mesh of the 'coarse' guess
+COARSE_ELEMENTS = 4
+
+
+def initial_guess(problem: Problem, inv: InverseModel, grid: SimpsonGrid, info: dict):
+    """Starting point X0 (flat) for Newton and a note for meta (README "Initial guess").
+
+    'rigid': the rest shape carried along z_d (the rigid motion; no simulation).
+    'paper': the paper's guess -- u_rigid = z_d' applied to the arm with E = 1.2e9 Pa
+             in a forward simulation, its states sampled on the grid.
+    'coarse': mesh continuation for ANCF meshes finer than COARSE_ELEMENTS: solve on
+             the coarse mesh (from the rigid motion) and interpolate the solution
+             with the element shape functions.
+    'auto': 'rigid' first; ``solve`` falls back to 'coarse', then 'paper'.
+    """
+    kind = problem.guess
+    if kind not in GUESSES:
+        raise ParameterError(f"guess must be one of {', '.join(GUESSES)}, got {kind!r}")
+    model = problem.model
+    is_ancf = hasattr(model, 'replace') and model.name == 'ancf'
+    if kind == 'auto':   # solve() tries the others in turn on failure
+        kind = 'rigid'
+    if kind in ('paper', 'coarse') and not is_ancf:
+        raise ParameterError(f"guess '{kind}' is defined for the ANCF arm only")
+    if kind == 'rigid':
+        return inv.rigid_guess(grid.t).ravel(), {'guess': 'rigid'}
+    if kind == 'coarse':
+        from ..models.ancf.mesh import transfer_matrix
+
+        if model.N <= COARSE_ELEMENTS:
+            return inv.rigid_guess(grid.t).ravel(), {'guess': 'rigid'}
+        coarse_model = model.replace(elements=COARSE_ELEMENTS)
+        coarse = solve(replace(problem, model=coarse_model, pre=info['pre'], post=info['post'],
+                               guess='rigid', progress=None, estimate_condition=False,
+                               initial_guess=None))
+        T = transfer_matrix(coarse_model, model)
+        X = np.concatenate([coarse.q @ T.T, coarse.v @ T.T, coarse.extras['w'] @ T.T,
+                            coarse.extras['lam'], coarse.extras['effort']], axis=1)
+        return X.ravel(), {'guess': 'coarse', 'coarse_elements': COARSE_ELEMENTS,
+                           'coarse_newton': coarse.meta['newton'],
+                           'coarse_time_s': coarse.meta['solve_time_s']}
+    # 'paper': forward simulation of the stiff arm under u_rigid
+    from ..models.rigid_beam import RigidBeamInverse
+    from ..simulation import simulate
+
+    stiff = model.replace(E=1.2e9)
+    t_u, u = RigidBeamInverse(problem.z_d).samples(grid.T0, grid.Tf, step=grid.h / 2)
+    sim = simulate(stiff, t_u, u, grid.Tf, interpolation='simpson', step=grid.h / 2,
+                   q0=model.equilibrium(problem.z_d(np.array([grid.T0]))[0]))
+    cols = lambda a: np.stack([np.interp(grid.t, sim.t, a[:, i]) for i in range(a.shape[1])], 1)
+    q, v = cols(sim.q), cols(sim.v)
+    w = np.gradient(v, grid.t, axis=0)
+    tau = cols(np.atleast_2d(sim.extras['tau']).reshape(sim.t.size, -1)) \
+        if 'tau' in sim.extras else np.zeros((grid.npts, inv.m))
+    X = np.concatenate([q, v, w, np.zeros((grid.npts, inv.nc)), tau], axis=1)
+    return X.ravel(), {'guess': 'paper', 'stiff_E': 1.2e9}
 
 
 def step_weights(inv: InverseModel, grid: SimpsonGrid) -> np.ndarray:
@@ -278,6 +364,30 @@ def condition_estimate(lu, D, disc, X) -> float:
     inv = spla.LinearOperator(J.shape, matvec=lu.solve, rmatvec=lambda b: lu.solve(b, 'T'),
                               dtype=float)
     return float(spla.onenormest(J) * spla.onenormest(inv))
+
+
+#: a u_ffw whose second difference on the h/2 grid exceeds this fraction of its peak
+#: zig-zags: measured 0.002-0.008 on good solutions, ~2 on a spurious one
+ZIGZAG_RATIO = 0.1
+
+
+def check_smooth(u: np.ndarray):
+    """Raise ConvergenceError for a spurious discrete solution with a zig-zagging u.
+
+    The Hermite-Simpson scheme admits modes that alternate between nodes and
+    midpoints (numerics notes Sec. 4); Newton can converge to a solution carrying
+    one. Its u_ffw would track in a simulation that integrates u, yet it is no
+    feedforward a real actuator should get.
+    """
+    peak = np.abs(u).max()
+    if u.shape[0] < 3 or peak == 0.0:
+        return
+    ratio = float(np.abs(np.diff(u, 2, axis=0)).max() / peak)
+    if ratio > ZIGZAG_RATIO:
+        raise ConvergenceError(
+            f'Newton converged to a spurious solution: u_ffw zig-zags between grid points '
+            f'(second difference {ratio:.0%} of its peak, limit {ZIGZAG_RATIO:.0%}); try '
+            "another initial guess (guess='coarse' or 'paper') or horizon")
 
 
 def check_regular(inv: InverseModel, t, Pts, ratio: float = 0.05):

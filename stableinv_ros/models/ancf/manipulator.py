@@ -129,6 +129,15 @@ class AncfManipulator(MultibodyModel):
         # element e uses q[6e : 6e + 12]
         self._elem_idx = 6 * np.arange(self.N)[:, None] + np.arange(12)[None, :]
 
+    def replace(self, **changes) -> 'AncfManipulator':
+        """A copy with some constructor parameters changed (e.g. elements, E)."""
+        kw = dict(elements=self.N, length=self.length, height=self.height,
+                  thickness=self.thickness, E=self.E, rho=self.rho, gravity=self.gravity,
+                  gravity_direction=tuple(self.gravity_direction), alpha_M=self.alpha_M,
+                  beta_K=self.beta_K)
+        kw.update(changes)
+        return AncfManipulator(**kw)
+
     # -- mesh helpers ----------------------------------------------------------
     @property
     def area(self):
