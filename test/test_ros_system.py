@@ -149,3 +149,45 @@ def test_ancf_closed_loop_reproduces_the_offline_simulation(ros_env, tmp_path):
     assert diff.max() < 0.05, diff.max()
     assert np.degrees(run.z[-1, 0]) == pytest.approx(30.0, abs=0.05)
     assert len(run.shapes) > 10 and run.shapes[-1].shape == (4 * 4 + 1, 3)
+
+
+def test_player_takes_the_feedforward_from_a_recording_and_ignores_malformed_ones(
+        demo, ros_context, spinner):
+    import rclpy
+    from rclpy.parameter import Parameter
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+    from conftest import wait_until
+    from stableinv_ros.nodes.player_node import LATCHED, PlayerNode
+    rep, _ = demo
+    player = PlayerNode(context=ros_context, parameter_overrides=[
+        Parameter('trajectory_file', value=rep['output'])])
+    recorded = run_data(rep['output']).feedforward
+    assert player.feedforward is not None
+    np.testing.assert_array_equal(player.feedforward.u, recorded.u)
+    np.testing.assert_array_equal(player.feedforward.z_d, recorded.z_d)
+    # a malformed trajectory on ~/feedforward: warned about, the good one stays
+    pub_node = rclpy.create_node('bad_solver', context=ros_context)
+    pub = pub_node.create_publisher(JointTrajectory, '/player_node/feedforward', LATCHED)
+    bad = JointTrajectory(joint_names=['alpha', 'z_d'])
+    bad.points = [JointTrajectoryPoint(positions=[0.0, float('nan')], velocities=[0.0, 0.0],
+                                       effort=[0.0, 0.0]),
+                  JointTrajectoryPoint(positions=[0.0, 0.0], velocities=[0.0, 0.0],
+                                       effort=[0.0, 0.0])]
+    bad.points[1].time_from_start.nanosec = 1000
+    pub.publish(bad)
+    spinner(player, pub_node)
+    assert wait_until(lambda: pub.get_subscription_count() >= 1, 10.0)
+    assert wait_until(lambda: player.feedforwards_rejected == 1, 10.0)
+    np.testing.assert_array_equal(player.feedforward.u, recorded.u)
+    with pytest.raises(Exception, match='no trajectory_msgs/JointTrajectory'):
+        PlayerNode(context=ros_context, parameter_overrides=[
+            Parameter('trajectory_file', value=str(_empty_recording(rep)))])
+
+
+def _empty_recording(rep):
+    """A valid MCAP with no trajectory in it."""
+    from pathlib import Path
+    from stableinv_ros.recording.bag import BagWriter
+    path = Path(rep['log_dir']) / 'empty.mcap'
+    BagWriter(path).close()
+    return path

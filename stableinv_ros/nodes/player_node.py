@@ -82,6 +82,7 @@ class PlayerNode(Node):
         self._next = 0
         self.samples_sent = 0
         self.samples_skipped = 0
+        self.feedforwards_rejected = 0
         self._cmd_pubs = {}
         self._stream_group = MutuallyExclusiveCallbackGroup()
         self._srv_group = ReentrantCallbackGroup()
@@ -121,6 +122,7 @@ class PlayerNode(Node):
         try:
             ff = feedforward_from_msg(msg)
         except (StableInvError, ValueError) as exc:
+            self.feedforwards_rejected += 1
             self.get_logger().warn(f'ignoring feedforward: {exc}')
             return
         self._set_feedforward(ff, 'topic')
