@@ -1,7 +1,6 @@
 """colcon build of a copy of the package: the layout `ros2 run` needs, and params files."""
 from __future__ import annotations
 
-import os
 import shutil
 import signal
 import subprocess

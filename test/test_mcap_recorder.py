@@ -29,8 +29,9 @@ def _publish(ctx, spinner, n, recorder_wait=15.0):
     from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
     node = rclpy.create_node('test_publisher', context=ctx)
-    latched = node.create_publisher(JointTrajectory, '/solver_node/feedforward',
-                                    QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    latched = node.create_publisher(
+        JointTrajectory, '/solver_node/feedforward',
+        QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
     pub = node.create_publisher(Float64MultiArray, '/velocity_controller/commands', 10)
     msg = JointTrajectory(joint_names=['gamma', 'z_d'])
     msg.points = [JointTrajectoryPoint(positions=[0.1 * k, 0.2 * k], velocities=[1.0, 2.0])
@@ -72,7 +73,8 @@ def test_recorder_records_everything_and_closes_cleanly(ros_env, ros_context, sp
     qos = rec.topics['/solver_node/feedforward'].offered_qos_profiles[0]
     assert qos['durability'] == 'transient_local' and qos['reliability'] == 'reliable'
     # independent readers, message for message and value for value
-    cmds = [m.ros_msg for m in read_ros2_messages(str(path), topics=['/velocity_controller/commands'])]
+    cmds = [m.ros_msg for m in
+            read_ros2_messages(str(path), topics=['/velocity_controller/commands'])]
     assert [list(m.data) for m in cmds] == [[float(k), -0.5 * k] for k in range(500)]
     with AnyReader([path]) as ar:
         conns = [c for c in ar.connections if c.topic == '/solver_node/feedforward']

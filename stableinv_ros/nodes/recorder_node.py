@@ -13,7 +13,6 @@ Diagnostics: ``/diagnostics`` status ``recorder_node: recording`` with message c
 from __future__ import annotations
 
 import sys
-import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue

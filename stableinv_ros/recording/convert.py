@@ -106,7 +106,7 @@ def _joint_angle(result: Result, model):
 
 
 def feedforward_from_result(result: Result, model=None) -> Feedforward:
-    """Feedforward of a solver Result (``meta['input_kind']`` or the model tells torque/velocity)."""
+    """Feedforward of a solver Result; the model (or ``meta['input_kind']``) tells the input kind."""
     kind = getattr(model, 'input_kind', None) or result.meta.get('input_kind') or \
         (result.meta.get('model_info') or {}).get('input_kind') or 'torque'
     name = getattr(model, 'name', None) or result.meta.get('model', '')
