@@ -43,12 +43,17 @@ def trajectory_of(result: Result) -> RestToRest:
 
 
 def simulate_feedforward(result: Result, plant, t_after=2.0, interpolation='simpson',
-                         step=None):
-    """Apply the solver's u_ffw to ``plant`` from T0 to tf + t_after; (Result, Tracking)."""
+                         step=None, nodes_only=False):
+    """Apply the solver's u_ffw to ``plant`` from T0 to tf + t_after; (Result, Tracking).
+
+    ``nodes_only``: use only the node samples (every h, e.g. 100 Hz), as a controller
+    sampling the solver's grid would; else nodes and midpoints (every h/2).
+    """
     from ..simulation import simulate
 
     z_d = trajectory_of(result)
-    sim = simulate(plant, result.t, result.u, z_d.tf + t_after, interpolation=interpolation,
+    t_u, u = (result.t[0::2], result.u[0::2]) if nodes_only else (result.t, result.u)
+    sim = simulate(plant, t_u, u, z_d.tf + t_after, interpolation=interpolation,
                    step=step, z_d=z_d)
     return sim, Tracking.of(sim, z_d.tf)
 
