@@ -128,3 +128,14 @@ def test_out_of_range_parameter_in_a_params_file_is_refused(workspace, ros_env, 
     assert proc.returncode == 2
     assert 'plant_node: error:' in proc.stderr and 'step' in proc.stderr
     assert 'Traceback' not in proc.stderr
+
+
+def test_launch_file_is_valid_python_that_starts_the_four_nodes():
+    import ast
+    path = REPO / 'launch' / 'stableinv_demo.launch.py'
+    tree = ast.parse(path.read_text())
+    assert any(isinstance(n, ast.FunctionDef) and n.name == 'generate_launch_description'
+               for n in tree.body)
+    executables = {kw.value.value for n in ast.walk(tree) if isinstance(n, ast.Call)
+                   for kw in n.keywords if kw.arg == 'executable'}
+    assert executables == set(EXES)

@@ -54,7 +54,8 @@ NODE_PARAMS = (
 class SolverNode(Node):
     def __init__(self, **kwargs):
         super().__init__('solver_node', **kwargs)
-        self._table = declare(self, [P.get(n) for n in PROBLEM] + list(NODE_PARAMS))
+        self._table = declare(self, [P.get(n) for n in PROBLEM] + list(NODE_PARAMS),
+                             read_only=('cache_dir',))
         self._busy = threading.Lock()
         self._group = ReentrantCallbackGroup()
         self._pub = self.create_publisher(JointTrajectory, '~/feedforward', LATCHED)
