@@ -29,6 +29,7 @@ class ServoConsistency:
         self.inv, self.t, self.level = inv, float(t_end), level
         self.include_geometric = include_geometric
         self.k = (inv.nc if include_geometric else 0) + inv.m
+        self._ref = inv.z_d(np.array([self.t]), 0 if level == 'position' else 1)[0]
 
     def _qv(self, x):
         n = self.inv.n
@@ -37,13 +38,12 @@ class ServoConsistency:
     def residual(self, x):
         model, inv = self.inv.model, self.inv
         q, v = self._qv(x)
-        t = np.array([self.t])
         if self.level == 'position':
-            c, s = model.constraints(q)[0], (model.output(q) - inv.z_d(t))[0]
+            c, s = model.constraints(q)[0], model.output(q)[0] - self._ref
         else:
             zero = np.zeros_like(v)
             c = model.constraint_acceleration(q, zero, v)[0][0]  # = C(q) v
-            s = (model.output_acceleration(q, zero, v)[0] - inv.z_d(t, 1))[0]
+            s = model.output_acceleration(q, zero, v)[0][0] - self._ref
         return np.concatenate([c, s]) if self.include_geometric else s
 
     def jacobian(self, x):

@@ -69,6 +69,7 @@ class Discretisation:
                              f'{self.size} unknowns ({bc.k0 + bc.kf} boundary rows given, '
                              f'{self.size - self.bc_row0} needed)')
         self.position_level = inv.level == 'position'
+        self._ref = inv.servo_reference(grid.t)
         self._build_structure()
 
     # -- residual ------------------------------------------------------------
@@ -79,11 +80,11 @@ class Discretisation:
         dyn = inv.dynamics(t, P)
         if self.position_level:
             alg = np.empty((self.npts, p))
-            alg[0::2] = inv.algebraic(t[0::2], P[0::2])
+            alg[0::2] = inv.algebraic(t[0::2], P[0::2], self._ref[0::2])
             mu = P[:, 3 * n:]
             alg[1::2] = mu[1::2] - 0.5 * (mu[0:-1:2] + mu[2::2])
         else:
-            alg = inv.algebraic(t, P)
+            alg = inv.algebraic(t, P, self._ref)
         point = np.concatenate([dyn, alg], axis=1).ravel()
         q, v, w = P[:, :n], P[:, n:2 * n], P[:, 2 * n:3 * n]
         colloc = np.stack([

@@ -89,15 +89,23 @@ class InverseModel:
         mu = X[:, 3 * self.n:]
         return Mw - model.forces(q, v, t) - np.einsum('kij,kj->ki', GT, mu)
 
-    def algebraic(self, t, X):
-        """Residual of eqs. (7)-(8) at the chosen level, shape (K, p)."""
+    def servo_reference(self, t) -> np.ndarray:
+        """What the servo rows compare with: z_d(t) or z_d''(t) by level, (K, m)."""
+        return self.z_d(t) if self.level == 'position' else self.z_d(t, 2)
+
+    def algebraic(self, t, X, ref=None):
+        """Residual of eqs. (7)-(8) at the chosen level, shape (K, p).
+
+        ``ref``: ``servo_reference(t)`` if already computed (the grid is fixed).
+        """
         q, v, w = X[:, :self.n], X[:, self.n:2 * self.n], X[:, 2 * self.n:3 * self.n]
         model = self.model
+        ref = self.servo_reference(t) if ref is None else ref
         if self.level == 'position':
-            return np.concatenate([model.constraints(q), model.output(q) - self.z_d(t)], axis=1)
+            return np.concatenate([model.constraints(q), model.output(q) - ref], axis=1)
         c2 = model.constraint_acceleration(q, v, w)[0]
         h2 = model.output_acceleration(q, v, w)[0]
-        return np.concatenate([c2, h2 - self.z_d(t, 2)], axis=1)
+        return np.concatenate([c2, h2 - ref], axis=1)
 
     # -- Jacobians -------------------------------------------------------------
     def jacobian(self, t, X) -> PointJacobian:
@@ -158,14 +166,13 @@ class InverseModel:
         K = t.shape[0]
         X = np.zeros((K, self.nx))
         eps = 1e-6
-        q = np.array([self.model.equilibrium(zk) for zk in z])
+        q = self.model.equilibria(z)
         dq = np.zeros((K, self.n, self.m))
         d2q = np.zeros((K, self.n, self.m))
         for j in range(self.m):
             e = np.zeros(self.m)
             e[j] = eps
-            qp = np.array([self.model.equilibrium(zk + e) for zk in z])
-            qm = np.array([self.model.equilibrium(zk - e) for zk in z])
+            qp, qm = self.model.equilibria(z + e), self.model.equilibria(z - e)
             dq[:, :, j] = (qp - qm) / (2 * eps)
             d2q[:, :, j] = (qp - 2 * q + qm) / eps ** 2
         X[:, :self.n] = q

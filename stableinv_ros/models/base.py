@@ -160,6 +160,10 @@ class MultibodyModel(ABC):
     def equilibrium(self, z: np.ndarray) -> np.ndarray:
         """Rest configuration q_eq (n,) whose output is z (m,), with v = 0, u = 0."""
 
+    def equilibria(self, z: np.ndarray) -> np.ndarray:
+        """Rest configurations for outputs z (K, m), shape (K, n); override to vectorise."""
+        return np.array([self.equilibrium(zk) for zk in np.atleast_2d(z)])
+
     # -- structure -------------------------------------------------------------
     def sparsity(self) -> Sparsity:
         """Structural non-zeros of the per-point Jacobian blocks (default: dense)."""

@@ -152,6 +152,10 @@ class TwoArm(MultibodyModel):
     def equilibrium(self, z):
         return np.array([float(np.atleast_1d(z)[0]), 0.0])
 
+    def equilibria(self, z):
+        z = np.atleast_2d(z)
+        return np.stack([z[:, 0], np.zeros(z.shape[0])], axis=1)
+
     def sparsity(self):
         mass = np.ones((2, 2), dtype=bool)
         fq = np.array([[False, True], [False, True]])

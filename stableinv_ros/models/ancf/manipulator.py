@@ -353,6 +353,17 @@ class AncfManipulator(MultibodyModel):
         q[:, 4], q[:, 5] = -s, c
         return q.ravel()
 
+    def equilibria(self, z):
+        """Straight undeformed beams at the angles z (K, 1), shape (K, n)."""
+        ang = np.atleast_2d(z)[:, 0]
+        c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
+        x = np.linspace(0.0, self.length, self.N + 1)[None, :]
+        q = np.zeros((ang.size, self.N + 1, 6))
+        q[:, :, 0], q[:, :, 1] = c * x, s * x
+        q[:, :, 2], q[:, :, 3] = c, s
+        q[:, :, 4], q[:, :, 5] = -s, c
+        return q.reshape(ang.size, self.n)
+
     def equilibrium(self, z):
         """Straight undeformed beam at tip angle z (no gravity: Q = 0 there)."""
         return self.straight(float(np.atleast_1d(z)[0]))
