@@ -1,12 +1,16 @@
 """Streaming benchmark: player period jitter at 100 Hz and 1 kHz, plant real-time factor.
 
 Runs the whole pipeline (separate processes, LOCALHOST discovery, its own domain id)
-with the recorder on the wall clock, so the log times of the commands are their
-arrival times at a third process. For each case it prints the period jitter
-|dt - 1/rate| of the commands during the stream (p50 / p99 / max) and the plant's
-achieved real-time factor over the stream (sim-time span / wall-time span of its
-output samples). The plant's step equals the stream period and it runs in lockstep
-(as in the pipeline); the last case is 1 kHz without lockstep for comparison.
+with the recorder on the wall clock. For each case it prints
+  send:  the player's own wall-clock jitter |dt - 1/rate| between successive commands
+         (p50 / p99 / max; from its final /diagnostics status), and its median period;
+  recv:  the same jitter of the commands' arrival times at the recorder (a third process);
+  RTF:   the plant's achieved real-time factor over the stream (sim-time span / wall-time
+         span of its output samples); with lockstep the period is 1/(rate RTF), so the
+         jitter includes that slow-down;
+  err:   max |z - z_d| of the run [deg].
+The plant's step equals the stream period and it runs in lockstep (as in the
+pipeline); one case is 1 kHz without lockstep for comparison.
 
     .venv/bin/python benchmarks/stream.py [--quick]
 """
@@ -39,8 +43,8 @@ def measure(path, rate):
     sim = np.array([s.sec + 1e-9 * s.nanosec for _, s in out])
     inside = (wall >= t[0]) & (wall <= t[-1])
     rtf = (sim[inside][-1] - sim[inside][0]) / (wall[inside][-1] - wall[inside][0])
-    return {'n': len(t), 'p50_ms': np.percentile(jitter, 50), 'p99_ms': np.percentile(jitter, 99),
-            'max_ms': jitter.max(), 'rtf': rtf}
+    return {'n': len(t), 'p50': np.percentile(jitter, 50), 'p99': np.percentile(jitter, 99),
+            'max': jitter.max(), 'rtf': rtf}
 
 
 def main(argv=None):
@@ -53,8 +57,8 @@ def main(argv=None):
     if not args.quick:
         cases.append(('ancf', 1000.0, True, 10))
     tmp = Path(tempfile.mkdtemp(prefix='stableinv_bench_'))
-    print(f'{"model":8s} {"rate":>6s} {"lockstep":>8s} {"samples":>7s} '
-          f'{"p50 ms":>7s} {"p99 ms":>7s} {"max ms":>7s} {"RTF":>6s} {"max err deg":>11s}')
+    print(f'{"model":8s} {"rate":>6s} {"lockstep":>8s} {"samples":>7s} | send jitter ms '
+          f'p50/p99/max (median period) | recv jitter ms p50/p99/max | {"RTF":>5s} | err deg')
     for i, (model, rate, lockstep, elements) in enumerate(cases):
         path = tmp / f'case{i}.mcap'
         problem = {'elements': elements} if elements else None
@@ -62,9 +66,12 @@ def main(argv=None):
                            lockstep=lockstep, settle=0.3, record_sim_time=False,
                            log_dir=tmp / f'logs{i}', verbose=False)
         m = measure(path, rate)
-        print(f'{model:8s} {rate:6.0f} {str(lockstep):>8s} {m["n"]:7d} {m["p50_ms"]:7.3f} '
-              f'{m["p99_ms"]:7.3f} {m["max_ms"]:7.3f} {m["rtf"]:6.3f} '
-              f'{rep["max_abs_error_deg"]:11.4f}', flush=True)
+        p = {k: float(v) for k, v in rep['player'].items() if k.endswith('_ms')}
+        send = (f'{p.get("jitter_p50_ms", np.nan):6.3f}/{p.get("jitter_p99_ms", np.nan):7.3f}/'
+                f'{p.get("jitter_max_ms", np.nan):7.3f} ({p.get("period_p50_ms", np.nan):.3f})')
+        print(f'{model:8s} {rate:6.0f} {str(lockstep):>8s} {m["n"]:7d} | {send:>33s} | '
+              f'{m["p50"]:6.3f}/{m["p99"]:7.3f}/{m["max"]:7.3f}      | {m["rtf"]:5.3f} | '
+              f'{rep["max_abs_error_deg"]:.4f}', flush=True)
     return 0
 
 

@@ -193,7 +193,8 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
     if bad:
         say(f'warning: exit codes {bad} (logs in {log_dir})')
     rep = metrics(run_data(output))
-    rep.update(output=str(output), solver=info['solver'], log_dir=str(log_dir),
+    rep.update(output=str(output), solver=info['solver'], player=info['player'],
+               log_dir=str(log_dir),
                exit_codes=codes, bag_bytes=output.stat().st_size)
     say(format_report(rep))
     return rep

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import sys
 import threading
+import time
 
 import rclpy
 from builtin_interfaces.msg import Time
@@ -40,7 +41,7 @@ from trajectory_msgs.msg import JointTrajectory
 from ..errors import StableInvError
 from ..params import Param
 from ..recording.convert import feedforward_from_msg, feedforward_from_npz, output_names
-from ..recording.stream import StreamSchedule
+from ..recording.stream import StreamSchedule, period_stats
 from ._params import declare
 
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -83,6 +84,8 @@ class PlayerNode(Node):
         self.samples_sent = 0
         self.samples_skipped = 0
         self.feedforwards_rejected = 0
+        self._send_wall = []
+        self.timing = {}     # wall-clock period statistics of the last stream [ms]
         self._cmd_pubs = {}
         self._stream_group = MutuallyExclusiveCallbackGroup()
         self._srv_group = ReentrantCallbackGroup()
@@ -172,6 +175,8 @@ class PlayerNode(Node):
             self._next = 0
             self.samples_sent = 0
             self.samples_skipped = 0
+            self._send_wall = []
+            self.timing = {}
             self._armed = True
             s = self._schedule
         self._report()
@@ -213,6 +218,7 @@ class PlayerNode(Node):
             self.samples_skipped += k - self._next
             cmd = Float64MultiArray(data=[float(x) for x in s.commands[k]])
             self._cmd_pub.publish(cmd)
+            self._send_wall.append(time.monotonic())
             zd = JointState(name=output_names(s.z_d.shape[1]),
                             position=[float(x) for x in s.z_d[k]])
             zd.header.stamp = _time_msg(self._start_ns * 1e-9 + s.times[k])
@@ -222,6 +228,7 @@ class PlayerNode(Node):
             if self._next >= len(s):
                 self._armed = False
                 done = True
+                self.timing = period_stats(self._send_wall, 1.0 / s.rate)
         if done:
             self.get_logger().info(f'stream done: {self.samples_sent} samples sent, '
                                    f'{self.samples_skipped} skipped')
@@ -239,6 +246,7 @@ class PlayerNode(Node):
                      KeyValue(key='rate_hz', value=str(self.get_parameter('rate').value)),
                      KeyValue(key='samples_total',
                               value=str(len(self._schedule) if self._schedule else 0))]
+        st.values += [KeyValue(key=k, value=f'{v:.4f}') for k, v in self.timing.items()]
         msg = DiagnosticArray(status=[st])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diag.publish(msg)

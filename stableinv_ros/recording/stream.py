@@ -68,3 +68,18 @@ class StreamSchedule:
     def index_due(self, elapsed: float) -> int:
         """Index of the last sample due at ``elapsed`` seconds after start (-1: none)."""
         return int(np.searchsorted(self.times, elapsed + 1e-9, side='right')) - 1
+
+
+def period_stats(times, period: float) -> dict:
+    """Wall-clock periods between successive sends and their jitter |dt - period| [ms]."""
+    t = np.asarray(times, dtype=float)
+    if len(t) < 2:
+        return {}
+    dt = np.diff(t)
+    jit = np.abs(dt - period)
+    return {'period_p50_ms': 1e3 * float(np.percentile(dt, 50)),
+            'period_p99_ms': 1e3 * float(np.percentile(dt, 99)),
+            'period_max_ms': 1e3 * float(dt.max()),
+            'jitter_p50_ms': 1e3 * float(np.percentile(jit, 50)),
+            'jitter_p99_ms': 1e3 * float(np.percentile(jit, 99)),
+            'jitter_max_ms': 1e3 * float(jit.max())}
