@@ -118,7 +118,7 @@ class Processes:
 def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=1000.0,
                  real_time_factor=1.0, lockstep=True, settle=1.0, domain_id=None,
                  plant_elements=None, cache_dir='', log_dir=None, timeout=600.0,
-                 record_sim_time=True, verbose=True) -> dict:
+                 record_sim_time=True, offline=False, verbose=True) -> dict:
     """Run the whole job once; returns the report dict (and 'output', 'solver', 'log_dir').
 
     ``problem``: further solver parameters (params.py names); ``model`` picks the
@@ -128,6 +128,8 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
     stream ends (residual oscillation). ``domain_id``: default $ROS_DOMAIN_ID or 42.
     ``record_sim_time``: log times of the recording on the plant's clock (default) or,
     False, on the wall clock (what benchmarks/stream.py measures jitter with).
+    ``offline``: also simulate the solver's result offline (linear interpolation of
+    its samples) and report max |z_closed - z_offline| (``closed_loop_vs_offline_max_deg``).
     """
     from .recording.analysis import metrics, run_data
 
@@ -192,7 +194,10 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
     bad = {k: v for k, v in codes.items() if v not in (0, -2, -15, 130)}
     if bad:
         say(f'warning: exit codes {bad} (logs in {log_dir})')
-    rep = metrics(run_data(output))
+    run = run_data(output)
+    rep = metrics(run)
+    if offline:
+        rep.update(_offline(run, values, cache_dir, plant_elements))
     rep.update(output=str(output), solver=info['solver'], player=info['player'],
                log_dir=str(log_dir),
                exit_codes=codes, bag_bytes=output.stat().st_size)
@@ -200,8 +205,23 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
     return rep
 
 
+def _offline(run, values, cache_dir, plant_elements) -> dict:
+    """The solver's own result (from its cache, else solved here) simulated offline."""
+    from .inversion.solve import problem_from_params, solve
+    from .recording.analysis import offline_difference
+    from .recording.cache import ResultCache
+    from .recording.views import make_model
+    full = P.defaults()
+    full.update(values)
+    result = ResultCache(cache_dir or None).get(full) or solve(problem_from_params(full))
+    return offline_difference(run, result, make_model(values['model'], plant_elements))
+
+
 def format_report(rep: dict) -> str:
-    return '\n'.join([
+    lines = ([f'closed loop vs offline   {rep["closed_loop_vs_offline_max_deg"]:.4f} deg '
+              f'({rep["compared_samples"]} samples)']
+             if 'closed_loop_vs_offline_max_deg' in rep else [])
+    return '\n'.join(lines + [
         f'recording: {rep.get("output", "")} ({rep.get("bag_bytes", 0) / 1024:.1f} KiB)',
         f'max |z - z_d|            {rep["max_abs_error_deg"]:.4f} deg',
         f'RMS |z - z_d|            {rep["rms_error_deg"]:.4f} deg',
@@ -255,6 +275,8 @@ def main(argv=None) -> int:
     ap.add_argument('--log-dir', default=None)
     ap.add_argument('--timeout', type=float, default=600.0)
     ap.add_argument('--json', action='store_true', help='print the report as JSON')
+    ap.add_argument('--offline', action='store_true',
+                    help='also compare with an offline simulation of the same feedforward')
     ap.add_argument('--client', action='store_true', help=argparse.SUPPRESS)
     ap.add_argument('--command-topic', default='', help=argparse.SUPPRESS)
     P.add_cli_arguments(ap, [n for n in ('z_start_deg', 'z_end_deg', 'duration', 'bc', 'pre',
@@ -270,7 +292,8 @@ def main(argv=None) -> int:
                            real_time_factor=args.rtf, lockstep=not args.no_lockstep,
                            settle=args.settle, domain_id=args.domain_id,
                            plant_elements=args.plant_elements, cache_dir=args.cache_dir,
-                           log_dir=args.log_dir, timeout=args.timeout, verbose=not args.json)
+                           log_dir=args.log_dir, timeout=args.timeout, offline=args.offline,
+                           verbose=not args.json)
     except StableInvError as exc:
         print(f'pipeline: error: {exc}', file=sys.stderr)
         return exc.exit_code

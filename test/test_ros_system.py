@@ -147,6 +147,9 @@ def test_ancf_closed_loop_reproduces_the_offline_simulation(ros_env, tmp_path):
     keep = (t >= off.t[0]) & (t <= off.t[-1])
     diff = np.degrees(np.abs(run.z[keep, 0] - np.interp(t[keep], off.t, off.z[:, 0])))
     assert diff.max() < 0.05, diff.max()
+    from stableinv_ros.recording.analysis import offline_difference
+    again = offline_difference(run, res, AncfManipulator(elements=4))
+    assert again['closed_loop_vs_offline_max_deg'] == pytest.approx(diff.max(), abs=1e-3)
     assert np.degrees(run.z[-1, 0]) == pytest.approx(30.0, abs=0.05)
     assert len(run.shapes) > 10 and run.shapes[-1].shape == (4 * 4 + 1, 3)
 

@@ -282,6 +282,9 @@ def main(args=None):
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if rclpy.ok():   # a take racing the SIGINT/SIGTERM shutdown is no error
+            raise
     except (StableInvError, ParameterException) as exc:
         print(f'plant_node: error: {exc}', file=sys.stderr)
         return 2

@@ -164,3 +164,23 @@ def metrics(run: RunData) -> dict:
         't_end_s': float(t[-1]),
         'truncated': bool(run.truncated),
     }
+
+
+def offline_difference(run: RunData, result, model, interpolation: str = 'linear',
+                       step=None) -> dict:
+    """Closed loop vs offline: simulate ``model`` under the solver's ``result`` offline.
+
+    The recording's first streamed sample is the solver's T0 (``result.t[0]``).
+    Returns max |z_closed - z_offline| [deg] over the recorded output samples that
+    fall in the offline run, and how many samples were compared.
+    """
+    from ..simulation import simulate
+    t_end = result.t[-1] + max(0.0, float(run.t_z[-1] - run.t_zd[-1]))
+    off = simulate(model, result.t, result.u, t_end, interpolation=interpolation, step=step)
+    t = run.t_z - run.t_zd[0] + result.t[0]
+    keep = (t >= off.t[0]) & (t <= off.t[-1])
+    z_off = np.stack([np.interp(t[keep], off.t, off.z[:, j]) for j in range(off.z.shape[1])],
+                     axis=1)
+    d = np.degrees(np.abs(run.z[keep] - z_off))
+    return {'closed_loop_vs_offline_max_deg': float(d.max()) if d.size else float('nan'),
+            'compared_samples': int(keep.sum()), 'offline_interpolation': interpolation}
