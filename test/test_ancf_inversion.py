@@ -1,0 +1,404 @@
+"""Stable inversion of the ANCF arm (paper Sec. 4) against independent references.
+
+References used here, none of them sharing code with the path under test:
+
+* central differences of ``Discretisation.residual`` for the analytic sparse
+  Jacobian (N = 1, coarse grid, both boundary-condition kinds);
+* a dense SVD of the equilibrated (Ruiz row/column scaled) Jacobian for rank and
+  condition of the discrete system;
+* the transmission zeros of the linearised arm computed by a different route than
+  ``zero_dynamics``: stiffness by central differences of the elastic forces, the
+  second-order zero pencil det[[s^2 M + K, -B], [H, 0]] = 0 reduced (C, B and H are
+  coordinate selections at the straight beam) to a square (f-1) x (f-1) pencil
+  (K~, M~) in s^2 with a single infinite eigenvalue, solved by QZ; plus the
+  residual of every computed eigenpair in the linearised inverse-model DAE;
+* a plain Newton loop written here (full steps, fresh LU every step) for the
+  convergence order;
+* forward simulations of a finer (10-element) arm for the tracking figures.
+
+Figures (printed with ``pytest -s``) are those of numerics.md Sec. 4.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+import scipy.sparse.linalg as spla
+
+from stableinv_ros.cli import main as cli_main
+from stableinv_ros.errors import ConvergenceError, ParameterError, StableInvError
+from stableinv_ros.inversion.collocation import Discretisation
+from stableinv_ros.inversion.evaluate import simulate_feedforward, simulate_rigid
+from stableinv_ros.inversion.inverse_model import InverseModel
+from stableinv_ros.inversion.newton import newton
+from stableinv_ros.inversion.solve import Problem, prepare, solve, step_weights
+from stableinv_ros.inversion.zero_dynamics import zero_dynamics
+from stableinv_ros.models.ancf.manipulator import AncfManipulator
+from stableinv_ros.trajectories import RestToRest
+
+Z_D = RestToRest.from_degrees(0.0, 30.0, 1.0)
+#: the coarse N = 1 problem of the Jacobian and rank checks
+COARSE = dict(pre=0.1, post=0.1, step=0.1)
+
+
+def stack(res):
+    """The point unknowns (2K+1, nx) = [q, v, w, lam, tau] of a solver Result."""
+    return np.concatenate([res.q, res.v, res.extras['w'], res.extras['lam'],
+                           res.extras['effort']], axis=1)
+
+
+def ruiz(J, sweeps=40):
+    """Ruiz equilibration: alternate sqrt row/column max-norm scaling -> D_r J D_c."""
+    A = np.array(J, dtype=float)
+    for _ in range(sweeps):
+        A = A / np.sqrt(np.abs(A).max(axis=1))[:, None]
+        A = A / np.sqrt(np.abs(A).max(axis=0))[None, :]
+    return A
+
+
+def coarse_discretisation(bc):
+    problem = Problem(model=AncfManipulator(elements=1), z_d=Z_D, bc=bc, **COARSE)
+    inv, zd, grid, bcs, info = prepare(problem)
+    return inv, grid, Discretisation(inv, grid, bcs)
+
+
+@pytest.fixture(scope='module')
+def n4():
+    """N = 4, paper defaults (bc='approx', automatic dT, h = 0.01 s)."""
+    return solve(Problem(model=AncfManipulator(elements=4), z_d=Z_D))
+
+
+@pytest.fixture(scope='module')
+def plant10():
+    return AncfManipulator(elements=10)
+
+
+# -- the discrete system ----------------------------------------------------------
+@pytest.mark.parametrize('bc', ['approx', 'original'])
+def test_discrete_jacobian_matches_central_differences(bc):
+    inv, grid, disc = coarse_discretisation(bc)
+    n, p = inv.n, inv.p
+    assert disc.size == grid.npts * inv.nx == 975
+    # a generic point: the rigid motion, deformed, moving, with non-zero reactions
+    rng = np.random.default_rng(7)
+    scale = np.r_[np.full(n, 1e-3), np.full(n, 1e-2), np.full(n, 1e-1), np.ones(p)]
+    X = (inv.rigid_guess(grid.t) + scale * rng.normal(size=(grid.npts, inv.nx))).ravel()
+    J = disc.jacobian(X).toarray()
+    J_fd = np.empty_like(J)
+    for j in range(X.size):
+        eps = 1e-6 * max(1.0, abs(X[j]))
+        xp, xm = X.copy(), X.copy()
+        xp[j] += eps
+        xm[j] -= eps
+        J_fd[:, j] = (disc.residual(xp) - disc.residual(xm)) / (2 * eps)
+    col_max = np.abs(J_fd).max(axis=0)
+    row_max = np.abs(J_fd).max(axis=1)
+    assert col_max.min() > 0 and row_max.min() > 0
+    col_err = (np.abs(J - J_fd).max(axis=0) / col_max).max()
+    row_err = (np.abs(J - J_fd).max(axis=1) / row_max).max()
+    print(f'\n[{bc}] N=1 Jacobian {J.shape}, |entries| {np.abs(J[J != 0]).min():.1e}..'
+          f'{np.abs(J).max():.1e}; FD error column-relative {col_err:.2e}, '
+          f'row-relative {row_err:.2e}')
+    assert col_err < 1e-6
+    assert row_err < 1e-6
+
+
+@pytest.mark.parametrize('bc', ['approx', 'original'])
+def test_discrete_system_square_and_regular(bc):
+    """Square, full rank at the discrete solution; the equilibrated condition is moderate."""
+    inv, grid, disc = coarse_discretisation(bc)
+    # Newton on the discrete system itself (solve() adds checks meant for fine grids)
+    X, rep, lu, D = newton(disc.residual, disc.jacobian, inv.rigid_guess(grid.t).ravel(),
+                           weights=step_weights(inv, grid))
+    J = disc.jacobian(X).toarray()
+    assert J.shape == (disc.size, disc.size)
+    s_raw = np.linalg.svd(J, compute_uv=False)
+    s_row = np.linalg.svd(D[:, None] * J, compute_uv=False)     # Newton's row scaling
+    A = ruiz(J)
+    s = np.linalg.svd(A, compute_uv=False)
+    rank = int(np.sum(s > s[0] * A.shape[0] * np.finfo(float).eps))
+    cond = s[0] / s[-1]
+    print(f'\n[{bc}] N=1 h=0.1: {disc.size} unknowns, Newton {rep.iterations} it '
+          f'(res {rep.residual[-1]:.1e}); cond raw {s_raw[0] / s_raw[-1]:.2e}, '
+          f'row-scaled {s_row[0] / s_row[-1]:.2e}, equilibrated {cond:.2e}; rank {rank}')
+    assert rank == disc.size
+    assert cond < 1e8            # measured 3.5e6 (approx), 2.9e6 (original)
+    assert s_raw[0] / s_raw[-1] > 1e3 * cond     # scaling matters: raw ~1e13
+
+
+# -- zero dynamics ---------------------------------------------------------------
+def reference_zeros(model):
+    """Transmission zeros of the linearised arm at the straight beam, independently.
+
+    M q'' = -K q + C^T lam + B tau, C q = 0, H q = 0 with K = -dQ/dq by central
+    differences. At the straight beam along x, C selects e1, e2, B = -d/de5 (gamma =
+    atan2(-e5, e6), e6 = 1) and H = d/dr2(tip): a zero s has (s^2 M + K) dq in
+    span(C^T, B) with dq free of e1, e2 and r2(tip). Dropping those columns and the
+    rows e1, e2, e5 gives the square pencil K~ x = mu M~ x, s^2 = -mu.
+    """
+    n = model.n
+    q0 = model.straight(0.0)
+    K = np.empty((n, n))
+    for j in range(n):
+        e = np.zeros(n)
+        e[j] = 1e-6
+        K[:, j] = -(model.elastic_forces((q0 + e)[None])[0]
+                    - model.elastic_forces((q0 - e)[None])[0]) / 2e-6
+    tip_r2 = model.tip[1]
+    rows = [i for i in range(2, n) if i != 4]
+    cols = [i for i in range(2, n) if i != tip_r2]
+    Mt, Kt = model.M[np.ix_(rows, cols)], K[np.ix_(rows, cols)]
+    a, b = sla.eig(Kt, Mt, right=False, homogeneous_eigvals=True)
+    finite = np.abs(b) > 1e-10 * np.abs(a)
+    s = np.sqrt(-(a[finite] / b[finite]).astype(complex))
+    return np.concatenate([s, -s]), int((~finite).sum()), K
+
+
+def test_zero_dynamics_n4_counts_and_independent_zeros():
+    model = AncfManipulator(elements=4)
+    inv = InverseModel(model, Z_D)
+    zd = zero_dynamics(inv, 0.0)
+    ev = zd.eigenvalues
+    s = zd.summary()
+    f = model.n - model.nc
+    print(f"\nN=4 zero dynamics: {ev.size} finite, {s['n_stable']} stable / "
+          f"{s['n_unstable']} unstable / {s['n_centre']} centre, r = {zd.relative_degree}, "
+          f"slowest hyperbolic {zd.slowest_hyperbolic_rate:.4f} 1/s")
+    assert ev.size == 2 * f - 4 == 52
+    assert (s['n_stable'], s['n_unstable'], s['n_centre']) == (10, 10, 32)
+    assert zd.relative_degree == 4
+    assert zd.slowest_hyperbolic_rate == pytest.approx(32.60, abs=0.01)
+    centre = ev[zd.centre]
+    assert np.abs(centre.real).max() < 1e-6 * np.abs(centre).max()
+    assert np.abs(centre.imag).min() == pytest.approx(180.38, abs=0.01)
+
+    ref, n_inf, K = reference_zeros(model)
+    reference_zeros_K = K
+    assert n_inf == 1 and ref.size == 52
+    hyp = np.abs(ref.real) > 1e-6 * np.abs(ref).max()
+    assert (int((ref.real[hyp] < 0).sum()), int((ref.real[hyp] > 0).sum()),
+            int((~hyp).sum())) == (10, 10, 32)
+    slow = np.abs(ref.real[hyp]).min()
+    print(f'reference (second-order zero pencil, QZ): slowest hyperbolic {slow:.6f} 1/s, '
+          f'smallest centre {np.abs(ref.imag[~hyp]).min():.5f} i, '
+          f'largest |s| {np.abs(ref).max():.1f}')
+    assert slow == pytest.approx(zd.slowest_hyperbolic_rate, rel=1e-7)
+    # every eigenvalue has a partner in the reference set (nearest, relative)
+    dist = np.abs(ev[:, None] - ref[None, :]).min(axis=1) / np.abs(ev)
+    assert dist.max() < 1e-6
+    # the slowest real pairs of numerics.md Sec. 4: +-32.6, +-165, +-380, +-672
+    real = np.sort(np.abs(ev[np.abs(ev.imag) < 1e-6 * np.abs(ev)].real))[::2]
+    np.testing.assert_allclose(real, [32.603, 165.18, 379.92, 671.81], rtol=1e-4)
+
+    # relative degree 4 on the constrained system: H M^-1 B = 0, H M^-1 K M^-1 B != 0
+    q0 = model.straight(0.0)[None]
+    C, B, H = model.constraint_jacobian(q0)[0], model.input_matrix(q0)[0], \
+        model.output_jacobian(q0)[0]
+    N = sla.null_space(C)
+    Mr, Kr, br, hr = N.T @ model.M @ N, N.T @ K @ N, N.T @ B[:, 0], H[0] @ N
+    x1 = np.linalg.solve(Mr, br)
+    x2 = np.linalg.solve(Mr, Kr @ x1)
+    assert abs(hr @ x1) <= 1e-14 * np.linalg.norm(hr) * np.linalg.norm(x1)
+    assert abs(hr @ x2) > 1e-6 * np.linalg.norm(hr) * np.linalg.norm(x2)
+
+    # each eigenpair solves the linearised inverse-model DAE with some multipliers:
+    # (lam^2 M + K) dq = C^T dlam + B dtau, C dq = 0, H dq = 0, dv = lam dq
+    G = np.hstack([C.T, B])
+    _, fq = model.elastic_forces_jacobian(q0)
+    K = -fq[0]          # analytic here: the FD stiffness is good to ~2e-10 of its max only
+    assert np.abs(K - reference_zeros_K).max() < 1e-8 * np.abs(K).max()
+    worst = 0.0
+    for k, lam in enumerate(ev):
+        dq, dv = zd.vectors[:model.n, k], zd.vectors[model.n:, k]
+        assert np.linalg.norm(dv - lam * dq) <= 1e-8 * np.linalg.norm(zd.vectors[:, k])
+        lhs = (lam * lam * model.M + K) @ dq
+        mult = np.linalg.lstsq(G.astype(complex), lhs, rcond=None)[0]
+        size = np.linalg.norm(lam * lam * model.M @ dq) + np.linalg.norm(K @ dq)
+        worst = max(worst, np.linalg.norm(lhs - G @ mult) / size,
+                    (np.linalg.norm(C @ dq) + np.linalg.norm(H @ dq)) / np.linalg.norm(dq))
+    print(f'worst eigenpair residual in the DAE: {worst:.1e}')
+    assert worst < 1e-8
+
+
+def test_zero_dynamics_n10_counts():
+    inv = InverseModel(AncfManipulator(elements=10), Z_D)
+    zd = zero_dynamics(inv, 0.0)
+    s = zd.summary()
+    print(f"\nN=10 zero dynamics: {zd.eigenvalues.size} finite, {s['n_stable']}/"
+          f"{s['n_unstable']}/{s['n_centre']}, slowest {zd.slowest_hyperbolic_rate:.4f} 1/s")
+    assert zd.eigenvalues.size == 124
+    assert (s['n_stable'], s['n_unstable'], s['n_centre']) == (22, 22, 80)
+    assert zd.relative_degree == 4
+    assert zd.slowest_hyperbolic_rate == pytest.approx(33.685, abs=0.01)
+    ref, n_inf, _ = reference_zeros(AncfManipulator(elements=10))
+    hyp = np.abs(ref.real) > 1e-6 * np.abs(ref).max()
+    assert np.abs(ref.real[hyp]).min() == pytest.approx(zd.slowest_hyperbolic_rate, rel=1e-7)
+
+
+# -- Newton -------------------------------------------------------------------------
+def test_newton_quadratic_from_rigid_motion_and_servo_at_nodes(n4):
+    newton_meta = n4.meta['newton']
+    r = newton_meta['residual']
+    print(f"\nN=4 solve: {newton_meta['iterations']} iterations, "
+          f"{newton_meta['factorisations']} factorisations, residuals "
+          + ' '.join(f'{x:.2e}' for x in r) + f"; {n4.meta['solve_time_s']:.2f} s, "
+          f"{n4.meta['unknowns']} unknowns, dT = {n4.meta['pre']:.2f} s")
+    assert n4.meta['unknowns'] == n4.t.size * (3 * 30 + 3)
+    assert r[-1] < 1e-10
+    assert newton_meta['iterations'] <= 6
+    # the last two steps square the residual up to a constant (measured 0.11, 0.20)
+    for a, b in zip(r[-3:-1], r[-2:]):
+        assert b <= 10.0 * a * a
+    # servo and joint constraints at the nodes (position level is imposed there)
+    node_servo = np.abs(n4.z[0::2] - n4.z_d[0::2]).max()
+    print(f'servo error at nodes {node_servo:.1e} rad, at midpoints '
+          f"{n4.meta['midpoint_servo_error_deg']:.1e} deg")
+    assert node_servo < 1e-12
+    assert np.abs(n4.q[0::2, :2]).max() < 1e-12
+    assert n4.meta['midpoint_servo_error_deg'] < 1e-3     # O(h^4): measured 1.5e-5 deg
+
+    # Independently: plain full-step Newton with a fresh LU from the rigid motion;
+    # errors in q against its own limit show order 2 (v carries an unresolved
+    # stiff-mode noise of ~2e-9 that hides the last step).
+    problem = Problem(model=AncfManipulator(elements=4), z_d=Z_D, pre=n4.meta['pre'],
+                      post=n4.meta['post'])
+    inv, _, grid, bcs, _ = prepare(problem)
+    disc = Discretisation(inv, grid, bcs)
+    X = inv.rigid_guess(grid.t).ravel()
+    iterates = [X]
+    for _ in range(6):
+        lu = spla.splu(disc.jacobian(X).tocsc(), permc_spec='NATURAL')
+        X = X + lu.solve(-disc.residual(X))
+        iterates.append(X)
+    nq = 2 * inv.n
+    err = [np.abs((Y - X).reshape(grid.npts, inv.nx)[:, :inv.n]).max() for Y in iterates[:4]]
+    print('plain Newton errors in q: ' + ' '.join(f'{e:.2e}' for e in err)
+          + '; e_k+1 / e_k^2: ' + ' '.join(f'{b / a ** 2:.2f}' for a, b in zip(err, err[1:])))
+    diff = np.abs(X.reshape(grid.npts, inv.nx) - stack(n4))
+    print(f'plain Newton limit vs solve(): |dq| {diff[:, :inv.n].max():.1e}, '
+          f'|dv| {diff[:, inv.n:nq].max():.1e}, |dw, dmu| {diff[:, nq:].max():.1e}')
+    assert diff[:, :nq].max() < 1e-8
+    for a, b in zip(err, err[1:]):
+        assert b <= 10.0 * a * a
+    order = np.log(err[3] / err[2]) / np.log(err[2] / err[1])
+    print(f'observed order {order:.2f}')
+    assert order > 1.6                 # measured 1.87
+
+
+# -- the paper's evaluation --------------------------------------------------------
+def test_paper_case_n4_feedforward_on_10_element_arm(n4, plant10):
+    sim, tr = simulate_feedforward(n4, plant10)
+    assert sim.t[0] == pytest.approx(n4.t[0]) and sim.t[-1] == pytest.approx(Z_D.tf + 2.0)
+    _, zoh = simulate_feedforward(n4, plant10, interpolation='zoh')
+    _, lin = simulate_feedforward(n4, plant10, interpolation='linear')
+    _, rig = simulate_rigid(Z_D, plant10, t_start=n4.t[0])
+    print(f'\nu_ffw(N=4) on N=10: simpson max {tr.max_abs_error_deg:.4f} deg, rms '
+          f'{tr.rms_error_deg:.4f}, residual after tf {tr.residual_oscillation_deg:.4f}; '
+          f'linear max {lin.max_abs_error_deg:.4f}; zoh max {zoh.max_abs_error_deg:.4f}; '
+          f'rigid max {rig.max_abs_error_deg:.3f}, residual {rig.residual_oscillation_deg:.3f}')
+    assert tr.max_abs_error_deg <= 0.2
+    assert zoh.max_abs_error_deg > tr.max_abs_error_deg
+    assert 4.0 <= rig.residual_oscillation_deg <= 7.0
+    assert rig.max_abs_error_deg > 20 * tr.max_abs_error_deg
+    assert np.all(np.isfinite(sim.z))
+
+
+def test_n10_inverse_on_10_and_20_element_arms(n4, plant10):
+    res = solve(Problem(model=AncfManipulator(elements=10), z_d=Z_D))
+    _, on10 = simulate_feedforward(res, plant10)
+    _, on20 = simulate_feedforward(res, AncfManipulator(elements=20))
+    _, n4on10 = simulate_feedforward(n4, plant10)
+    print(f"\nN=10 inverse: {res.meta['unknowns']} unknowns, "
+          f"{res.meta['newton']['iterations']} it, {res.meta['solve_time_s']:.2f} s; "
+          f'on N=10 max {on10.max_abs_error_deg:.4f} deg, on N=20 max '
+          f'{on20.max_abs_error_deg:.4f} deg')
+    assert on10.max_abs_error_deg < 0.01
+    # at the default 5 ms simulator step that figure is the simulator's own error
+    # (default_step: ~3e-3 deg); at 1 ms the inverse of the plant itself tracks to
+    # ~5e-4 deg (measured 4.7e-4 at 1 ms, 4.9e-4 at 0.25 ms)
+    _, fine = simulate_feedforward(res, plant10, step=1e-3)
+    print(f'on N=10 with a 1 ms simulator step: max {fine.max_abs_error_deg:.5f} deg')
+    assert fine.max_abs_error_deg < 1e-3
+    assert on20.max_abs_error_deg < 0.05
+    assert on10.max_abs_error_deg < 0.2 * n4on10.max_abs_error_deg
+
+
+# -- horizon and boundary conditions -----------------------------------------------
+def on_transition(res):
+    """u_ffw on [t0, tf] keyed by the time in half steps (grids of equal h line up)."""
+    keep = (res.t >= Z_D.t0 - 1e-9) & (res.t <= Z_D.tf + 1e-9)
+    h2 = 0.5 * res.meta['step']
+    return dict(zip(np.round(res.t[keep] / h2).astype(int), res.u[keep, 0]))
+
+
+def relative_change(a, b):
+    a, b = on_transition(a), on_transition(b)
+    assert set(a) == set(b)
+    k = sorted(a)
+    ua, ub = np.array([a[i] for i in k]), np.array([b[i] for i in k])
+    return np.abs(ua - ub).max() / np.abs(ua).max()
+
+
+def test_horizon_doubling_and_original_bc(n4):
+    dT = n4.meta['pre']
+    assert dT == pytest.approx(0.36)   # ln(1e10) / (2 * 32.6) rounded up to 0.01 s
+    long = solve(Problem(model=AncfManipulator(elements=4), z_d=Z_D, pre=2 * dT, post=2 * dT))
+    orig = solve(Problem(model=AncfManipulator(elements=4), z_d=Z_D, bc='original'))
+    d_long = relative_change(n4, long)
+    d_orig = relative_change(n4, orig)
+    print(f'\ndT {dT:.2f} -> {2 * dT:.2f} s: u_ffw on [t0, tf] changes by {d_long:.2e} of its '
+          f'peak (target 1e-3); approx vs original {d_orig:.2e}')
+    assert d_long < 1.5e-3
+    assert d_orig < 1e-3
+
+
+# -- requests the method cannot meet --------------------------------------------------
+def rigid_start(problem):
+    """The problem with the rigid motion as explicit initial guess (one Newton run,
+    no fallback guesses)."""
+    inv, _, grid, _, _ = prepare(problem)
+    problem.initial_guess = inv.rigid_guess(grid.t)
+    return problem
+
+
+def test_too_fast_trajectory_is_a_clear_error():
+    fast = RestToRest.from_degrees(0.0, 90.0, 0.05)
+    with pytest.raises(StableInvError) as info:
+        solve(rigid_start(Problem(model=AncfManipulator(elements=2), z_d=fast)))
+    assert type(info.value) is not StableInvError
+    assert 'converge' in str(info.value) or 'singular' in str(info.value)
+
+
+def test_iteration_limit_is_a_convergence_error():
+    with pytest.raises(ConvergenceError, match='did not converge in 1 iterations') as info:
+        solve(rigid_start(Problem(model=AncfManipulator(elements=4), z_d=Z_D, max_iter=1)))
+    assert len(info.value.history) == 2 and np.all(np.isfinite(info.value.history))
+
+
+@pytest.mark.parametrize('make, name', [
+    (lambda: AncfManipulator(elements=0), 'elements'),
+    (lambda: AncfManipulator(elements=2.5), 'elements'),
+    (lambda: AncfManipulator(elements=4, E=-1.0), 'E'),
+    (lambda: solve(Problem(model=AncfManipulator(elements=1), z_d=Z_D, step=0.5)), 'step'),
+    (lambda: solve(Problem(model=AncfManipulator(elements=1), z_d=Z_D, step=0.0)), 'step'),
+    (lambda: solve(Problem(model=AncfManipulator(elements=1), z_d=Z_D, step=1e-5)), 'step'),
+    (lambda: solve(Problem(model=AncfManipulator(elements=1), z_d=Z_D, bc='exact')), 'bc'),
+    (lambda: solve(Problem(model=AncfManipulator(elements=1), z_d=Z_D, pre=50.0)), 'pre'),
+])
+def test_bad_parameters_name_the_parameter(make, name):
+    with pytest.raises(ParameterError, match=rf'^{name} must'):
+        make()
+
+
+@pytest.mark.parametrize('argv, code, text', [
+    (['--elements', '0'], 2, 'elements must'),
+    (['--elements', '1', '--step', '0.5'], 2, 'step must'),
+    (['--elements', '4', '--max-iter', '1'], 4, 'did not converge'),
+])
+def test_cli_bad_requests_exit_non_zero(tmp_path, capsys, argv, code, text):
+    out = tmp_path / 'r.npz'
+    rc = cli_main(['solve', 'ancf', '--out', str(out)] + argv)
+    err = capsys.readouterr().err
+    assert rc == code
+    assert text in err and 'Traceback' not in err
+    assert not out.exists()
