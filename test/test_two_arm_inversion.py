@@ -269,3 +269,11 @@ def test_cli_study(tmp_path, capsys):
     ratio = float(text.split('ratio')[-1])
     assert abs(ratio - 1) < 0.05
     assert (tmp_path / 'two_arm_convergence_error.png').exists()
+
+
+def test_zigzag_solutions_are_rejected(original):
+    from stableinv_ros.inversion.solve import check_smooth
+    check_smooth(original.u, original.t, Z_D)                  # the real solution passes
+    zig = original.u + 0.3 * np.abs(original.u).max() * (-1.0) ** np.arange(original.t.size)[:, None]
+    with pytest.raises(ConvergenceError, match='zig-zags'):
+        check_smooth(zig, original.t, Z_D)

@@ -264,7 +264,7 @@ def _solve(problem: Problem) -> Result:
         raise SingularInverseError('the solution is not finite')
     check_regular(inv, grid.t, Pts)
     u, du = _input_from_solution(inv, grid, Pts)
-    check_smooth(u)
+    check_smooth(u, grid.t, problem.z_d)
     q, v = Pts[:, :inv.n], Pts[:, inv.n:2 * inv.n]
     report('done', 1.0)
     meta = {'model': problem.model.describe(), 'trajectory': problem.z_d.describe(),
@@ -366,27 +366,36 @@ def condition_estimate(lu, D, disc, X) -> float:
     return float(spla.onenormest(J) * spla.onenormest(inv))
 
 
-#: a u_ffw whose second difference on the h/2 grid exceeds this fraction of its peak
-#: zig-zags: measured 0.002-0.008 on good solutions, ~2 on a spurious one
+#: a u_ffw whose second difference on the grid exceeds this fraction of its peak
+#: (or ZIGZAG_FACTOR times that of z_d' on the same grid, for coarse grids) zig-zags:
+#: good solutions measured 0.002-0.008 at h = 0.01 s, a spurious one ~2
 ZIGZAG_RATIO = 0.1
+ZIGZAG_FACTOR = 5.0
 
 
-def check_smooth(u: np.ndarray):
+def check_smooth(u: np.ndarray, t: np.ndarray, z_d):
     """Raise ConvergenceError for a spurious discrete solution with a zig-zagging u.
 
-    The Hermite-Simpson scheme admits modes that alternate between nodes and
-    midpoints (numerics notes Sec. 4); Newton can converge to a solution carrying
-    one. Its u_ffw would track in a simulation that integrates u, yet it is no
-    feedforward a real actuator should get.
+    The Hermite-Simpson scheme admits modes that alternate between grid points
+    (numerics notes Sec. 4); Newton can converge to a solution carrying one. Its
+    u_ffw would even track in a simulation that integrates u, yet it is no
+    feedforward a real actuator should get. The measure is the largest second
+    difference of u relative to its peak; on coarse grids a smooth signal has a
+    large one too, so the limit is the larger of ZIGZAG_RATIO and ZIGZAG_FACTOR
+    times the same measure for the desired velocity z_d' on the grid.
     """
-    peak = np.abs(u).max()
-    if u.shape[0] < 3 or peak == 0.0:
+    def roughness(x):
+        peak = np.abs(x).max()
+        return float(np.abs(np.diff(x, 2, axis=0)).max() / peak) if peak > 0 else 0.0
+
+    if u.shape[0] < 3:
         return
-    ratio = float(np.abs(np.diff(u, 2, axis=0)).max() / peak)
-    if ratio > ZIGZAG_RATIO:
+    ratio = roughness(u)
+    limit = max(ZIGZAG_RATIO, ZIGZAG_FACTOR * roughness(z_d(t, 1)))
+    if ratio > limit:
         raise ConvergenceError(
             f'Newton converged to a spurious solution: u_ffw zig-zags between grid points '
-            f'(second difference {ratio:.0%} of its peak, limit {ZIGZAG_RATIO:.0%}); try '
+            f'(second difference {ratio:.0%} of its peak, limit {limit:.0%}); try '
             "another initial guess (guess='coarse' or 'paper') or horizon")
 
 
