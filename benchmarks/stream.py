@@ -10,7 +10,8 @@ with the recorder on the wall clock. For each case it prints
          jitter includes that slow-down;
   err:   max |z - z_d| of the run [deg].
 The plant's step equals the stream period and it runs in lockstep (as in the
-pipeline); one case is 1 kHz without lockstep for comparison.
+pipeline); one case is 1 kHz without lockstep, one samples u_ffw at the start of
+each hold interval instead of its middle (the 0.3 deg of numerics.md Sec. 4).
 
     .venv/bin/python benchmarks/stream.py [--quick]
 """
@@ -52,24 +53,29 @@ def main(argv=None):
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--quick', action='store_true', help='two-link arm only')
     args = ap.parse_args(argv)
-    cases = [('two_arm', 100.0, True, None), ('two_arm', 1000.0, True, None),
-             ('two_arm', 1000.0, False, None)]
+    mid = 'midpoint'
+    cases = [('two_arm', 100.0, True, None, mid), ('two_arm', 1000.0, True, None, mid),
+             ('two_arm', 1000.0, False, None, mid)]
     if not args.quick:
-        cases.append(('ancf', 1000.0, True, 10))
+        cases += [('ancf', 1000.0, True, 10, mid), ('ancf', 100.0, True, 10, mid),
+                  ('ancf', 100.0, True, 10, 'start')]
     tmp = Path(tempfile.mkdtemp(prefix='stableinv_bench_'))
-    print(f'{"model":8s} {"rate":>6s} {"lockstep":>8s} {"samples":>7s} | send jitter ms '
-          f'p50/p99/max (median period) | recv jitter ms p50/p99/max | {"RTF":>5s} | err deg')
-    for i, (model, rate, lockstep, elements) in enumerate(cases):
+    print(f'{"model":8s} {"rate":>6s} {"sample":>8s} {"lockstep":>8s} {"samples":>7s} | '
+          f'send jitter ms p50/p99/max (median period) | recv jitter ms p50/p99/max | '
+          f'{"RTF":>5s} | err deg')
+    for i, (model, rate, lockstep, elements, sample_at) in enumerate(cases):
         path = tmp / f'case{i}.mcap'
         problem = {'elements': elements} if elements else None
         rep = run_pipeline(output=path, model=model, problem=problem, rate=rate,
-                           lockstep=lockstep, settle=0.3, record_sim_time=False,
+                           sample_at=sample_at, lockstep=lockstep, settle=0.3,
+                           record_sim_time=False,
                            log_dir=tmp / f'logs{i}', verbose=False)
         m = measure(path, rate)
         p = {k: float(v) for k, v in rep['player'].items() if k.endswith('_ms')}
         send = (f'{p.get("jitter_p50_ms", np.nan):6.3f}/{p.get("jitter_p99_ms", np.nan):7.3f}/'
                 f'{p.get("jitter_max_ms", np.nan):7.3f} ({p.get("period_p50_ms", np.nan):.3f})')
-        print(f'{model:8s} {rate:6.0f} {str(lockstep):>8s} {m["n"]:7d} | {send:>33s} | '
+        print(f'{model:8s} {rate:6.0f} {sample_at:>8s} {str(lockstep):>8s} {m["n"]:7d} | '
+              f'{send:>33s} | '
               f'{m["p50"]:6.3f}/{m["p99"]:7.3f}/{m["max"]:7.3f}      | {m["rtf"]:5.3f} | '
               f'{rep["max_abs_error_deg"]:.4f}', flush=True)
     return 0

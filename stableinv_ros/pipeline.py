@@ -116,6 +116,7 @@ class Processes:
 
 
 def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=1000.0,
+                 sample_at='midpoint',
                  real_time_factor=1.0, lockstep=True, settle=1.0, domain_id=None,
                  plant_elements=None, cache_dir='', log_dir=None, timeout=600.0,
                  record_sim_time=True, offline=False, verbose=True) -> dict:
@@ -128,6 +129,9 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
     stream ends (residual oscillation). ``domain_id``: default $ROS_DOMAIN_ID or 42.
     ``record_sim_time``: log times of the recording on the plant's clock (default) or,
     False, on the wall clock (what benchmarks/stream.py measures jitter with).
+    ``rate``/``sample_at``: streaming rate [Hz] and where in each hold interval the
+    sample takes u_ffw (see ``stableinv_ros.recording.stream``); the plant's step is
+    1/rate.
     ``offline``: also simulate the solver's result offline (linear interpolation of
     its samples) and report max |z_closed - z_offline| (``closed_loop_vs_offline_max_deg``).
     """
@@ -158,7 +162,7 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
             'model': model, 'elements': int(plant_elements), 'real_time_factor':
             float(real_time_factor), 'lockstep': bool(lockstep), 'step': 1.0 / float(rate)})])
         procs.start('player_node', ['-m', 'stableinv_ros.nodes.player_node', *_ros_args(
-            {**sim, 'rate': float(rate), 'min_subscribers': 2},
+            {**sim, 'rate': float(rate), 'sample_at': sample_at, 'min_subscribers': 2},
             remaps=[('/player_node/feedforward', '/solver_node/feedforward')])])
         procs.start('solver_node', ['-m', 'stableinv_ros.nodes.solver_node', *_ros_args(
             {**values, 'cache_dir': cache_dir})])
@@ -265,6 +269,8 @@ def main(argv=None) -> int:
     ap.add_argument('--model', default=DEFAULT_MODEL, choices=('two_arm', 'ancf'),
                     help=f'inverse model and plant (default {DEFAULT_MODEL})')
     ap.add_argument('--rate', type=float, default=1000.0, help='streaming rate [Hz]')
+    ap.add_argument('--sample-at', default='midpoint', choices=('midpoint', 'start'),
+                    help='where in its hold interval each streamed sample takes u_ffw')
     ap.add_argument('--rtf', type=float, default=1.0, help='plant real-time factor (0 = fast)')
     ap.add_argument('--no-lockstep', action='store_true', help='plant does not wait for commands')
     ap.add_argument('--settle', type=float, default=1.0, help='seconds recorded after the stream')
@@ -289,6 +295,7 @@ def main(argv=None) -> int:
                                              'post', 'step', 'tol', 'max_iter', 'elements')}
     try:
         rep = run_pipeline(output=args.output, model=args.model, problem=problem, rate=args.rate,
+                           sample_at=args.sample_at,
                            real_time_factor=args.rtf, lockstep=not args.no_lockstep,
                            settle=args.settle, domain_id=args.domain_id,
                            plant_elements=args.plant_elements, cache_dir=args.cache_dir,
