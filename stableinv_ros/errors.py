@@ -31,6 +31,12 @@ class ConvergenceError(StableInvError):
         self.last = last
 
 
+class ActuatorLimitError(StableInvError):
+    """The feedforward exists but needs more than the actuator can give."""
+
+    exit_code = 6
+
+
 class SimulationError(StableInvError):
     """A forward simulation failed (a step diverged, a non-finite state)."""
 

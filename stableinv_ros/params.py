@@ -95,6 +95,9 @@ PARAMS: tuple[Param, ...] = (
     _P('tol', float, 1e-10, '', 1e-14, 1e-2, min_exclusive=True,
        help='Newton tolerance on the scaled residual and step'),
     _P('max_iter', int, 30, '', 1, 500, help='maximum Newton iterations'),
+    _P('u_max', float, 0.0, 'rad/s or N m', 0.0, 1e6,
+       help='actuator limit on |u_ffw| (velocity for the ANCF joint, torque for the '
+            'two-link arm); 0 = no limit'),
 )
 
 BY_NAME = {p.name: p for p in PARAMS}

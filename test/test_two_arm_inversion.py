@@ -277,3 +277,13 @@ def test_zigzag_solutions_are_rejected(original):
     zig = original.u + 0.3 * np.abs(original.u).max() * (-1.0) ** np.arange(original.t.size)[:, None]
     with pytest.raises(ConvergenceError, match='zig-zags'):
         check_smooth(zig, original.t, Z_D)
+
+
+def test_actuator_limit_is_a_clear_error(tmp_path, capsys):
+    from stableinv_ros.errors import ActuatorLimitError
+    with pytest.raises(ActuatorLimitError, match='too fast for the actuator'):
+        solve(Problem(TwoArm(), Z_D, step=0.01, u_max=0.05))     # needs 0.109 N m
+    assert solve(Problem(TwoArm(), Z_D, step=0.01, u_max=0.2)).u.max() < 0.2
+    out = tmp_path / 'r.npz'
+    assert cli_main(['solve', 'two-arm', '--u-max', '0.05', '--out', str(out)]) == 6
+    assert 'u_max = 0.05 N m' in capsys.readouterr().err and not out.exists()

@@ -11,7 +11,7 @@ from .progress import Progress
 
 MODELS = {'two-arm': 'two_arm', 'ancf': 'ancf'}
 _FLAGS = ('bc', 'pre', 'post', 'step', 'z_start_deg', 'z_end_deg', 'duration', 'elements',
-          'tol', 'max_iter')
+          'tol', 'max_iter', 'u_max')
 
 
 def register(sub):

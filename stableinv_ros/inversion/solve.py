@@ -21,7 +21,8 @@ from typing import Callable
 import numpy as np
 
 from .. import params as P
-from ..errors import ConvergenceError, ParameterError, SingularInverseError
+from ..errors import (ActuatorLimitError, ConvergenceError, ParameterError,
+                      SingularInverseError)
 from ..models.base import MultibodyModel
 from ..results import Result
 from ..trajectories import RestToRest
@@ -55,6 +56,7 @@ class Problem:
     guess: str = 'auto'         # 'auto' | 'rigid' | 'paper' | 'coarse' (README "Initial guess")
     progress: Callable | None = None          # progress(stage: str, fraction: float)
     estimate_condition: bool = False          # 1-norm condition estimate into meta
+    u_max: float = 0.0          # actuator limit on |u_ffw|; 0: none
     meta: dict = field(default_factory=dict)
 
     def defaults(self) -> dict:
@@ -265,6 +267,13 @@ def _solve(problem: Problem) -> Result:
     check_regular(inv, grid.t, Pts)
     u, du = _input_from_solution(inv, grid, Pts)
     check_smooth(u, grid.t, problem.z_d)
+    if problem.u_max > 0 and np.abs(u).max() > problem.u_max:
+        k = int(np.argmax(np.abs(u).max(axis=1)))
+        unit = 'rad/s' if problem.model.input_kind == 'velocity' else 'N m'
+        raise ActuatorLimitError(
+            f'the trajectory is too fast for the actuator: u_ffw reaches '
+            f'{np.abs(u[k]).max():.4g} {unit} at t = {grid.t[k]:.3f} s, u_max = '
+            f'{problem.u_max:g} {unit}; ask for a longer duration or a smaller motion')
     q, v = Pts[:, :inv.n], Pts[:, inv.n:2 * inv.n]
     report('done', 1.0)
     meta = {'model': problem.model.describe(), 'trajectory': problem.z_d.describe(),
@@ -442,5 +451,5 @@ def problem_from_params(values: dict, progress=None) -> Problem:
     z_d = RestToRest.from_degrees(v['z_start_deg'], v['z_end_deg'], v['duration'])
     return Problem(model=model, z_d=z_d, pre=v['pre'], post=v['post'], step=v['step'],
                    bc=v['bc'], tol=v['tol'], max_iter=v['max_iter'], progress=progress,
-                   estimate_condition=True,
+                   estimate_condition=True, u_max=v['u_max'],
                    meta={'params': v})
