@@ -163,6 +163,11 @@ def test_missing_or_corrupt_file_is_a_clear_error(tmp_path, content, why):
     assert proc.returncode == 6
     assert 'stableinv report: error:' in proc.stderr and why in proc.stderr
     assert 'Traceback' not in proc.stderr
+    proc = subprocess.run([sys.executable, '-c', 'import sys; from stableinv_ros.cli import main;'
+                           ' sys.exit(main())', 'replay', str(path)],
+                          capture_output=True, text=True, timeout=60, cwd=REPO)
+    assert proc.returncode == 6 and 'stableinv replay: error:' in proc.stderr
+    assert why in proc.stderr and 'Traceback' not in proc.stderr
 
 
 def test_report_json_has_exactly_the_contract_keys(tmp_path):

@@ -194,3 +194,26 @@ def _empty_recording(rep):
     path = Path(rep['log_dir']) / 'empty.mcap'
     BagWriter(path).close()
     return path
+
+
+def test_failing_solve_ends_the_pipeline_with_the_reason_and_stops_every_node(ros_env, tmp_path):
+    from pathlib import Path
+    from stableinv_ros.pipeline import PipelineError, run_pipeline
+    out = tmp_path / 'failed.mcap'
+    t0 = time.monotonic()
+    with pytest.raises(PipelineError, match='ConvergenceError'):
+        run_pipeline(output=out, model='two_arm', problem={'max_iter': 1},
+                     cache_dir=str(tmp_path / 'cache'), log_dir=tmp_path / 'logs',
+                     domain_id=int(ros_env['ROS_DOMAIN_ID']), verbose=False)
+    assert time.monotonic() - t0 < 90
+    # no process of this run is left (the recorder's command line names the output file)
+    left = []
+    for proc in Path('/proc').iterdir():
+        try:
+            if proc.name.isdigit() and str(out) in (proc / 'cmdline').read_bytes().decode(
+                    errors='replace'):
+                left.append(proc.name)
+        except OSError:
+            continue
+    assert not left, f'processes left: {left}'
+    assert read_recording(out).topics                 # the recorder closed its file
