@@ -177,8 +177,11 @@ class PlantNode(Node):
         anchor_wall, anchor_sim = time.monotonic(), self._sim.t
         rtf_wall, rtf_sim = anchor_wall, anchor_sim
         self._publish(force=True)
+        last_rtf = g('real_time_factor').value
         while not self._stop.is_set() and self.context.ok():
             rtf = g('real_time_factor').value
+            if rtf != last_rtf:   # a new factor counts from now, without a jump
+                anchor_wall, anchor_sim, last_rtf = time.monotonic(), self._sim.t, rtf
             if rtf > 0:
                 due = anchor_wall + (self._sim.t + self.h - anchor_sim) / rtf
                 now = time.monotonic()

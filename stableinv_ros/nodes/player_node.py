@@ -100,8 +100,9 @@ class PlayerNode(Node):
             self.create_subscription(Clock, '/clock', self._on_clock, 1,
                                      callback_group=self._stream_group)
         else:
-            self.create_timer(1.0 / self.get_parameter('rate').value, self._on_timer,
-                              callback_group=self._stream_group)
+            self._timer_rate = self.get_parameter('rate').value
+            self._timer = self.create_timer(1.0 / self._timer_rate, self._on_timer,
+                                            callback_group=self._stream_group)
         self.create_timer(1.0, self._report, callback_group=self._srv_group)
         path = self.get_parameter('trajectory_file').value
         if path:
@@ -171,6 +172,12 @@ class PlayerNode(Node):
                     self.get_parameter('sample_at').value)
             except StableInvError as exc:
                 return False, str(exc)
+            rate = self.get_parameter('rate').value
+            if getattr(self, '_timer', None) is not None and rate != self._timer_rate:
+                self.destroy_timer(self._timer)      # wall-clock mode follows a new rate
+                self._timer_rate = rate
+                self._timer = self.create_timer(1.0 / rate, self._on_timer,
+                                                callback_group=self._stream_group)
             self._start_ns = None
             self._next = 0
             self.samples_sent = 0
