@@ -13,5 +13,6 @@ solver_node:
     step: 0.01              # Simpson step h [s]
     tol: 1.0e-10
     max_iter: 30
+    u_max: 0.0              # actuator limit on |u_ffw| [rad/s or N m]; 0 = none
     cache_dir: ''           # '' = ~/.cache/stableinv_ros
     use_cache: true

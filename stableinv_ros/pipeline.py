@@ -285,14 +285,12 @@ def main(argv=None) -> int:
                     help='also compare with an offline simulation of the same feedforward')
     ap.add_argument('--client', action='store_true', help=argparse.SUPPRESS)
     ap.add_argument('--command-topic', default='', help=argparse.SUPPRESS)
-    P.add_cli_arguments(ap, [n for n in ('z_start_deg', 'z_end_deg', 'duration', 'bc', 'pre',
-                                         'post', 'step', 'tol', 'max_iter', 'elements')],
-                           overrides={'elements': DEFAULT_ELEMENTS})
+    problem_names = [p.name for p in P.PARAMS if p.name != 'model']
+    P.add_cli_arguments(ap, problem_names, overrides={'elements': DEFAULT_ELEMENTS})
     args = ap.parse_args(argv)
     if args.client:
         return _client_main(args)
-    problem = {n: getattr(args, n) for n in ('z_start_deg', 'z_end_deg', 'duration', 'bc', 'pre',
-                                             'post', 'step', 'tol', 'max_iter', 'elements')}
+    problem = {n: getattr(args, n) for n in problem_names}
     try:
         rep = run_pipeline(output=args.output, model=args.model, problem=problem, rate=args.rate,
                            sample_at=args.sample_at,

@@ -1,14 +1,17 @@
 """Shared fixtures of the ROS tests: discovery on this machine, one domain id per module.
 
-Each ROS test module gets its own ROS_DOMAIN_ID (71..101, from DOMAINS or a hash
-of the module name) so modules running side by side do not see each other, and
-ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST keeps all DDS traffic on this machine.
-Child processes inherit both through ``ros_env``.
+Each ROS test module gets a ROS_DOMAIN_ID of its own in 71..90 (its DOMAINS entry
+if free): the id is held with an exclusive lock file under $TMPDIR for as long as
+the module runs, so two pytest sessions on this machine (two engineers running the
+suite at once) never share a domain. ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST keeps
+all DDS traffic on this machine. Child processes inherit both through ``ros_env``.
 """
 from __future__ import annotations
 
+import fcntl
 import os
 import sys
+import tempfile
 import threading
 import zlib
 from pathlib import Path
@@ -20,16 +23,34 @@ DOMAINS = {'test_ros_nodes': 71, 'test_ros_system': 72, 'test_mcap_recorder': 73
            'test_colcon': 74, 'test_ros_convert': 75, 'test_mcap_bag': 76}
 
 
+FREE = range(71, 91)
+
+
 def _domain(module_name: str) -> int:
     short = module_name.rsplit('.', 1)[-1]
-    return DOMAINS.get(short, 77 + zlib.crc32(short.encode()) % 25)
+    return DOMAINS.get(short, FREE[zlib.crc32(short.encode()) % len(FREE)])
+
+
+def _acquire_domain(preferred: int):
+    """(domain id, open lock file) for the first free id, the preferred one first."""
+    folder = Path(tempfile.gettempdir()) / 'stableinv_ros_domains'
+    folder.mkdir(exist_ok=True)
+    for i in [preferred] + [d for d in FREE if d != preferred]:
+        f = open(folder / f'{i}.lock', 'w')
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return i, f
+        except BlockingIOError:
+            f.close()
+    raise RuntimeError(f'every ROS domain id in {FREE.start}..{FREE.stop - 1} is in use')
 
 
 @pytest.fixture(scope='module')
 def ros_env(request):
     """Environment of this module's ROS processes (also exported to os.environ)."""
+    domain, lock = _acquire_domain(_domain(request.module.__name__))
     env = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-           'ROS_DOMAIN_ID': str(_domain(request.module.__name__)),
+           'ROS_DOMAIN_ID': str(domain),
            'PYTHONPATH': os.pathsep.join(p for p in (str(REPO), os.environ.get('PYTHONPATH'))
                                          if p),
            'PYTHONUNBUFFERED': '1', 'MPLBACKEND': 'Agg'}
@@ -41,6 +62,7 @@ def ros_env(request):
             os.environ.pop(k, None)
         else:
             os.environ[k] = v
+    lock.close()
 
 
 @pytest.fixture

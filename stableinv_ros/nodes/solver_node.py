@@ -1,8 +1,8 @@
 """solver_node: stable inversion on request; the feedforward on a latched topic.
 
 Parameters: every problem parameter of ``stableinv_ros.params`` (model, elements,
-z_start_deg, z_end_deg, duration, bc, pre, post, step, tol, max_iter) with its
-range in the descriptor, plus ``cache_dir`` ('' = ``~/.cache/stableinv_ros``) and
+z_start_deg, z_end_deg, duration, bc, pre, post, step, tol, max_iter, u_max, ...)
+with its range in the descriptor, plus ``cache_dir`` ('' = ``~/.cache/stableinv_ros``) and
 ``use_cache``. Out-of-range or wrong-type sets are refused with the reason.
 
 Service ``~/compute`` (std_srvs/Trigger): solves with the current parameters. The
@@ -41,8 +41,8 @@ from ._params import declare
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-PROBLEM = ('model', 'elements', 'z_start_deg', 'z_end_deg', 'duration', 'bc', 'pre', 'post',
-           'step', 'tol', 'max_iter')
+#: every parameter of the problem table (params.py), so a new one shows up here by itself
+PROBLEM = tuple(p.name for p in P.PARAMS)
 NODE_PARAMS = (
     Param('cache_dir', str, '', help="cache of solved problems; '' = ~/.cache/stableinv_ros",
           group='solver'),

@@ -2,11 +2,14 @@
 
 Memory first, then ``<cache_dir>/<key>.npz`` (default ``~/.cache/stableinv_ros``,
 or ``$XDG_CACHE_HOME/stableinv_ros``). The key is the SHA-256 of the canonical JSON
-of the problem parameters plus a format version, so any change of a value gives a
-new entry. A damaged cache file is ignored (and replaced on the next solve).
+of the problem parameters, a format version and a hash of the solver's source
+(``inversion/``, ``models/``, ``trajectories.py``, ``params.py``, ``results.py``), so
+a changed value or a changed solver gives a new entry. A damaged cache file is
+ignored (and replaced on the next solve).
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -24,8 +27,28 @@ def default_cache_dir() -> Path:
     return Path(base) / 'stableinv_ros'
 
 
+_PKG = Path(__file__).resolve().parent.parent
+_SOURCES = ('inversion', 'models', 'trajectories.py', 'params.py', 'results.py')
+
+
+@functools.lru_cache(maxsize=1)
+def code_hash() -> str:
+    """SHA-256 over the solver's Python sources (sorted by path)."""
+    h = hashlib.sha256()
+    files = []
+    for name in _SOURCES:
+        p = _PKG / name
+        files += sorted(p.rglob('*.py')) if p.is_dir() else [p]
+    for f in files:
+        if f.is_file():
+            h.update(str(f.relative_to(_PKG)).encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()
+
+
 def cache_key(values: dict) -> str:
-    text = json.dumps({'version': CACHE_VERSION, 'params': values}, sort_keys=True)
+    text = json.dumps({'version': CACHE_VERSION, 'code': code_hash(), 'params': values},
+                      sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
