@@ -277,7 +277,7 @@ class PlantNode(Node):
 
 def main(args=None):
     rclpy.init(args=args)
-    node = None
+    node = executor = None
     try:
         node = PlantNode()
         executor = SingleThreadedExecutor()  # short callbacks: lowest latency
@@ -292,6 +292,8 @@ def main(args=None):
         print(f'plant_node: error: {exc}', file=sys.stderr)
         return 2
     finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -261,7 +261,7 @@ class PlayerNode(Node):
 
 def main(args=None):
     rclpy.init(args=args)
-    node = None
+    node = executor = None
     try:
         node = PlayerNode()
         executor = SingleThreadedExecutor()  # short callbacks: lowest latency
@@ -276,6 +276,8 @@ def main(args=None):
         print(f'player_node: error: {exc}', file=sys.stderr)
         return 2
     finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -137,7 +137,7 @@ class RecorderNode(Node):
 
 def main(args=None):
     rclpy.init(args=args)
-    node = None
+    node = executor = None
     try:
         node = RecorderNode()
         executor = SingleThreadedExecutor()  # short callbacks: lowest latency
@@ -152,6 +152,8 @@ def main(args=None):
         print(f'recorder_node: error: {exc}', file=sys.stderr)
         return 2
     finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

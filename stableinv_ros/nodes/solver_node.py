@@ -131,7 +131,7 @@ class SolverNode(Node):
 
 def main(args=None):
     rclpy.init(args=args)
-    node = None
+    node = executor = None
     try:
         node = SolverNode()
         executor = MultiThreadedExecutor(num_threads=4)
@@ -146,6 +146,8 @@ def main(args=None):
         print(f'solver_node: error: {exc}', file=sys.stderr)
         return 2
     finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
