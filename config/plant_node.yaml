@@ -1,7 +1,7 @@
 # plant_node: the simulated manipulator; it publishes /clock.
 plant_node:
   ros__parameters:
-    model: two_arm          # 'ancf' (velocity input) | 'two_arm' (torque input)
+    model: ancf             # 'ancf' (velocity input) | 'two_arm' (torque input)
     elements: 10            # ANCF elements of the plant
     step: 0.001             # plant step = clock period [s]; each command held over it
     substeps: 4             # integrator steps per plant step

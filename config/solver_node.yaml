@@ -2,7 +2,7 @@
 # ros2 run stableinv_ros solver_node --ros-args --params-file config/solver_node.yaml
 solver_node:
   ros__parameters:
-    model: two_arm          # 'two_arm' | 'ancf'
+    model: ancf             # 'ancf' (the paper's Sec. 4 case) | 'two_arm'
     elements: 4             # ANCF elements of the inverse model
     z_start_deg: 0.0        # output at t0 [deg]
     z_end_deg: 30.0         # output at tf [deg]

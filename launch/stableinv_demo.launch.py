@@ -1,6 +1,6 @@
 """Launch the solver, plant, player and recorder (a real ROS 2 install with ros2launch).
 
-    ros2 launch stableinv_ros stableinv_demo.launch.py model:=two_arm output:=bags/run.mcap
+    ros2 launch stableinv_ros stableinv_demo.launch.py model:=ancf output:=bags/run.mcap
     ros2 service call /solver_node/compute std_srvs/srv/Trigger
     ros2 service call /player_node/start std_srvs/srv/Trigger
 
@@ -22,7 +22,7 @@ def generate_launch_description():
     model = LaunchConfiguration('model')
     output = LaunchConfiguration('output')
     return LaunchDescription([
-        DeclareLaunchArgument('model', default_value='two_arm',
+        DeclareLaunchArgument('model', default_value='ancf',
                               description="'two_arm' or 'ancf' (solver and plant)"),
         DeclareLaunchArgument('output', default_value='bags/run.mcap',
                               description='MCAP file of the recorder'),

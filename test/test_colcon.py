@@ -103,7 +103,7 @@ import stableinv_ros; print(stableinv_ros.__file__)
                              env=env, cwd=tmp_path, timeout=90)
         assert out.returncode == 0, out.stderr[-2000:]
         first, where = out.stdout.split('\n')[:2]
-        assert first == 'two_arm 30.0'
+        assert first == 'ancf 30.0'
         assert str(workspace / 'install') in where     # the installed copy, not the repo
         time.sleep(0.5)
         for exe, proc, _ in procs:
