@@ -9,14 +9,7 @@ import matplotlib.pyplot as plt
 
 from ..models.rigid_beam import RigidBeamInverse
 from .ancf import plot_xy
-
-
-def _save(fig, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+from . import save_figure
 
 
 def comparison_figures(result, sim_ffw, sim_rigid, out_dir, z_d, label='') -> list[Path]:
@@ -31,7 +24,7 @@ def comparison_figures(result, sim_ffw, sim_rigid, out_dir, z_d, label='') -> li
     ax.set_ylabel('u = joint velocity [rad/s]')
     ax.legend()
     ax.grid(alpha=.3)
-    paths.append(_save(fig, out / 'ancf_input.png'))
+    paths.append(save_figure(fig, out / 'ancf_input.png'))
 
     fig, ax = plt.subplots(figsize=(5.4, 3.5))
     ax.plot(tt, np.degrees(z_d(tt)[:, 0]), 'k--', label='$z_d$')
@@ -43,7 +36,7 @@ def comparison_figures(result, sim_ffw, sim_rigid, out_dir, z_d, label='') -> li
     ax.set_title(label, fontsize=9)
     ax.legend()
     ax.grid(alpha=.3)
-    paths.append(_save(fig, out / 'ancf_output.png'))
+    paths.append(save_figure(fig, out / 'ancf_output.png'))
 
     fig, ax = plt.subplots(figsize=(5.4, 3.5))
     ax.plot(sim_ffw.t, np.degrees(sim_ffw.tracking_error[:, 0]), label=r'$u_{ffw}$')
@@ -51,7 +44,7 @@ def comparison_figures(result, sim_ffw, sim_rigid, out_dir, z_d, label='') -> li
     ax.set_ylabel('$e = z - z_d$ [deg]')
     ax.legend()
     ax.grid(alpha=.3)
-    paths.append(_save(fig, out / 'ancf_error.png'))
+    paths.append(save_figure(fig, out / 'ancf_error.png'))
     if 'shapes' in sim_ffw.extras:
         paths.append(plot_xy(sim_ffw.extras['shapes_t'], sim_ffw.extras['shapes'],
                              out / 'ancf_xy.png'))

@@ -18,13 +18,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..recording.analysis import RunData, final_time, tracking_error  # noqa: E402
-
-
-def _save(fig, path):
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+from . import save_figure
 
 
 def plot_run(run: RunData, outdir, snapshots: int = 8) -> list[Path]:
@@ -40,7 +34,7 @@ def plot_run(run: RunData, outdir, snapshots: int = 8) -> list[Path]:
     ax.set_ylabel('u_ffw (command)')
     ax.set_title(f'streamed feedforward: {run.samples_recorded} samples recorded')
     ax.grid(alpha=0.3)
-    paths.append(_save(fig, outdir / 'run_input.png'))
+    paths.append(save_figure(fig, outdir / 'run_input.png', dpi=110))
 
     fig, ax = plt.subplots(figsize=(7, 3.2))
     if len(run.t_z):
@@ -51,7 +45,7 @@ def plot_run(run: RunData, outdir, snapshots: int = 8) -> list[Path]:
     ax.set_ylabel('output [deg]')
     ax.legend()
     ax.grid(alpha=0.3)
-    paths.append(_save(fig, outdir / 'run_output.png'))
+    paths.append(save_figure(fig, outdir / 'run_output.png', dpi=110))
 
     fig, ax = plt.subplots(figsize=(7, 3.2))
     if len(run.t_z) and len(run.t_zd):
@@ -62,7 +56,7 @@ def plot_run(run: RunData, outdir, snapshots: int = 8) -> list[Path]:
     ax.set_xlabel('t - T0 [s]')
     ax.set_ylabel('z - z_d [deg]')
     ax.grid(alpha=0.3)
-    paths.append(_save(fig, outdir / 'run_error.png'))
+    paths.append(save_figure(fig, outdir / 'run_error.png', dpi=110))
 
     fig, ax = plt.subplots(figsize=(5, 5))
     if run.shapes:
@@ -84,5 +78,5 @@ def plot_run(run: RunData, outdir, snapshots: int = 8) -> list[Path]:
     ax.set_ylabel('y [m]')
     ax.set_title('arm shape (plant markers)')
     ax.grid(alpha=0.3)
-    paths.append(_save(fig, outdir / 'run_shapes.png'))
+    paths.append(save_figure(fig, outdir / 'run_shapes.png', dpi=110))
     return paths

@@ -7,14 +7,7 @@ import numpy as np
 import matplotlib.pyplot as plt
 
 from ..inversion.studies import ApproximationStudy, internal_state
-
-
-def _save(fig, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+from . import save_figure
 
 
 def solution_figures(result, model, out_dir, z_sim=None) -> list[Path]:
@@ -37,7 +30,7 @@ def solution_figures(result, model, out_dir, z_sim=None) -> list[Path]:
     ax.set_ylabel('output [deg]')
     ax.legend()
     ax.grid(alpha=.3)
-    paths.append(_save(fig, out / 'two_arm_output.png'))
+    paths.append(save_figure(fig, out / 'two_arm_output.png'))
 
     fig, ax = plt.subplots(figsize=(5, 3.4))
     ax.plot(t, result.u[:, 0])
@@ -47,7 +40,7 @@ def solution_figures(result, model, out_dir, z_sim=None) -> list[Path]:
     ax.set_ylabel('$u_{ffw}$ [N m]')
     ax.legend()
     ax.grid(alpha=.3)
-    paths.append(_save(fig, out / 'two_arm_input.png'))
+    paths.append(save_figure(fig, out / 'two_arm_input.png'))
 
     eta = internal_state(result, model)
     fig, ax = plt.subplots(figsize=(4.6, 4))
@@ -65,7 +58,7 @@ def solution_figures(result, model, out_dir, z_sim=None) -> list[Path]:
     ax.set_ylabel(r'$\dot\beta$ [deg/s]')
     ax.legend(fontsize=8)
     ax.grid(alpha=.3)
-    paths.append(_save(fig, out / 'two_arm_phase.png'))
+    paths.append(save_figure(fig, out / 'two_arm_phase.png'))
     return paths
 
 
@@ -82,7 +75,7 @@ def convergence_figures(study: ApproximationStudy, out_dir) -> list[Path]:
     ax.set_ylabel('u [N m]')
     ax.legend(fontsize=7)
     ax.grid(alpha=.3)
-    paths.append(_save(fig, out / 'two_arm_convergence_input.png'))
+    paths.append(save_figure(fig, out / 'two_arm_convergence_input.png'))
 
     fig, ax = plt.subplots(figsize=(5.4, 3.6))
     for dT, t, e in zip(study.dT, study.t, study.error):
@@ -94,5 +87,5 @@ def convergence_figures(study: ApproximationStudy, out_dir) -> list[Path]:
                  fontsize=9)
     ax.legend(fontsize=7)
     ax.grid(alpha=.3, which='both')
-    paths.append(_save(fig, out / 'two_arm_convergence_error.png'))
+    paths.append(save_figure(fig, out / 'two_arm_convergence_error.png'))
     return paths
