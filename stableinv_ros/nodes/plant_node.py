@@ -55,7 +55,9 @@ from ..params import Param
 from ..recording.views import joint_view, make_model, shape_points
 from ..simulation import Simulator, default_step
 from ._params import declare
+from ._rt import PRIORITY_HELP, quiet_gc, set_fifo
 
+LATE_LIMIT = 1e-3   # [s] wall time: later than this (or a step) restarts the pacing
 COMMAND_TOPICS = {'velocity': '/velocity_controller/commands',
                   'torque': '/effort_controller/commands'}
 
@@ -83,6 +85,7 @@ PARAMS = (
     Param('z0_deg', float, 0.0, 'deg', -180.0, 180.0, help='output of the rest state at start',
           group='plant'),
     Param('frame_id', str, 'world', help='frame of the marker', group='plant'),
+    Param('thread_priority', int, 50, '', 0, 99, help=PRIORITY_HELP, group='plant'),
 )
 
 
@@ -94,7 +97,8 @@ def _time_msg(seconds: float) -> Time:
 class PlantNode(Node):
     def __init__(self, **kwargs):
         super().__init__('plant_node', **kwargs)
-        ro = ('model', 'elements', 'command_topic', 'step', 'substeps', 'frame_id')
+        ro = ('model', 'elements', 'command_topic', 'step', 'substeps', 'frame_id',
+              'thread_priority')
         self._table = declare(self, PARAMS, read_only=ro)
         if self.get_parameter('use_sim_time').value:
             self.get_logger().warn('plant_node owns the clock: use_sim_time is ignored')
@@ -174,6 +178,7 @@ class PlantNode(Node):
     # -- loop ------------------------------------------------------------------------
     def _loop(self):
         g = self.get_parameter
+        set_fifo(g('thread_priority').value, self.get_logger())
         anchor_wall, anchor_sim = time.monotonic(), self._sim.t
         rtf_wall, rtf_sim = anchor_wall, anchor_sim
         self._publish(force=True)
@@ -187,10 +192,6 @@ class PlantNode(Node):
                 now = time.monotonic()
                 if due - now > 0:
                     time.sleep(due - now)
-                elif now - due > 0.05:  # too far behind: do not try to catch up in a burst
-                    anchor_wall, anchor_sim = now, self._sim.t
-            else:
-                anchor_wall, anchor_sim = time.monotonic(), self._sim.t
             if g('lockstep').value and self._streaming:
                 if self._entering:
                     # The first commands of a stream answer ticks published while the plant
@@ -202,6 +203,15 @@ class PlantNode(Node):
                 elif not self._cmd_event.wait(g('lockstep_timeout').value):
                     with self._lock:
                         self._streaming = False
+            now = time.monotonic()
+            if rtf <= 0:
+                anchor_wall, anchor_sim = now, self._sim.t
+            elif now - due > min(self.h / rtf, LATE_LIMIT):
+                # Late (a wait for the command, a thread that woke late): this step
+                # happens now and the next one a step from now. Catching up instead
+                # would publish the next ticks early or in a burst, and the player
+                # answers each tick, so every tick off its period is a command off it.
+                anchor_wall, anchor_sim = now, self._sim.t + self.h
             self._cmd_event.clear()
             try:
                 with self._lock:
@@ -282,6 +292,9 @@ def main(args=None):
         node = PlantNode()
         executor = SingleThreadedExecutor()  # short callbacks: lowest latency
         executor.add_node(node)
+        # the executor (this thread) takes the commands the loop waits for in lockstep
+        set_fifo(node.get_parameter('thread_priority').value, all_threads=True)
+        quiet_gc()
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -43,6 +43,7 @@ from ..params import Param
 from ..recording.convert import feedforward_from_msg, feedforward_from_npz, output_names
 from ..recording.stream import StreamSchedule, period_stats
 from ._params import declare
+from ._rt import PRIORITY_HELP, quiet_gc, set_fifo
 
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
@@ -63,6 +64,7 @@ PARAMS = (
           group='player'),
     Param('autostart', bool, False, help='start streaming as soon as a trajectory is there',
           group='player'),
+    Param('thread_priority', int, 50, '', 0, 99, help=PRIORITY_HELP, group='player'),
 )
 
 
@@ -74,7 +76,8 @@ def _time_msg(seconds: float) -> Time:
 class PlayerNode(Node):
     def __init__(self, **kwargs):
         super().__init__('player_node', **kwargs)
-        self._table = declare(self, PARAMS, read_only=('command_topic', 'trajectory_file'))
+        self._table = declare(self, PARAMS, read_only=('command_topic', 'trajectory_file',
+                                                      'thread_priority'))
         self._lock = threading.Lock()
         self._ff = None
         self._schedule = None
@@ -266,6 +269,9 @@ def main(args=None):
         node = PlayerNode()
         executor = SingleThreadedExecutor()  # short callbacks: lowest latency
         executor.add_node(node)
+        set_fifo(node.get_parameter('thread_priority').value, node.get_logger(),
+                 all_threads=True)
+        quiet_gc()
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
