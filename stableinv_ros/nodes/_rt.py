@@ -11,9 +11,11 @@ triggered in the middle of a tick, was preempted too and its pauses read 8-25 ms
 ``thread_priority`` > 0 puts the calling thread (and the threads it starts later)
 in SCHED_FIFO at that priority, as ros2_control's controller manager does: a woken
 thread then runs at once, ahead of every ordinary process. Each thread sleeps
-between ticks, and the kernel keeps 5 % of every CPU for ordinary tasks
-(sched_rt_runtime_us), so a busy plant cannot lock the machine up. Where the
-process may not (no CAP_SYS_NICE, no rtprio limit) it says so once and runs on.
+between ticks. A thread that does not (the plant's loop at real_time_factor 0,
+as fast as possible) must not be real-time: the kernel would throttle every
+real-time thread of that CPU for the rest of its period once they use 95 % of it
+(sched_rt_runtime_us; "sched: RT throttling activated"). Where the process may
+not (no CAP_SYS_NICE, no rtprio limit) it says so once and runs on.
 
 ``quiet_gc()``: moves every object alive after start-up into the permanent
 generation (``gc.freeze``), so that the collections during a stream scan only the
@@ -28,19 +30,20 @@ PRIORITY_HELP = ('SCHED_FIFO priority of the node\'s threads (1-99; 0 = ordinary
                  'scheduling); falls back to ordinary scheduling where not permitted')
 
 
-def set_fifo(priority: int, logger=None, all_threads=False) -> bool:
+def set_fifo(priority: int, logger=None, all_threads=False, exclude=()) -> bool:
     """SCHED_FIFO at ``priority`` for the calling thread; False (and a note) if refused.
 
     ``all_threads``: every thread of the process as it is now, the middleware's
     receive threads included (Fast DDS starts them in ``rclpy.init``/node creation;
-    a message waits for one of them before the executor sees it).
+    a message waits for one of them before the executor sees it), less the thread
+    ids in ``exclude`` (threads that set their own policy).
     """
     if priority <= 0 or not hasattr(os, 'sched_setscheduler'):
         return False
     tids = [0]
     if all_threads:
         try:
-            tids = [int(t) for t in os.listdir('/proc/self/task')]
+            tids = [int(t) for t in os.listdir('/proc/self/task') if int(t) not in exclude]
         except OSError:
             pass
     param = os.sched_param(int(priority))
@@ -56,6 +59,14 @@ def set_fifo(priority: int, logger=None, all_threads=False) -> bool:
                         'running with ordinary scheduling')
         return False
     return True
+
+
+def set_ordinary():
+    """Back to ordinary scheduling for the calling thread (a busy loop must not hold a CPU)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (AttributeError, OSError):
+        pass
 
 
 def quiet_gc():

@@ -55,9 +55,10 @@ from ..params import Param
 from ..recording.views import joint_view, make_model, shape_points
 from ..simulation import Simulator, default_step
 from ._params import declare
-from ._rt import PRIORITY_HELP, quiet_gc, set_fifo
+from ._rt import PRIORITY_HELP, quiet_gc, set_fifo, set_ordinary
 
-LATE_LIMIT = 1e-3   # [s] wall time: later than this (or a step) restarts the pacing
+ENTER_SILENCE = 0.02  # [s] wall time without commands that ends the entry hold
+LATE_LIMIT = 1e-3     # [s] wall time: later than this (or a step) restarts the pacing
 COMMAND_TOPICS = {'velocity': '/velocity_controller/commands',
                   'torque': '/effort_controller/commands'}
 
@@ -115,6 +116,7 @@ class PlantNode(Node):
         self.commands_rejected = 0
         self._streaming = False
         self._entering = False
+        self._last_cmd_wall = time.monotonic()
         self._reset_state(0.0)
         topic = g('command_topic').value or COMMAND_TOPICS[self.model.input_kind]
         self._cmd_group = MutuallyExclusiveCallbackGroup()
@@ -143,6 +145,10 @@ class PlantNode(Node):
         self._next_marker = t0
 
     @property
+    def loop_thread_id(self):
+        return self._thread.native_id
+
+    @property
     def t(self) -> float:
         return self._sim.t
 
@@ -162,6 +168,7 @@ class PlantNode(Node):
             return
         with self._lock:
             self._u = u
+            self._last_cmd_wall = time.monotonic()
             self.commands_received += 1
             if not self._streaming:
                 self._entering = True
@@ -178,15 +185,18 @@ class PlantNode(Node):
     # -- loop ------------------------------------------------------------------------
     def _loop(self):
         g = self.get_parameter
-        set_fifo(g('thread_priority').value, self.get_logger())
         anchor_wall, anchor_sim = time.monotonic(), self._sim.t
         rtf_wall, rtf_sim = anchor_wall, anchor_sim
         self._publish(force=True)
-        last_rtf = g('real_time_factor').value
+        last_rtf = None
         while not self._stop.is_set() and self.context.ok():
             rtf = g('real_time_factor').value
             if rtf != last_rtf:   # a new factor counts from now, without a jump
                 anchor_wall, anchor_sim, last_rtf = time.monotonic(), self._sim.t, rtf
+                if rtf > 0:       # paced: real-time; as fast as possible: a busy loop
+                    set_fifo(g('thread_priority').value, self.get_logger())
+                else:
+                    set_ordinary()
             if rtf > 0:
                 due = anchor_wall + (self._sim.t + self.h - anchor_sim) / rtf
                 now = time.monotonic()
@@ -197,8 +207,15 @@ class PlantNode(Node):
                     # The first commands of a stream answer ticks published while the plant
                     # ran free. Hold time until the player has answered them all, so that
                     # from here on each command is the answer to the latest tick.
+                    # 20 ms of silence counted from the last command's arrival (not from
+                    # the end of this step's sleep: that made the first period 30 ms at
+                    # 100 Hz instead of ~20).
                     self._entering = False
-                    while self._cmd_event.wait(0.02):
+                    while True:
+                        left = self._last_cmd_wall + ENTER_SILENCE - time.monotonic()
+                        if left <= 0:
+                            break
+                        self._cmd_event.wait(left)
                         self._cmd_event.clear()
                 elif not self._cmd_event.wait(g('lockstep_timeout').value):
                     with self._lock:
@@ -292,8 +309,10 @@ def main(args=None):
         node = PlantNode()
         executor = SingleThreadedExecutor()  # short callbacks: lowest latency
         executor.add_node(node)
-        # the executor (this thread) takes the commands the loop waits for in lockstep
-        set_fifo(node.get_parameter('thread_priority').value, all_threads=True)
+        # the executor (this thread) takes the commands the loop waits for in lockstep;
+        # the loop thread sets its own policy (ordinary at real_time_factor 0)
+        set_fifo(node.get_parameter('thread_priority').value, all_threads=True,
+                 exclude=(node.loop_thread_id,))
         quiet_gc()
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

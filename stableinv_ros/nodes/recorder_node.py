@@ -27,6 +27,7 @@ from ..params import Param
 from ..recording.bag import BagWriter
 from ..recording.ros import message_class, qos_to_dict, subscription_qos
 from ._params import declare
+from ._rt import PRIORITY_HELP, quiet_gc, set_fifo
 
 PARAMS = (
     Param('output', str, 'bags/run.mcap', help='MCAP file to write', group='recorder'),
@@ -43,13 +44,18 @@ PARAMS = (
           help='uncompressed chunk size that ends a chunk by itself', group='recorder'),
     Param('qos_depth', int, 1000, '', 1, 100000,
           help='subscription queue depth (KEEP_LAST)', group='recorder'),
+    Param('thread_priority', int, 0, '', 0, 99,
+          help=PRIORITY_HELP + '; 0 by default: recording is no part of the loop, and on '
+          'a small machine a real-time recorder takes CPU time from the plant and the player '
+          '(1 kHz: player p99 0.9-1.9 ms at 0, 3.1-4.3 ms at 40); below theirs (50) if set',
+          group='recorder'),
 )
 
 
 class RecorderNode(Node):
     def __init__(self, **kwargs):
         super().__init__('recorder_node', **kwargs)
-        self._table = declare(self, PARAMS, read_only=('output', 'chunk_size'))
+        self._table = declare(self, PARAMS, read_only=('output', 'chunk_size', 'thread_priority'))
         p = {n: self.get_parameter(n).value for n in self._table}
         self._writer = BagWriter(p['output'], chunk_size=p['chunk_size'],
                                  flush_period=p['flush_period'])
@@ -142,6 +148,9 @@ def main(args=None):
         node = RecorderNode()
         executor = SingleThreadedExecutor()  # short callbacks: lowest latency
         executor.add_node(node)
+        set_fifo(node.get_parameter('thread_priority').value, node.get_logger(),
+                 all_threads=True)
+        quiet_gc()
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
