@@ -8,7 +8,11 @@ with the recorder on the wall clock. For each case it prints
   RTF:   the plant's achieved real-time factor over the stream (sim-time span / wall-time
          span of its output samples); with lockstep the period is 1/(rate RTF), so the
          jitter includes that slow-down;
-  err:   max |z - z_d| of the run [deg].
+  err:   max |z - z_d| of the run [deg];
+  floor: p99 / max lateness [ms] of a bare SCHED_FIFO sleeper process waking every
+         1/rate s while the case runs (it does nothing else): what the machine itself
+         adds to any wake-up here. On a shared virtual machine the host deschedules
+         whole vCPUs for up to tens of ms now and then; no node code can go below it.
 The plant's step equals the stream period and it runs in lockstep (as in the
 pipeline); one case is 1 kHz without lockstep, one samples u_ffw at the start of
 each hold interval instead of its middle (the 0.3 deg of numerics.md Sec. 4).
@@ -19,6 +23,8 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -48,6 +54,38 @@ def measure(path, rate):
             'max': jitter.max(), 'rtf': rtf}
 
 
+_SLEEPER = r'''
+import os, signal, sys, time
+period = float(sys.argv[1]); late = []; stop = []
+signal.signal(signal.SIGTERM, lambda *a: stop.append(1))
+try:
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(60))
+except (AttributeError, OSError):
+    pass
+due = time.monotonic() + period
+while not stop:
+    time.sleep(max(due - time.monotonic(), 0.0))
+    now = time.monotonic()
+    late.append(now - due)
+    due = max(due + period, now)
+print(' '.join(f'{x:.6f}' for x in late))
+'''
+
+
+class Floor:
+    """A bare SCHED_FIFO sleeper at ``period`` in its own process (see the doc string)."""
+
+    def __init__(self, period):
+        self.proc = subprocess.Popen([sys.executable, '-c', _SLEEPER, repr(period)],
+                                     stdout=subprocess.PIPE, text=True)
+
+    def stop(self):
+        self.proc.send_signal(signal.SIGTERM)
+        out, _ = self.proc.communicate(timeout=10)
+        late = np.array([float(x) for x in out.split()] or [np.nan]) * 1e3
+        return float(np.percentile(late, 99)), float(late.max())
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -62,14 +100,18 @@ def main(argv=None):
     tmp = Path(tempfile.mkdtemp(prefix='stableinv_bench_'))
     print(f'{"model":8s} {"rate":>6s} {"sample":>8s} {"lockstep":>8s} {"samples":>7s} | '
           f'send jitter ms p50/p99/max (median period) | recv jitter ms p50/p99/max | '
-          f'{"RTF":>5s} | err deg')
+          f'{"RTF":>5s} | err deg | floor ms p99/max')
     for i, (model, rate, lockstep, elements, sample_at) in enumerate(cases):
         path = tmp / f'case{i}.mcap'
         problem = {'elements': elements} if elements else None
-        rep = run_pipeline(output=path, model=model, problem=problem, rate=rate,
-                           sample_at=sample_at, lockstep=lockstep, settle=0.3,
-                           record_sim_time=False,
-                           log_dir=tmp / f'logs{i}', verbose=False)
+        floor = Floor(1.0 / rate)
+        try:
+            rep = run_pipeline(output=path, model=model, problem=problem, rate=rate,
+                               sample_at=sample_at, lockstep=lockstep, settle=0.3,
+                               record_sim_time=False,
+                               log_dir=tmp / f'logs{i}', verbose=False)
+        finally:
+            f99, fmax = floor.stop()
         m = measure(path, rate)
         p = {k: float(v) for k, v in rep['player'].items() if k.endswith('_ms')}
         send = (f'{p.get("jitter_p50_ms", np.nan):6.3f}/{p.get("jitter_p99_ms", np.nan):7.3f}/'
@@ -77,7 +119,7 @@ def main(argv=None):
         print(f'{model:8s} {rate:6.0f} {sample_at:>8s} {str(lockstep):>8s} {m["n"]:7d} | '
               f'{send:>33s} | '
               f'{m["p50"]:6.3f}/{m["p99"]:7.3f}/{m["max"]:7.3f}      | {m["rtf"]:5.3f} | '
-              f'{rep["max_abs_error_deg"]:.4f}', flush=True)
+              f'{rep["max_abs_error_deg"]:.4f}  | {f99:6.3f}/{fmax:7.3f}', flush=True)
     return 0
 
 
