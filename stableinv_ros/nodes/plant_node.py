@@ -26,7 +26,13 @@ that answers each ``/clock`` tick with one command (player_node with
 use_sim_time at rate = 1/``step``) is met exactly however busy the machine is.
 When a stream begins, the plant first holds time until the commands answering
 the ticks it published while running free have all arrived (20 ms of silence),
-so that every later command is the answer to the latest tick.
+so that every later command is the answer to the latest tick. A step that comes
+more than min(one step, 1 ms) late (a lockstep wait, a thread that woke late)
+restarts the pacing from now instead of catching up in a burst of ticks.
+
+Scheduling: ``thread_priority`` (default 50) runs the node's threads in SCHED_FIFO
+(the loop only while paced, real_time_factor > 0), and the garbage collector's
+start-up objects are frozen; see ``stableinv_ros.nodes._rt``.
 """
 from __future__ import annotations
 
