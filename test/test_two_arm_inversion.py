@@ -166,7 +166,7 @@ def test_approx_converges_to_original_like_the_eigenvalues():
     rate = study.lambda_u + abs(study.lambda_s)
     assert abs(study.fitted_rate / rate - 1) < 0.05
     assert study.max_inside[-1] <= 1e-6                    # dT = 0.5 s
-    ra, ro = study.results_approx[-1], study.results_orig[-1]
+    ra = study.results_approx[-1]
     assert ra.meta['bc_rows']['pinned_T0'] == ['beta(T0)']
     assert abs(ra.q[0, 1]) < 1e-14 and abs(ra.q[-1, 1]) < 1e-14
 

@@ -32,7 +32,6 @@ def summary(res) -> dict:
     m = res.meta
     zd = m['zero_dynamics']
     ev = np.array(zd['eigenvalues_real']) + 1j * np.array(zd['eigenvalues_imag'])
-    hyp = np.abs(ev.real) > 1e-6
     return {
         'model': m['model']['name'], 'bc': m['bc'], 'pre_s': m['pre'], 'post_s': m['post'],
         'step_s': m['step'], 'unknowns': m['unknowns'],

@@ -36,7 +36,7 @@ class ServoConsistency:
         return x[None, :n], x[None, n:2 * n]
 
     def residual(self, x):
-        model, inv = self.inv.model, self.inv
+        model = self.inv.model
         q, v = self._qv(x)
         if self.level == 'position':
             c, s = model.constraints(q)[0], model.output(q)[0] - self._ref

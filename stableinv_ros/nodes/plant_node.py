@@ -46,8 +46,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.exceptions import ParameterException
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -60,6 +59,7 @@ from ..errors import StableInvError
 from ..params import Param
 from ..recording.views import joint_view, make_model, shape_points
 from ..simulation import Simulator, default_step
+from ._main import run_node
 from ._params import declare
 from ._rt import PRIORITY_HELP, quiet_gc, set_fifo, set_ordinary
 
@@ -229,6 +229,9 @@ class PlantNode(Node):
             now = time.monotonic()
             if rtf <= 0:
                 anchor_wall, anchor_sim = now, self._sim.t
+                # As fast as possible: still let the executor thread take the GIL,
+                # else it cannot even reach spin() (measured: > 8 s).
+                time.sleep(0)
             elif now - due > min(self.h / rtf, LATE_LIMIT):
                 # Late (a wait for the command, a thread that woke late): this step
                 # happens now and the next one a step from now. Catching up instead
@@ -309,33 +312,15 @@ class PlantNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = executor = None
-    try:
-        node = PlantNode()
-        executor = SingleThreadedExecutor()  # short callbacks: lowest latency
-        executor.add_node(node)
+    def before_spin(node):
         # the executor (this thread) takes the commands the loop waits for in lockstep;
         # the loop thread sets its own policy (ordinary at real_time_factor 0)
         set_fifo(node.get_parameter('thread_priority').value, all_threads=True,
                  exclude=(node.loop_thread_id,))
         quiet_gc()
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        if rclpy.ok():   # a take racing the SIGINT/SIGTERM shutdown is no error
-            raise
-    except (StableInvError, ParameterException) as exc:
-        print(f'plant_node: error: {exc}', file=sys.stderr)
-        return 2
-    finally:
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+
+    # short callbacks: the single-threaded executor has the lowest latency
+    return run_node('plant_node', PlantNode, SingleThreadedExecutor, before_spin, args)
 
 
 if __name__ == '__main__':

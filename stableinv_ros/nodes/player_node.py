@@ -26,12 +26,10 @@ import sys
 import threading
 import time
 
-import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.exceptions import ParameterException
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -44,6 +42,7 @@ from ..errors import StableInvError
 from ..params import Param
 from ..recording.convert import feedforward_from_msg, feedforward_from_npz, output_names
 from ..recording.stream import StreamSchedule, period_stats
+from ._main import run_node
 from ._params import declare
 from ._rt import PRIORITY_HELP, quiet_gc, set_fifo
 
@@ -265,31 +264,13 @@ class PlayerNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = executor = None
-    try:
-        node = PlayerNode()
-        executor = SingleThreadedExecutor()  # short callbacks: lowest latency
-        executor.add_node(node)
+    def before_spin(node):
         set_fifo(node.get_parameter('thread_priority').value, node.get_logger(),
                  all_threads=True)
         quiet_gc()
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        if rclpy.ok():   # a take racing the SIGINT/SIGTERM shutdown is no error
-            raise
-    except (StableInvError, ParameterException) as exc:
-        print(f'player_node: error: {exc}', file=sys.stderr)
-        return 2
-    finally:
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+
+    # short callbacks: the single-threaded executor has the lowest latency
+    return run_node('player_node', PlayerNode, SingleThreadedExecutor, before_spin, args)
 
 
 if __name__ == '__main__':

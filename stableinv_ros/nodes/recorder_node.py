@@ -14,11 +14,9 @@ from __future__ import annotations
 
 import sys
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.exceptions import ParameterException
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
@@ -26,6 +24,7 @@ from ..errors import StableInvError
 from ..params import Param
 from ..recording.bag import BagWriter
 from ..recording.ros import message_class, qos_to_dict, subscription_qos
+from ._main import run_node
 from ._params import declare
 from ._rt import PRIORITY_HELP, quiet_gc, set_fifo
 
@@ -142,31 +141,13 @@ class RecorderNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = executor = None
-    try:
-        node = RecorderNode()
-        executor = SingleThreadedExecutor()  # short callbacks: lowest latency
-        executor.add_node(node)
+    def before_spin(node):
         set_fifo(node.get_parameter('thread_priority').value, node.get_logger(),
                  all_threads=True)
         quiet_gc()
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        if rclpy.ok():   # a take racing the SIGINT/SIGTERM shutdown is no error
-            raise
-    except (StableInvError, ParameterException) as exc:
-        print(f'recorder_node: error: {exc}', file=sys.stderr)
-        return 2
-    finally:
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+
+    # short callbacks: the single-threaded executor has the lowest latency
+    return run_node('recorder_node', RecorderNode, SingleThreadedExecutor, before_spin, args)
 
 
 if __name__ == '__main__':

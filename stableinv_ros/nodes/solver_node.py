@@ -21,11 +21,9 @@ from __future__ import annotations
 import sys
 import threading
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
-from rclpy.exceptions import ParameterException
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
@@ -36,6 +34,7 @@ from ..errors import StableInvError
 from ..params import Param
 from ..recording.cache import ResultCache, summary_line
 from ..recording.convert import result_to_trajectory
+from ._main import run_node
 from ._params import declare
 
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -130,28 +129,8 @@ class SolverNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = executor = None
-    try:
-        node = SolverNode()
-        executor = MultiThreadedExecutor(num_threads=4)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        if rclpy.ok():   # a take racing the SIGINT/SIGTERM shutdown is no error
-            raise
-    except (StableInvError, ParameterException) as exc:
-        print(f'solver_node: error: {exc}', file=sys.stderr)
-        return 2
-    finally:
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node('solver_node', SolverNode, lambda: MultiThreadedExecutor(num_threads=4),
+                    args=args)
 
 
 if __name__ == '__main__':
