@@ -199,3 +199,22 @@ def test_player_streams_a_result_file_and_answers_busy(ros_context, spinner, tmp
     for m in got:
         pos = sched.index(m.data[0], pos + 1)
     assert got[-1].data[0] == 0.0 and pos == len(sched) - 1
+
+
+def test_plant_as_fast_as_possible_outruns_the_wall_clock_and_still_answers(
+        ros_context, spinner):
+    import rclpy
+    from rclpy.parameter import Parameter
+    from std_srvs.srv import Trigger
+    from stableinv_ros.nodes.plant_node import PlantNode
+    plant = PlantNode(context=ros_context, parameter_overrides=[
+        Parameter('model', value='two_arm'), Parameter('real_time_factor', value=0.0),
+        Parameter('thread_priority', value=0)])
+    client = rclpy.create_node('client_fast', context=ros_context)
+    spinner(plant, client)
+    wall0, t0 = time.monotonic(), plant.t
+    # the executor still serves the node's services while the loop runs flat out
+    r = _call(client, client.create_client(Trigger, '/plant_node/reset'), timeout=10.0)
+    assert r.success
+    # paced at 1.0 the plant could not pass 1 simulated second per wall second
+    assert wait_until(lambda: plant.t - t0 > 1.5 * (time.monotonic() - wall0) > 0.5, 10.0)
