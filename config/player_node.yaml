@@ -8,3 +8,4 @@ player_node:
     command_topic: ''
     min_subscribers: 1
     autostart: false
+    thread_priority: 50     # SCHED_FIFO priority (0 = ordinary); ordinary where not permitted

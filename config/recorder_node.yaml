@@ -9,3 +9,4 @@ recorder_node:
     flush_period: 0.5
     chunk_size: 262144
     qos_depth: 1000
+    thread_priority: 0      # ordinary: a real-time recorder delayed the stream (benchmarks/stream.py)
