@@ -73,3 +73,11 @@ def quiet_gc():
     """Freeze what start-up left alive: later collections scan the young objects only."""
     gc.collect()
     gc.freeze()
+
+
+def realtime_node(node, exclude=()):
+    """Before spinning a streaming node: all its threads (less ``exclude``) at its
+    ``thread_priority``, and the start-up objects frozen out of the collector."""
+    set_fifo(node.get_parameter('thread_priority').value, node.get_logger(),
+             all_threads=True, exclude=exclude)
+    quiet_gc()

@@ -61,7 +61,7 @@ from ..recording.views import joint_view, make_model, shape_points
 from ..simulation import Simulator, default_step
 from ._main import run_node
 from ._params import declare
-from ._rt import PRIORITY_HELP, quiet_gc, set_fifo, set_ordinary
+from ._rt import PRIORITY_HELP, realtime_node, set_fifo, set_ordinary
 
 ENTER_SILENCE = 0.02  # [s] wall time without commands that ends the entry hold
 LATE_LIMIT = 1e-3     # [s] wall time: later than this (or a step) restarts the pacing
@@ -315,9 +315,7 @@ def main(args=None):
     def before_spin(node):
         # the executor (this thread) takes the commands the loop waits for in lockstep;
         # the loop thread sets its own policy (ordinary at real_time_factor 0)
-        set_fifo(node.get_parameter('thread_priority').value, all_threads=True,
-                 exclude=(node.loop_thread_id,))
-        quiet_gc()
+        realtime_node(node, exclude=(node.loop_thread_id,))
 
     # short callbacks: the single-threaded executor has the lowest latency
     return run_node('plant_node', PlantNode, SingleThreadedExecutor, before_spin, args)

@@ -44,7 +44,7 @@ from ..recording.convert import feedforward_from_msg, feedforward_from_npz, outp
 from ..recording.stream import StreamSchedule, period_stats
 from ._main import run_node
 from ._params import declare
-from ._rt import PRIORITY_HELP, quiet_gc, set_fifo
+from ._rt import PRIORITY_HELP, realtime_node
 
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
@@ -264,13 +264,8 @@ class PlayerNode(Node):
 
 
 def main(args=None):
-    def before_spin(node):
-        set_fifo(node.get_parameter('thread_priority').value, node.get_logger(),
-                 all_threads=True)
-        quiet_gc()
-
     # short callbacks: the single-threaded executor has the lowest latency
-    return run_node('player_node', PlayerNode, SingleThreadedExecutor, before_spin, args)
+    return run_node('player_node', PlayerNode, SingleThreadedExecutor, realtime_node, args)
 
 
 if __name__ == '__main__':

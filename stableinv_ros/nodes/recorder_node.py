@@ -26,7 +26,7 @@ from ..recording.bag import BagWriter
 from ..recording.ros import message_class, qos_to_dict, subscription_qos
 from ._main import run_node
 from ._params import declare
-from ._rt import PRIORITY_HELP, quiet_gc, set_fifo
+from ._rt import PRIORITY_HELP, realtime_node
 
 PARAMS = (
     Param('output', str, 'bags/run.mcap', help='MCAP file to write', group='recorder'),
@@ -141,13 +141,9 @@ class RecorderNode(Node):
 
 
 def main(args=None):
-    def before_spin(node):
-        set_fifo(node.get_parameter('thread_priority').value, node.get_logger(),
-                 all_threads=True)
-        quiet_gc()
-
     # short callbacks: the single-threaded executor has the lowest latency
-    return run_node('recorder_node', RecorderNode, SingleThreadedExecutor, before_spin, args)
+    return run_node('recorder_node', RecorderNode, SingleThreadedExecutor, realtime_node,
+                    args)
 
 
 if __name__ == '__main__':
