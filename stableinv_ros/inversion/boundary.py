@@ -10,8 +10,8 @@ both ends. Three kinds exist:
 * the *approximated* conditions (paper eqs. 25-26): selected states pinned to the
   equilibrium x_eq, L0 x(T0) = L0 x_eq, Lf x(Tf) = Lf x_eq;
 * the *original* conditions (paper eqs. 21-22): x(T0) - x_eq has no component on
-  the stable eigenspace, x(Tf) - x_eq none on the unstable one (coordinate
-  functionals of the zero dynamics, ``zero_dynamics.ZeroDynamics.left``).
+  the stable eigenspace, x(Tf) - x_eq none on the unstable one (``LinearRows`` of
+  ``zero_dynamics.ZeroDynamics.annihilator``).
 """
 from __future__ import annotations
 
@@ -105,28 +105,6 @@ def default_selection(inv: InverseModel, q_eq: np.ndarray) -> np.ndarray:
     _, _, piv = sla.qr(G, pivoting=True, mode='economic')
     determined = set(piv[:G.shape[0]].tolist())
     return np.array([i for i in range(inv.n) if i not in determined])
-
-
-def eigenspace_rows(left: np.ndarray, eigenvalues: np.ndarray, mask: np.ndarray, nx: int,
-                    x_ref: np.ndarray) -> LinearRows:
-    """Real rows that zero the components of x - x_ref along the eigenvalues in ``mask``.
-
-    ``left`` (n_ev, 2n) are the zero-dynamics coordinate functionals on [dq, dv]
-    (rows of V^-1 for a real matrix, so a conjugate pair has conjugate rows): a real
-    eigenvalue gives its row, a pair lambda, conj(lambda) the real and imaginary
-    parts of the row of the member with Im lambda > 0.
-    """
-    rows = []
-    for i in np.flatnonzero(mask):
-        im = eigenvalues[i].imag
-        if abs(im) <= 1e-9 * max(1.0, abs(eigenvalues[i])):
-            rows.append(left[i].real)
-        elif im > 0:
-            rows += [left[i].real, left[i].imag]
-    R = np.zeros((len(rows), nx))
-    if rows:
-        R[:, :left.shape[1]] = np.array(rows)
-    return LinearRows(R, x_ref)
 
 
 @dataclass
