@@ -13,4 +13,4 @@ plant_node:
     marker_period: 0.05     # ~/beam [s]
     z0_deg: 0.0
     frame_id: world
-    thread_priority: 50     # SCHED_FIFO priority (0 = ordinary); ordinary where not permitted
+    thread_priority: 0      # 0 = ordinary; 1-99 = SCHED_FIFO (opt-in, see README "Reliability")

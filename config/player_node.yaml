@@ -8,4 +8,4 @@ player_node:
     command_topic: ''
     min_subscribers: 1
     autostart: false
-    thread_priority: 50     # SCHED_FIFO priority (0 = ordinary); ordinary where not permitted
+    thread_priority: 0      # 0 = ordinary; 1-99 = SCHED_FIFO (opt-in, see README "Reliability")

@@ -201,20 +201,62 @@ def test_player_streams_a_result_file_and_answers_busy(ros_context, spinner, tmp
     assert got[-1].data[0] == 0.0 and pos == len(sched) - 1
 
 
-def test_plant_as_fast_as_possible_outruns_the_wall_clock_and_still_answers(
-        ros_context, spinner):
+def test_plant_as_fast_as_possible_steps_freely_and_still_answers(ros_context, spinner):
+    """real_time_factor 0: the loop steps without pacing; the executor still serves.
+
+    No wall-clock ratio here (that is machine speed: benchmarks/stream.py): the
+    plant must take a command, step on under it without any sleep between steps
+    and answer ~/reset while it does.
+    """
     import rclpy
     from rclpy.parameter import Parameter
+    from std_msgs.msg import Float64MultiArray
     from std_srvs.srv import Trigger
     from stableinv_ros.nodes.plant_node import PlantNode
     plant = PlantNode(context=ros_context, parameter_overrides=[
-        Parameter('model', value='two_arm'), Parameter('real_time_factor', value=0.0),
-        Parameter('thread_priority', value=0)])
+        Parameter('model', value='two_arm'), Parameter('real_time_factor', value=0.0)])
     client = rclpy.create_node('client_fast', context=ros_context)
     spinner(plant, client)
-    wall0, t0 = time.monotonic(), plant.t
-    # the executor still serves the node's services while the loop runs flat out
+    pub = client.create_publisher(Float64MultiArray, '/effort_controller/commands', 10)
+    assert wait_until(lambda: pub.get_subscription_count() >= 1, 10.0)
+    pub.publish(Float64MultiArray(data=[0.05]))
+    assert wait_until(lambda: plant.commands_received == 1, 10.0)
+    t0, steps0 = plant.t, plant._sim.stats['steps']
+    # moving under a torque: every plant step integrates (no idle ticks)
+    assert wait_until(lambda: plant.t - t0 >= 0.2, 30.0)
+    assert plant._sim.stats['steps'] - steps0 >= 0.2 / plant._sim.h - 1
+    assert abs(plant.z[0]) > 0
     r = _call(client, client.create_client(Trigger, '/plant_node/reset'), timeout=10.0)
-    assert r.success
-    # paced at 1.0 the plant could not pass 1 simulated second per wall second
-    assert wait_until(lambda: plant.t - t0 > 1.5 * (time.monotonic() - wall0) > 0.5, 10.0)
+    assert r.success and plant._u.tolist() == [0.0]
+
+
+def test_idle_plant_neither_integrates_nor_ticks_every_step(ros_context, spinner):
+    """At rest under a zero command: no integration, /clock every publish_period."""
+    import rclpy
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray
+    from stableinv_ros.nodes.plant_node import PlantNode
+    plant = PlantNode(context=ros_context, parameter_overrides=[
+        Parameter('model', value='two_arm'), Parameter('step', value=0.001),
+        Parameter('publish_period', value=0.01)])
+    client = rclpy.create_node('client_idle', context=ros_context)
+    ticks = []
+    client.create_subscription(Clock, '/clock', lambda m: ticks.append(
+        m.clock.sec + 1e-9 * m.clock.nanosec), 100)
+    spinner(plant, client)
+    assert wait_until(lambda: len(ticks) > 30, 10.0)
+    steps = plant._sim.stats['steps']
+    n0 = len(ticks)
+    assert wait_until(lambda: len(ticks) > n0 + 30, 10.0)
+    assert plant._sim.stats['steps'] == steps, 'an idle plant integrated'
+    dt = np.diff(ticks[n0:])
+    assert np.allclose(dt, 0.01, atol=1e-9), dt
+    # a command wakes it: it integrates again, one tick per step
+    pub = client.create_publisher(Float64MultiArray, '/effort_controller/commands', 10)
+    assert wait_until(lambda: pub.get_subscription_count() >= 1, 10.0)
+    pub.publish(Float64MultiArray(data=[0.05]))
+    assert wait_until(lambda: plant._sim.stats['steps'] > steps + 50, 10.0)
+    n1 = len(ticks)
+    assert wait_until(lambda: len(ticks) > n1 + 20, 10.0)
+    assert np.allclose(np.diff(ticks[n1:n1 + 20]), 0.001, atol=1e-9)

@@ -8,6 +8,11 @@ the time the kernel leaves a woken, ready thread waiting behind other busy proce
 (2 cores, the recorder, the solver, an unrelated test run); the garbage collector,
 triggered in the middle of a tick, was preempted too and its pauses read 8-25 ms.
 
+Real-time scheduling is opt-in, as in ros2_control: ``thread_priority`` is 0 by
+default (node parameters and ``config/*.yaml``). On two cores two real-time nodes
+that do not sleep starve every ordinary process, the recorder and the solver first
+(README "Reliability": the mechanism and its measurements).
+
 ``thread_priority`` > 0 puts the calling thread (and the threads it starts later)
 in SCHED_FIFO at that priority, as ros2_control's controller manager does: a woken
 thread then runs at once, ahead of every ordinary process. Each thread sleeps
@@ -67,6 +72,7 @@ def set_ordinary():
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     except (AttributeError, OSError):
         pass
+    return False
 
 
 def quiet_gc():

@@ -11,12 +11,16 @@ actuated joint). Each command is held until the next (an ideal actuator, zero-or
 hold). Non-finite or wrong-length commands are rejected with a warning and the
 last good command stays.
 
-Out: ``/clock`` (rosgraph_msgs/Clock, every ``step``), ``/joint_states``
-(sensor_msgs/JointState: two-link alpha, beta; ANCF the actuated root joint gamma),
-``~/output`` (sensor_msgs/JointState, name ``z``, position = the output z [rad],
-stamped: the tip angle seen from the joint), ``~/beam`` (visualization_msgs/Marker
+Out: ``/clock`` (rosgraph_msgs/Clock, every ``step``; idle: every
+``publish_period``), ``/joint_states`` (sensor_msgs/JointState: two-link alpha,
+beta; ANCF the actuated root joint gamma), ``~/output`` (sensor_msgs/JointState,
+name ``z``, position = the output z [rad], stamped: the tip angle seen from the
+joint), ``~/beam`` (visualization_msgs/Marker
 LINE_STRIP of the arm's centreline in frame ``frame_id``), ``/diagnostics``
-(achieved real-time factor). Service ``~/reset`` (Trigger): back to rest at
+(achieved real-time factor; ``commands_received`` since start and
+``stream_commands_received`` since the current stream began, which a complete
+run matches to the player's ``samples_sent``; at least every second and at once
+when a lockstep stream ends). Service ``~/reset`` (Trigger): back to rest at
 ``z0_deg`` with a zero command; time keeps running (ROS time never goes back).
 
 Stepping: ``real_time_factor`` 1.0 = real time; 0 = as fast as possible. In
@@ -30,9 +34,15 @@ so that every later command is the answer to the latest tick. A step that comes
 more than min(one step, 1 ms) late (a lockstep wait, a thread that woke late)
 restarts the pacing from now instead of catching up in a burst of ticks.
 
-Scheduling: ``thread_priority`` (default 50) runs the node's threads in SCHED_FIFO
-(the loop only while paced, real_time_factor > 0), and the garbage collector's
-start-up objects are frozen; see ``stableinv_ros.nodes._rt``.
+Idle: at rest under a zero command and with no lockstep stream, nothing changes;
+the plant does not integrate and ticks only every ``publish_period`` (a command
+wakes it at once, still at the tick the player answered). A plant that moves
+(after a stream, until it is at rest again) integrates every step.
+
+Scheduling: ``thread_priority`` (default 0 = ordinary; opt-in) runs the node's
+threads in SCHED_FIFO, the loop only while a paced stream runs (a loop that cannot
+keep pace must not hold a CPU at FIFO), and the garbage collector's start-up
+objects are frozen; see ``stableinv_ros.nodes._rt``.
 """
 from __future__ import annotations
 
@@ -65,6 +75,7 @@ from ._rt import PRIORITY_HELP, realtime_node, set_fifo, set_ordinary
 
 ENTER_SILENCE = 0.02  # [s] wall time without commands that ends the entry hold
 LATE_LIMIT = 1e-3     # [s] wall time: later than this (or a step) restarts the pacing
+COMMAND_DEPTH = 100   # reliable KEEP_LAST queue of the command subscription
 COMMAND_TOPICS = {'velocity': '/velocity_controller/commands',
                   'torque': '/effort_controller/commands'}
 
@@ -92,7 +103,7 @@ PARAMS = (
     Param('z0_deg', float, 0.0, 'deg', -180.0, 180.0, help='output of the rest state at start',
           group='plant'),
     Param('frame_id', str, 'world', help='frame of the marker', group='plant'),
-    Param('thread_priority', int, 50, '', 0, 99, help=PRIORITY_HELP, group='plant'),
+    Param('thread_priority', int, 0, '', 0, 99, help=PRIORITY_HELP, group='plant'),
 )
 
 
@@ -119,6 +130,7 @@ class PlantNode(Node):
         self._cmd_event = threading.Event()
         self._u = np.zeros(self.model.m)
         self.commands_received = 0
+        self.stream_commands_received = 0   # since the current (or last) stream began
         self.commands_rejected = 0
         self._streaming = False
         self._entering = False
@@ -126,7 +138,7 @@ class PlantNode(Node):
         self._reset_state(0.0)
         topic = g('command_topic').value or COMMAND_TOPICS[self.model.input_kind]
         self._cmd_group = MutuallyExclusiveCallbackGroup()
-        self.create_subscription(Float64MultiArray, topic, self._on_command, 10,
+        self.create_subscription(Float64MultiArray, topic, self._on_command, COMMAND_DEPTH,
                                  callback_group=self._cmd_group)
         self._clock_pub = self.create_publisher(Clock, '/clock', 10)
         self._js_pub = self.create_publisher(JointState, '/joint_states', 10)
@@ -178,6 +190,8 @@ class PlantNode(Node):
             self.commands_received += 1
             if not self._streaming:
                 self._entering = True
+                self.stream_commands_received = 0
+            self.stream_commands_received += 1
             self._streaming = True
         self._cmd_event.set()
 
@@ -189,26 +203,47 @@ class PlantNode(Node):
         return response
 
     # -- loop ------------------------------------------------------------------------
+    def _idle(self, lockstep: bool) -> bool:
+        """At rest under a zero command with no lockstep stream running: nothing changes."""
+        with self._lock:
+            return (not (lockstep and self._streaming) and not np.any(self._u)
+                    and self._sim.at_rest())
+
+    def _idle_span(self) -> float:
+        """Sim time between the ticks of an idle plant: publish_period in whole steps."""
+        return max(1, round(self.get_parameter('publish_period').value / self.h)) * self.h
+
     def _loop(self):
         g = self.get_parameter
         anchor_wall, anchor_sim = time.monotonic(), self._sim.t
         rtf_wall, rtf_sim = anchor_wall, anchor_sim
         self._publish(force=True)
-        last_rtf = None
+        last_rtf, fifo = None, False
         while not self._stop.is_set() and self.context.ok():
-            rtf = g('real_time_factor').value
+            rtf, lockstep = g('real_time_factor').value, g('lockstep').value
             if rtf != last_rtf:   # a new factor counts from now, without a jump
                 anchor_wall, anchor_sim, last_rtf = time.monotonic(), self._sim.t, rtf
-                if rtf > 0:       # paced: real-time; as fast as possible: a busy loop
-                    set_fifo(g('thread_priority').value, self.get_logger())
-                else:
-                    set_ordinary()
-            if rtf > 0:
-                due = anchor_wall + (self._sim.t + self.h - anchor_sim) / rtf
-                now = time.monotonic()
-                if due - now > 0:
-                    time.sleep(due - now)
-            if g('lockstep').value and self._streaming:
+            # Real-time scheduling only while a paced stream runs: a loop that cannot
+            # keep pace (or runs as fast as possible) must not hold a CPU at FIFO.
+            want_fifo = rtf > 0 and self._streaming and g('thread_priority').value > 0
+            if want_fifo != fifo:
+                fifo = set_fifo(g('thread_priority').value, self.get_logger()) \
+                    if want_fifo else set_ordinary()
+            idle = self._idle(lockstep)
+            span = self._idle_span() if idle else self.h
+            due = anchor_wall + (self._sim.t + span - anchor_sim) / rtf if rtf > 0 else 0.0
+            now = time.monotonic()
+            if idle:
+                # Nothing moves: no integration, a tick every publish_period. A command
+                # wakes the plant at once, still at the tick the player answered.
+                wait = due - now if rtf > 0 else span
+                if wait > 0 and self._cmd_event.wait(wait):
+                    self._cmd_event.clear()
+                    anchor_wall, anchor_sim = time.monotonic(), self._sim.t
+                    continue
+            elif rtf > 0 and due - now > 0:
+                time.sleep(due - now)
+            if lockstep and self._streaming:
                 if self._entering:
                     # The first commands of a stream answer ticks published while the plant
                     # ran free. Hold time until the player has answered them all, so that
@@ -226,22 +261,26 @@ class PlantNode(Node):
                 elif not self._cmd_event.wait(g('lockstep_timeout').value):
                     with self._lock:
                         self._streaming = False
+                    self._report()   # the stream's final count, at once
             now = time.monotonic()
             if rtf <= 0:
                 anchor_wall, anchor_sim = now, self._sim.t
                 # As fast as possible: still let the executor thread take the GIL,
                 # else it cannot even reach spin() (measured: > 8 s).
                 time.sleep(0)
-            elif now - due > min(self.h / rtf, LATE_LIMIT):
+            elif now - due > min(span / rtf, LATE_LIMIT):
                 # Late (a wait for the command, a thread that woke late): this step
                 # happens now and the next one a step from now. Catching up instead
                 # would publish the next ticks early or in a burst, and the player
                 # answers each tick, so every tick off its period is a command off it.
-                anchor_wall, anchor_sim = now, self._sim.t + self.h
+                anchor_wall, anchor_sim = now, self._sim.t + span
             self._cmd_event.clear()
             try:
                 with self._lock:
-                    self._sim.advance(self._sim.t + self.h, self._u)
+                    if idle:
+                        self._sim.hold(self._sim.t + span)
+                    else:
+                        self._sim.advance(self._sim.t + self.h, self._u)
             except StableInvError as exc:
                 self.get_logger().error(f'simulation failed ({exc}); resetting to rest')
                 with self._lock:
@@ -295,6 +334,9 @@ class PlantNode(Node):
         st.values = [KeyValue(key='sim_time_s', value=f'{self._sim.t:.6f}'),
                      KeyValue(key='real_time_factor', value=f'{self.rtf:.4f}'),
                      KeyValue(key='commands_received', value=str(self.commands_received)),
+                     KeyValue(key='stream_commands_received',
+                              value=str(self.stream_commands_received)),
+                     KeyValue(key='streaming', value=str(self._streaming).lower()),
                      KeyValue(key='commands_rejected', value=str(self.commands_rejected))]
         msg = DiagnosticArray(status=[st])
         msg.header.stamp = _time_msg(self._sim.t)

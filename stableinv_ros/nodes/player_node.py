@@ -17,8 +17,8 @@ Timing: with ``use_sim_time`` the node follows the plant's ``/clock`` messages a
 sends the sample that is due at each tick (sample k at start + k / rate); without
 it a wall timer at ``rate`` does. What each sample holds (midpoint of its hold
 interval, 1 kHz by default) is explained in ``stableinv_ros.recording.stream``.
-``thread_priority`` (default 50): the node's threads, the middleware's included, in
-SCHED_FIFO (see ``stableinv_ros.nodes._rt``).
+``thread_priority`` (default 0 = ordinary; opt-in): the node's threads, the
+middleware's included, in SCHED_FIFO (see ``stableinv_ros.nodes._rt``).
 """
 from __future__ import annotations
 
@@ -65,7 +65,7 @@ PARAMS = (
           group='player'),
     Param('autostart', bool, False, help='start streaming as soon as a trajectory is there',
           group='player'),
-    Param('thread_priority', int, 50, '', 0, 99, help=PRIORITY_HELP, group='player'),
+    Param('thread_priority', int, 0, '', 0, 99, help=PRIORITY_HELP, group='player'),
 )
 
 

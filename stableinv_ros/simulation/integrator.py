@@ -400,6 +400,27 @@ class Simulator:
             self._step(h, t1, drive)
         return self
 
+    def at_rest(self, v_tol: float = 1e-8, a_tol: float = 1e-4) -> bool:
+        """Velocities within ``v_tol`` and accelerations within ``a_tol`` (SI units).
+
+        Under a zero input such a state stays where it is. ``a_tol``: the reference
+        shape of the 10-element ANCF arm has accelerations of 1.5e-6-4e-6 m/s^2 from
+        the round-off of its elastic forces; 1e-4 m/s^2 at the turning point of its
+        first bending mode (omega^2 = 110 1/s^2) is an amplitude of 1e-6 m.
+        """
+        return bool(np.abs(self._v).max(initial=0.0) <= v_tol
+                    and np.abs(self._vdot).max(initial=0.0) <= a_tol)
+
+    def hold(self, t_next):
+        """Move time to ``t_next`` without integrating: for a state ``at_rest()`` under a
+        zero input, where every step would give the same state again. Returns self."""
+        if not self._ready:
+            raise SimulationError('call reset(q0) before holding the simulator')
+        if t_next < self._t:
+            raise ParameterError(f'hold: t_next = {t_next!r} is before t = {self._t!r}')
+        self._t = float(t_next)
+        return self
+
     def advance(self, t_next, u_hold):
         """Integrate to t_next holding the input u_hold (m,) constant. Returns self."""
         if not self._ready:
