@@ -1,6 +1,6 @@
 """Launch the solver, plant, player and recorder (a real ROS 2 install with ros2launch).
 
-    ros2 launch stableinv_ros stableinv_demo.launch.py model:=ancf output:=bags/run.mcap
+    ros2 launch stableinv_ros stableinv_demo.launch.py model:=ancf output:=out/run.mcap
     ros2 service call /solver_node/compute std_srvs/srv/Trigger
     ros2 service call /player_node/start std_srvs/srv/Trigger
 
@@ -24,7 +24,7 @@ def generate_launch_description():
     return LaunchDescription([
         DeclareLaunchArgument('model', default_value='ancf',
                               description="'two_arm' or 'ancf' (solver and plant)"),
-        DeclareLaunchArgument('output', default_value='bags/run.mcap',
+        DeclareLaunchArgument('output', default_value='out/run.mcap',
                               description='MCAP file of the recorder'),
         Node(package='stableinv_ros', executable='recorder_node', name='recorder_node',
              parameters=[os.path.join(config, 'recorder_node.yaml'), {'output': output}]),

@@ -2,34 +2,53 @@
 
 Parameters: ``output`` (path of the .mcap), ``topics`` (empty = all discovered),
 ``exclude``, ``discovery_period`` [s], ``flush_period`` [s], ``chunk_size`` [bytes],
-``qos_depth``; ``use_sim_time`` (standard) selects the clock of the log times.
+``qos_depth`` (0 = KEEP_ALL, the default); ``use_sim_time`` (standard) selects the
+clock of the log times.
 Subscriptions are ``raw=True`` (the exact CDR bytes, like rosbag2) with the QoS the
-publishers offer (reliable / transient-local only if all of them do); the offered
-profiles go into the channel metadata. Chunks are flushed every ``flush_period``;
-SIGINT/SIGTERM close the file with its summary, and after SIGKILL the file still
-reads up to its last flushed chunk.
-Diagnostics: ``/diagnostics`` status ``recorder_node: recording`` with message counts.
+publishers offer (reliable / transient-local only if all of them do), KEEP_ALL so
+that a recorder that falls behind queues instead of dropping; the offered profiles
+go into the channel metadata. Chunks are flushed every ``flush_period``.
+
+Why it keeps up (README "Reliability"): the node spins an EventsExecutor, which
+takes a message in ~3 us against ~50 us for the SingleThreadedExecutor (a 1 kHz run
+offers ~3000 messages per second).
+
+Ending: SIGINT and SIGTERM (or ``~/stop``) stop discovery, take what is still queued
+(until nothing new arrived for DRAIN_QUIET s, at most DRAIN_LIMIT s), then close
+the file with its summary and exit 0. After SIGKILL the file still reads up to its
+last flushed chunk (``stableinv repair`` makes it whole).
+Diagnostics: ``/diagnostics`` status ``recorder_node: recording``: one key per
+topic whose subscription has matched a publisher (the topic is recorded from then
+on), value = messages written.
 """
 from __future__ import annotations
 
+import signal
 import sys
+import threading
+import time
 
+import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.exceptions import ParameterException
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
 from ..errors import StableInvError
 from ..params import Param
 from ..recording.bag import BagWriter
 from ..recording.ros import message_class, qos_to_dict, subscription_qos
-from ._main import run_node
 from ._params import declare
 from ._rt import PRIORITY_HELP, realtime_node
 
+DRAIN_QUIET = 0.3   # [s] wall time without a new message that ends the drain at stop
+DRAIN_LIMIT = 5.0   # [s] longest drain
+
 PARAMS = (
-    Param('output', str, 'bags/run.mcap', help='MCAP file to write', group='recorder'),
+    Param('output', str, 'out/run.mcap', help='MCAP file to write', group='recorder'),
     Param('topics', list, [''], help="topics to record; [''] = every topic discovered",
           group='recorder'),
     Param('exclude', list, ['/rosout', '/parameter_events'], help='topics never recorded',
@@ -41,12 +60,12 @@ PARAMS = (
           group='recorder'),
     Param('chunk_size', int, 262144, 'bytes', 1024, 1 << 30,
           help='uncompressed chunk size that ends a chunk by itself', group='recorder'),
-    Param('qos_depth', int, 1000, '', 1, 100000,
-          help='subscription queue depth (KEEP_LAST)', group='recorder'),
+    Param('qos_depth', int, 0, '', 0, 100000,
+          help='subscription queue: 0 = KEEP_ALL (nothing dropped while the recorder '
+               'lags), N = KEEP_LAST(N)', group='recorder'),
     Param('thread_priority', int, 0, '', 0, 99,
-          help=PRIORITY_HELP + '; 0 by default: recording is no part of the loop, and on '
-          'a small machine a real-time recorder takes CPU time from the plant and the player '
-          '(1 kHz: player p99 0.9-1.9 ms at 0, 3.1-4.3 ms at 40); below theirs (50) if set',
+          help=PRIORITY_HELP + '; recording is no part of the loop: if plant and player '
+          'are made real-time, keep this below theirs',
           group='recorder'),
 )
 
@@ -59,6 +78,7 @@ class RecorderNode(Node):
         self._writer = BagWriter(p['output'], chunk_size=p['chunk_size'],
                                  flush_period=p['flush_period'])
         self._subs = {}
+        self._stop_requested = threading.Event()
         self._discovery_group = MutuallyExclusiveCallbackGroup()
         self._record_group = MutuallyExclusiveCallbackGroup()
         self._diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -80,7 +100,7 @@ class RecorderNode(Node):
         return sorted(self._subs)
 
     def _discover(self):
-        if self._writer.closed:
+        if self._writer.closed or self.stop_requested:
             return
         wanted = [t for t in (self.get_parameter('topics').value or []) if t]
         exclude = set(self.get_parameter('exclude').value)
@@ -110,21 +130,48 @@ class RecorderNode(Node):
     def _on_message(self, topic, data):
         self._writer.write(topic, data, self.get_clock().now().nanoseconds)
 
+    def matched_topics(self) -> list[str]:
+        """Topics whose subscription has matched a publisher: recorded from here on."""
+        return sorted(t for t, sub in self._subs.items()
+                      if sub is not None and sub.get_publisher_count() > 0)
+
     def _report(self):
         counts = self._writer.message_counts
+        ready = self.matched_topics()
         st = DiagnosticStatus(level=DiagnosticStatus.OK, name='recorder_node: recording',
                               hardware_id=str(self._writer.path),
                               message=f'{sum(counts.values())} messages on {len(counts)} topics')
-        st.values = [KeyValue(key=k, value=str(v)) for k, v in sorted(counts.items())]
+        st.values = [KeyValue(key=t, value=str(counts.get(t, 0))) for t in ready]
         msg = DiagnosticArray(status=[st])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diag.publish(msg)
 
+    @property
+    def stop_requested(self) -> bool:
+        return self._stop_requested.is_set()
+
+    def request_stop(self):
+        """End the recording as SIGINT does: no new topics, drain, close (in ``main``)."""
+        self._stop_requested.set()
+
     def _on_stop(self, request, response):
-        self.close()
+        self.request_stop()
         response.success = True
-        response.message = f'closed {self._writer.path}'
+        response.message = f'stopping: taking what is queued, then closing {self._writer.path}'
         return response
+
+    def drain(self, executor, quiet=DRAIN_QUIET, limit=DRAIN_LIMIT) -> int:
+        """Spin until no message arrived for ``quiet`` s (at most ``limit`` s); how many came."""
+        total = lambda: sum(self._writer.message_counts.values())  # noqa: E731
+        first = last = total()
+        end = time.monotonic() + limit
+        quiet_since = time.monotonic()
+        while time.monotonic() < end and time.monotonic() - quiet_since < quiet:
+            executor.spin_once(timeout_sec=0.05)
+            now = total()
+            if now != last:
+                last, quiet_since = now, time.monotonic()
+        return last - first
 
     def close(self):
         if not self._writer.closed:
@@ -140,10 +187,39 @@ class RecorderNode(Node):
         return super().destroy_node()
 
 
-def main(args=None):
-    # short callbacks: the single-threaded executor has the lowest latency
-    return run_node('recorder_node', RecorderNode, SingleThreadedExecutor, realtime_node,
-                    args)
+def main(args=None) -> int:
+    """Spin until SIGINT/SIGTERM or ~/stop, then drain and close the file; exit code.
+
+    rclpy's own signal handlers would shut the context down at once, and every
+    message still queued in the subscriptions would be lost: this main installs
+    its own, which only ask the spin loop to end.
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    node = executor = None
+    code = 0
+    try:
+        node = RecorderNode()
+        executor = EventsExecutor(context=node.context)
+        executor.add_node(node)
+        realtime_node(node)
+        while not (stop.is_set() or node.stop_requested) and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+        node.drain(executor)
+    except (StableInvError, ParameterException) as exc:
+        print(f'recorder_node: error: {exc}', file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            node.close()
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
 
 
 if __name__ == '__main__':

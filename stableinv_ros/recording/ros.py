@@ -70,13 +70,19 @@ def qos_from_dict(d: dict) -> QoSProfile:
     return QoSProfile(**kw)
 
 
-def subscription_qos(publisher_qos: list[QoSProfile], depth: int = 1000) -> QoSProfile:
-    """Like rosbag2: reliable / transient-local only when every publisher offers it."""
+def subscription_qos(publisher_qos: list[QoSProfile], depth: int = 0) -> QoSProfile:
+    """Like rosbag2: reliable / transient-local only when every publisher offers it.
+
+    ``depth`` 0 (default): KEEP_ALL, a queue that does not drop what the executor has
+    not taken yet (Fast DDS holds up to 5000 samples per reader before the reliable
+    protocol stops acknowledging); > 0: KEEP_LAST(depth), which drops the oldest.
+    """
     reliable = bool(publisher_qos) and all(
         q.reliability == ReliabilityPolicy.RELIABLE for q in publisher_qos)
     latched = bool(publisher_qos) and all(
         q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in publisher_qos)
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        history=HistoryPolicy.KEEP_ALL if depth <= 0 else HistoryPolicy.KEEP_LAST,
+        depth=max(1, depth),
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
