@@ -10,7 +10,7 @@ export ROS_DOMAIN_ID ?= 42
 # Matplotlib without a display.
 export MPLBACKEND := Agg
 
-.PHONY: venv test demo bench clean
+.PHONY: venv test demo bench example-bag clean
 
 venv: $(STAMP)
 
@@ -26,6 +26,10 @@ test: venv
 
 demo: venv
 	$(BIN)/python -m stableinv_ros.demo
+
+# Re-record the shipped example run (bags/ is otherwise never written by a target).
+example-bag: venv
+	$(BIN)/python -m stableinv_ros.pipeline --output bags/demo_run.mcap
 
 bench: venv
 	for b in benchmarks/*.py; do $(BIN)/python $$b || exit 1; done

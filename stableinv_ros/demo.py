@@ -6,8 +6,10 @@
    elements, simulate on 10 and on 20. The two-link benchmark (Sec. 3.3) runs first.
 2. Through ROS 2: start solver, plant, player and recorder as separate processes on
    localhost, ask the solver for the default ANCF feedforward through its service,
-   stream it into the plant, record the run to bags/demo_run.mcap, print the report
-   of the recording.
+   stream it into the plant, record the run to out/demo_run.mcap, print the report
+   of the recording; an incomplete run ends the demo with exit code 8.
+   (``bags/demo_run.mcap``, the shipped example, is re-recorded only by
+   ``make example-bag``.)
 
     python -m stableinv_ros.demo [--out DIR] [--offline-only] [--bag FILE]
 """
@@ -91,7 +93,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='stableinv_ros.demo', description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--out', default='out/demo', help='folder for the figures')
-    ap.add_argument('--bag', default='bags/demo_run.mcap', help='MCAP file of the ROS run')
+    ap.add_argument('--bag', default='out/demo_run.mcap', help='MCAP file of the ROS run')
     ap.add_argument('--offline-only', action='store_true', help='skip the ROS 2 part')
     args = ap.parse_args(argv)
     out = Path(args.out)
@@ -100,7 +102,7 @@ def main(argv=None) -> int:
     print('figures: ' + ', '.join(str(p) for p in paths))
     if args.offline_only:
         return 0
-    from .errors import StableInvError
+    from .errors import IncompleteRunError, StableInvError
     from .pipeline import run_pipeline
 
     print('ROS 2 run: solver_node, plant_node, player_node, recorder_node as processes')
@@ -114,7 +116,11 @@ def main(argv=None) -> int:
 
     for path in plot_run(run_data(rep['output']), out / 'ros_run'):
         print(f'figure: {path}')
-    return 0 if rep['samples_sent'] == rep['samples_recorded'] else 1
+    if not rep['complete']:
+        print('demo: the ROS run is incomplete: ' + '; '.join(rep['incomplete_reasons']),
+              file=sys.stderr)
+        return IncompleteRunError.exit_code
+    return 0
 
 
 if __name__ == '__main__':

@@ -41,3 +41,9 @@ class SimulationError(StableInvError):
     """A forward simulation failed (a step diverged, a non-finite state)."""
 
     exit_code = 5
+
+
+class IncompleteRunError(StableInvError):
+    """A recorded run has holes (lost samples, a cut file): its figures are no result."""
+
+    exit_code = 8

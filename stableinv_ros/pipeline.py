@@ -7,7 +7,12 @@ them), asks ``solver_node`` for the feedforward through ``~/compute``, lets
 ``recorder_node`` writes every topic to one MCAP file, then stops everything
 (SIGINT, bounded wait, SIGTERM, SIGKILL) and returns the report of the recording.
 
-    python -m stableinv_ros.pipeline [--model two_arm|ancf] [--output bags/demo_run.mcap]
+    python -m stableinv_ros.pipeline [--model two_arm|ancf] [--output out/demo_run.mcap]
+
+Before it stops the nodes, the run waits (bounded) until the recorder has written
+every command the player reports sent and the plant reports every one received;
+a run whose recording still has holes is reported as incomplete (no figures) and
+``main`` exits with code 8.
 
 This module does not import rclpy itself; the client that calls the services
 lives in ``stableinv_ros.nodes.orchestrator`` and runs in a child process too.
@@ -25,9 +30,9 @@ import time
 from pathlib import Path
 
 from . import params as P
-from .errors import StableInvError
+from .errors import IncompleteRunError, StableInvError
 
-DEFAULT_OUTPUT = 'bags/demo_run.mcap'
+DEFAULT_OUTPUT = 'out/demo_run.mcap'
 DEFAULT_MODEL = 'ancf'
 DEFAULT_ELEMENTS = 10        # ANCF: the plant's mesh, and the inverse model's unless given
 COMMAND_TOPICS = {'ancf': '/velocity_controller/commands', 'two_arm': '/effort_controller/commands'}
@@ -119,7 +124,8 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
                  sample_at='midpoint',
                  real_time_factor=1.0, lockstep=True, settle=1.0, domain_id=None,
                  plant_elements=None, cache_dir='', log_dir=None, timeout=600.0,
-                 record_sim_time=True, offline=False, verbose=True) -> dict:
+                 record_sim_time=True, offline=False, thread_priority=0,
+                 verbose=True) -> dict:
     """Run the whole job once; returns the report dict (and 'output', 'solver', 'log_dir').
 
     ``problem``: further solver parameters (params.py names); ``model`` picks the
@@ -132,6 +138,8 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
     ``rate``/``sample_at``: streaming rate [Hz] and where in each hold interval the
     sample takes u_ffw (see ``stableinv_ros.recording.stream``); the plant's step is
     1/rate.
+    ``thread_priority``: SCHED_FIFO priority of plant and player (0 = ordinary, the
+    default; README "Reliability").
     ``offline``: also simulate the solver's result offline (linear interpolation of
     its samples) and report max |z_closed - z_offline| (``closed_loop_vs_offline_max_deg``).
     """
@@ -160,9 +168,11 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
             {'use_sim_time': bool(record_sim_time), 'output': str(output)})])
         procs.start('plant_node', ['-m', 'stableinv_ros.nodes.plant_node', *_ros_args({
             'model': model, 'elements': int(plant_elements), 'real_time_factor':
-            float(real_time_factor), 'lockstep': bool(lockstep), 'step': 1.0 / float(rate)})])
+            float(real_time_factor), 'lockstep': bool(lockstep), 'step': 1.0 / float(rate),
+            'thread_priority': int(thread_priority)})])
         procs.start('player_node', ['-m', 'stableinv_ros.nodes.player_node', *_ros_args(
-            {**sim, 'rate': float(rate), 'sample_at': sample_at, 'min_subscribers': 2},
+            {**sim, 'rate': float(rate), 'sample_at': sample_at, 'min_subscribers': 2,
+             'thread_priority': int(thread_priority)},
             remaps=[('/player_node/feedforward', '/solver_node/feedforward')])])
         procs.start('solver_node', ['-m', 'stableinv_ros.nodes.solver_node', *_ros_args(
             {**values, 'cache_dir': cache_dir})])
@@ -200,6 +210,7 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
         say(f'warning: exit codes {bad} (logs in {log_dir})')
     run = run_data(output)
     rep = metrics(run)
+    rep['waited_for_counts'] = info.get('counts')
     if offline:
         rep.update(_offline(run, values, cache_dir, plant_elements))
     rep.update(output=str(output), solver=info['solver'], player=info['player'],
@@ -222,16 +233,13 @@ def _offline(run, values, cache_dir, plant_elements) -> dict:
 
 
 def format_report(rep: dict) -> str:
+    from .recording.analysis import format_report as figures
     lines = ([f'closed loop vs offline   {rep["closed_loop_vs_offline_max_deg"]:.4f} deg '
               f'({rep["compared_samples"]} samples)']
-             if 'closed_loop_vs_offline_max_deg' in rep else [])
+             if 'closed_loop_vs_offline_max_deg' in rep and rep['complete'] else [])
     return '\n'.join(lines + [
         f'recording: {rep.get("output", "")} ({rep.get("bag_bytes", 0) / 1024:.1f} KiB)',
-        f'max |z - z_d|            {rep["max_abs_error_deg"]:.4f} deg',
-        f'RMS |z - z_d|            {rep["rms_error_deg"]:.4f} deg',
-        f'residual after tf        {rep["residual_oscillation_deg"]:.4f} deg '
-        f'(tf = {rep["tf_s"]:.3f} s)',
-        f'samples sent / recorded  {rep["samples_sent"]} / {rep["samples_recorded"]}'])
+        figures(rep)])
 
 
 def _client_main(args) -> int:
@@ -251,7 +259,11 @@ def _client_main(args) -> int:
         rtf = args.rtf if args.rtf > 0 else 1.0
         state = c.wait_stream_done(timeout=60.0 + 3.0 * total / 1000.0 / rtf)
         c.spin_for(args.settle / rtf)
-        return {'solver': solver, 'start': start, 'player': state}
+        # Stop only once the recorder holds every command the player sent and the
+        # plant reports each one received (or the wait ran out: the report says so).
+        sent = int(state.get('samples_sent', 0) or 0)
+        counts = c.wait_counts(args.command_topic, sent, timeout=20.0)
+        return {'solver': solver, 'start': start, 'player': c.player_state(), **counts}
 
     try:
         info = run_session(steps)
@@ -265,7 +277,8 @@ def _client_main(args) -> int:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='python -m stableinv_ros.pipeline', description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--output', default=DEFAULT_OUTPUT, help='MCAP file to record')
+    ap.add_argument('--output', default=DEFAULT_OUTPUT,
+                    help=f'MCAP file to record (default {DEFAULT_OUTPUT})')
     ap.add_argument('--model', default=DEFAULT_MODEL, choices=('two_arm', 'ancf'),
                     help=f'inverse model and plant (default {DEFAULT_MODEL})')
     ap.add_argument('--rate', type=float, default=1000.0, help='streaming rate [Hz]')
@@ -283,6 +296,8 @@ def main(argv=None) -> int:
     ap.add_argument('--json', action='store_true', help='print the report as JSON')
     ap.add_argument('--offline', action='store_true',
                     help='also compare with an offline simulation of the same feedforward')
+    ap.add_argument('--thread-priority', type=int, default=0, metavar='0-99',
+                    help='SCHED_FIFO priority of plant and player (0 = ordinary, default)')
     ap.add_argument('--client', action='store_true', help=argparse.SUPPRESS)
     ap.add_argument('--command-topic', default='', help=argparse.SUPPRESS)
     problem_names = [p.name for p in P.PARAMS if p.name != 'model']
@@ -298,12 +313,16 @@ def main(argv=None) -> int:
                            settle=args.settle, domain_id=args.domain_id,
                            plant_elements=args.plant_elements, cache_dir=args.cache_dir,
                            log_dir=args.log_dir, timeout=args.timeout, offline=args.offline,
-                           verbose=not args.json)
+                           thread_priority=args.thread_priority, verbose=not args.json)
     except StableInvError as exc:
         print(f'pipeline: error: {exc}', file=sys.stderr)
         return exc.exit_code
     if args.json:
         print(json.dumps(rep, indent=2))
+    if not rep['complete']:
+        print('pipeline: the run is incomplete: ' + '; '.join(rep['incomplete_reasons']),
+              file=sys.stderr)
+        return IncompleteRunError.exit_code
     return 0
 
 

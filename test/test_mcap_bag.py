@@ -19,6 +19,7 @@ from stableinv_ros.recording.schema import SEPARATOR, schema_text, type_hash
 REPO = Path(__file__).resolve().parent.parent
 F64 = 'std_msgs/msg/Float64MultiArray'
 JS = 'sensor_msgs/msg/JointState'
+DIAG = 'diagnostic_msgs/msg/DiagnosticArray'
 
 
 def encoder(type_name):
@@ -32,25 +33,48 @@ def js(t, pos):
             'effort': []}
 
 
-def write_run(path, n=200, flush_every=None):
-    """A synthetic run: commands, z_d and z at 1 kHz, z = z_d + a known error."""
+def diagnostics(t, **values):
+    """A DiagnosticArray with one status holding ``values`` (as the nodes report)."""
+    sec = int(np.floor(t))
+    return encoder(DIAG)({'header': {'stamp': {'sec': sec, 'nanosec': 0}, 'frame_id': ''},
+                          'status': [{'level': 0, 'name': 'synthetic', 'message': '',
+                                      'hardware_id': '',
+                                      'values': [{'key': k, 'value': str(v)}
+                                                 for k, v in values.items()]}]})
+
+
+def write_run(path, n=200, flush_every=None, sent=False, plant=None, drop=()):
+    """A synthetic run: commands, z_d and z at 1 kHz, z = z_d + a known error.
+
+    ``sent``: the player's samples_sent on /diagnostics at the end (True: n; False,
+    the default: no /diagnostics); ``plant``: the plant's stream_commands_received; ``drop``: sample indices
+    whose command and z_d are left out (lost samples).
+    """
     enc_f, enc_j = encoder(F64), encoder(JS)
     w = BagWriter(path, chunk_size=1 << 20, flush_period=1e9)
     w.add_topic('/effort_controller/commands', F64)
     w.add_topic('/player_node/desired_output', JS,
                 [qos_profile_dict(depth=100)])
     w.add_topic('/plant_node/output', JS, [qos_profile_dict(depth=100)])
+    if sent is not False:
+        w.add_topic('/diagnostics', DIAG)
     t = 1.0 + 1e-3 * np.arange(n)
     zd = np.radians(10.0) * np.clip((t - 1.0) / (0.5 * n * 1e-3), 0, 1)
     err = np.radians(0.01) * np.sin(40 * t)
     for k in range(n):
         ns = int(round(t[k] * 1e9))
-        w.write('/effort_controller/commands', enc_f({'layout': {'dim': [], 'data_offset': 0},
-                                                      'data': [float(k)]}), ns)
-        w.write('/player_node/desired_output', enc_j(js(t[k], [zd[k]])), ns)
+        if k not in drop:
+            w.write('/effort_controller/commands',
+                    enc_f({'layout': {'dim': [], 'data_offset': 0}, 'data': [float(k)]}), ns)
+            w.write('/player_node/desired_output', enc_j(js(t[k], [zd[k]])), ns)
         w.write('/plant_node/output', enc_j(js(t[k], [zd[k] + err[k]])), ns)
         if flush_every and (k + 1) % flush_every == 0:
             w.flush()
+    counts = {} if sent is False else {'samples_sent': n if sent is True else sent}
+    if plant is not None:
+        counts['stream_commands_received'] = plant
+    if counts:
+        w.write('/diagnostics', diagnostics(t[-1], **counts), int(round(t[-1] * 1e9)) + 1)
     return w, t, zd, err
 
 
@@ -116,7 +140,7 @@ def test_independent_readers_agree_value_for_value(tmp_path):
 
 def test_metrics_of_a_known_run(tmp_path):
     path = tmp_path / 'run.mcap'
-    w, t, zd, err = write_run(path, n=400)
+    w, t, zd, err = write_run(path, n=400, sent=True)
     w.close()
     rep = metrics(run_data(path))
     assert rep['max_abs_error_deg'] == pytest.approx(np.degrees(np.abs(err)).max(), rel=1e-9)
@@ -125,7 +149,54 @@ def test_metrics_of_a_known_run(tmp_path):
     after = t > t[200]
     assert rep['residual_oscillation_deg'] == pytest.approx(
         np.degrees(np.abs(err[after])).max(), rel=1e-9)
-    assert rep['samples_recorded'] == 400 and rep['samples_sent'] is None
+    assert rep['samples_recorded'] == rep['samples_sent'] == 400
+    assert rep['complete'] and rep['incomplete_reasons'] == []
+
+
+@pytest.mark.parametrize('kwargs,why', [
+    ({'drop': (17, 18, 19)}, '3 of the 400 commands the player sent are missing'),
+    ({'sent': False}, "the player's count of sent samples"),
+    ({'plant': 398}, 'the plant received 398 of the 400 commands'),
+])
+def test_a_run_with_holes_is_incomplete_and_has_no_figures(tmp_path, kwargs, why):
+    import json
+    path = tmp_path / 'run.mcap'
+    w, *_ = write_run(path, n=400, **{'sent': True, **kwargs})
+    w.close()
+    rep = metrics(run_data(path))
+    assert not rep['complete'] and any(why in r for r in rep['incomplete_reasons']), rep
+    proc = subprocess.run([sys.executable, '-c', 'import sys; from stableinv_ros.cli import main;'
+                           ' sys.exit(main())', 'report', str(path), '--json'],
+                          capture_output=True, text=True, timeout=60, cwd=REPO)
+    assert proc.returncode == 8, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out['complete'] is False and any(why in r for r in out['incomplete_reasons'])
+    assert out['max_abs_error_deg'] is None and out['residual_oscillation_deg'] is None
+    proc = subprocess.run([sys.executable, '-c', 'import sys; from stableinv_ros.cli import main;'
+                           ' sys.exit(main())', 'report', str(path)],
+                          capture_output=True, text=True, timeout=60, cwd=REPO)
+    assert proc.returncode == 8 and 'INCOMPLETE RUN' in proc.stdout and why in proc.stdout
+    assert 'max |z - z_d|' not in proc.stdout and 'residual after tf' not in proc.stdout
+
+
+def test_a_plant_output_gap_makes_the_run_incomplete(tmp_path):
+    path = tmp_path / 'gap.mcap'
+    w, t, zd, err = write_run(path, n=300, sent=True)
+    w.close()
+    rec = read_recording(path)
+    # rewrite without 50 plant output samples in the middle
+    out = tmp_path / 'holes.mcap'
+    w2 = BagWriter(out, flush_period=1e9)
+    for topic, info in rec.topics.items():
+        w2.add_topic(topic, info.type)
+    for k, (topic, log_ns, _pub, data) in enumerate(rec.raw):
+        if topic == '/plant_node/output' and 1.1 <= log_ns * 1e-9 < 1.15:
+            continue
+        w2.write(topic, data, log_ns)
+    w2.close()
+    rep = metrics(run_data(out))
+    assert not rep['complete']
+    assert any('the plant output has a gap of 0.051 s' in r for r in rep['incomplete_reasons'])
 
 
 def test_killed_writer_leaves_a_file_readable_up_to_its_last_chunk(tmp_path):
@@ -147,6 +218,9 @@ os.kill(os.getpid(), signal.SIGKILL)
     assert len(rec.raw) == 600
     data = [m.data[0] for _, _, m in rec.messages('/effort_controller/commands')]
     assert data == [float(k) for k in range(200)]
+    rep = metrics(run_data(path))
+    assert not rep['complete'] and rep['incomplete_reasons'][0].startswith(
+        'the file is truncated')
 
 
 @pytest.mark.parametrize('content,why', [(None, 'does not exist'), (b'', 'not a readable MCAP'),
@@ -173,7 +247,7 @@ def test_missing_or_corrupt_file_is_a_clear_error(tmp_path, content, why):
 def test_report_json_has_exactly_the_contract_keys(tmp_path):
     import json
     path = tmp_path / 'run.mcap'
-    w, *_ = write_run(path, n=100)
+    w, *_ = write_run(path, n=100, sent=True)
     w.close()
     proc = subprocess.run([sys.executable, '-c', 'import sys; from stableinv_ros.cli import main;'
                            ' sys.exit(main())', 'report', str(path), '--json', '--plot',
@@ -181,8 +255,9 @@ def test_report_json_has_exactly_the_contract_keys(tmp_path):
                           capture_output=True, text=True, timeout=120, cwd=REPO)
     assert proc.returncode == 0, proc.stderr
     rep = json.loads(proc.stdout)
-    assert list(rep) == ['max_abs_error_deg', 'rms_error_deg', 'residual_oscillation_deg',
-                         'samples_sent', 'samples_recorded']
-    assert rep['samples_recorded'] == 100
+    assert list(rep) == ['complete', 'incomplete_reasons', 'max_abs_error_deg',
+                         'rms_error_deg', 'residual_oscillation_deg', 'samples_sent',
+                         'samples_recorded']
+    assert rep['samples_recorded'] == 100 and rep['complete'] is True
     assert sorted(p.name for p in (tmp_path / 'plots').iterdir()) == [
         'run_error.png', 'run_input.png', 'run_output.png', 'run_shapes.png']

@@ -2,15 +2,20 @@
 
 Reads the recording alone (no ROS needed): max and RMS |z - z_d| [deg], the
 residual oscillation after tf, the samples the player sent and the commands the
-recording holds. ``--json`` prints exactly the keys max_abs_error_deg,
-rms_error_deg, residual_oscillation_deg, samples_sent, samples_recorded.
+recording holds. A run with holes (a truncated file, samples the player sent but
+the file or the plant lacks, a file that ends before the stream does) is reported
+as incomplete with its reasons, without figures, and ends with exit code 8.
+``--json`` prints exactly the keys complete, incomplete_reasons, max_abs_error_deg,
+rms_error_deg, residual_oscillation_deg, samples_sent, samples_recorded (the three
+figures null for an incomplete run).
 A missing, empty or corrupt file ends with a clear message and exit code 6.
 """
 from __future__ import annotations
 
 import json
 
-from ..recording.analysis import REPORT_KEYS, metrics, run_data
+from ..errors import IncompleteRunError
+from ..recording.analysis import format_report, metrics, report_dict, run_data
 
 
 def register(sub):
@@ -26,20 +31,14 @@ def run(args) -> int:
     run_ = run_data(args.file)
     rep = metrics(run_)
     if args.json:
-        print(json.dumps({k: rep[k] for k in REPORT_KEYS}, indent=2))
+        print(json.dumps(report_dict(rep), indent=2))
     else:
-        sent = rep['samples_sent']
         print(f'{args.file}' + (' (truncated: read up to its last complete chunk)'
                                 if rep['truncated'] else ''))
-        print(f'  max |z - z_d|            {rep["max_abs_error_deg"]:.4f} deg')
-        print(f'  RMS |z - z_d|            {rep["rms_error_deg"]:.4f} deg')
-        print(f'  residual after tf        {rep["residual_oscillation_deg"]:.4f} deg '
-              f'(tf at {rep["tf_s"]:.3f} s)')
-        print(f'  samples sent / recorded  {"?" if sent is None else sent} / '
-              f'{rep["samples_recorded"]}')
+        print(format_report(rep, indent='  '))
     if args.plot:
         from ..plots.run import plot_run
         for path in plot_run(run_, args.plot):
             if not args.json:
                 print(f'  wrote {path}')
-    return 0
+    return 0 if rep['complete'] else IncompleteRunError.exit_code

@@ -89,6 +89,27 @@ class RunClient(Node):
     def player_state(self):
         return self.status.get('player_node: stream', {})
 
+    def plant_state(self):
+        return self.status.get('plant_node: simulation', {})
+
+    def recorded(self, topic) -> int:
+        """Messages of ``topic`` the recorder reports written (-1: not recorded)."""
+        return int(self.status.get('recorder_node: recording', {}).get(topic, -1))
+
+    def wait_counts(self, command_topic, sent, timeout=20.0) -> dict:
+        """Wait until the recorder has ``sent`` commands and the plant reports them all.
+
+        Never raises: returns what was seen ('counts': recorder, plant, whether they
+        met ``sent``) so that the report of the recording can say what is missing.
+        """
+        plant = lambda: int(self.plant_state().get('stream_commands_received', -1))  # noqa
+        met = lambda: self.recorded(command_topic) >= sent and plant() >= sent  # noqa: E731
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and not met():
+            self._exec.spin_once(timeout_sec=0.05)
+        return {'counts': {'sent': sent, 'recorded': self.recorded(command_topic),
+                           'plant': plant(), 'met': met()}}
+
     def wait_stream_done(self, timeout):
         self.wait_for(lambda: self.player_state().get('state') == 'done', timeout,
                       'the end of the stream')

@@ -8,11 +8,20 @@ Which topic is which, found by type and name so that namespaces and remaps work:
   shapes     visualization_msgs/msg/Marker (plant, LINE_STRIP, stamped)
   feedforward trajectory_msgs/msg/JointTrajectory (solver, latched)
   samples_sent  the player's ``samples_sent`` value on /diagnostics (its last report)
+  plant count   the plant's ``stream_commands_received`` on /diagnostics (its last report)
 
 Figures (angles in degrees): the error e = z - z_d is taken at the plant's output
 samples from the first streamed sample on, with z_d linearly interpolated between
 its samples and held at its end values. ``tf`` is where z_d reaches its final
 value for good; ``residual_oscillation_deg`` is max |e| after tf.
+
+Completeness (``completeness``): a figure computed from a run with holes is no
+result. A run is complete when the file has its summary (not truncated), the
+player's count of sent samples is in it and equals the commands and desired
+outputs recorded, the plant's own count of the stream's commands (where it
+reported one) equals it too, the plant output has no gap, and the recording
+reaches the end of the stream. Otherwise ``metrics`` sets ``complete`` False
+with the reasons, and the report prints the reasons instead of the figures.
 """
 from __future__ import annotations
 
@@ -23,8 +32,12 @@ import numpy as np
 from .convert import Feedforward, feedforward_from_msg
 from .reader import Recording, RecordingError, read_recording
 
-REPORT_KEYS = ('max_abs_error_deg', 'rms_error_deg', 'residual_oscillation_deg',
-               'samples_sent', 'samples_recorded')
+REPORT_KEYS = ('complete', 'incomplete_reasons', 'max_abs_error_deg', 'rms_error_deg',
+               'residual_oscillation_deg', 'samples_sent', 'samples_recorded')
+#: the figures of merit, None in the report of an incomplete run
+FIGURES = ('max_abs_error_deg', 'rms_error_deg', 'residual_oscillation_deg')
+#: a step between two plant output samples longer than this many median steps is a gap
+GAP_FACTOR = 1.5
 
 
 def _stamp(msg) -> float:
@@ -55,7 +68,10 @@ class RunData:
     shapes: list = field(default_factory=list)
     feedforward: Feedforward | None = None
     samples_sent: int | None = None
+    plant_commands: int | None = None
     truncated: bool = False
+    truncation: str = ''
+    n_zd_recorded: int = 0
     topics: dict = field(default_factory=dict)
 
     @property
@@ -102,19 +118,21 @@ def run_data(source) -> RunData:
                 ff = feedforward_from_msg(msg)
             except ValueError:
                 ff = None
-    sent = None
+    counts = {'samples_sent': None, 'stream_commands_received': None}
     for topic in _topics(rec, 'diagnostic_msgs/msg/DiagnosticArray'):
         for _, _, msg in rec.messages(topic):
             for status in msg.status:
                 for kv in status.values:
-                    if kv.key == 'samples_sent':
+                    if kv.key in counts:
                         try:
-                            sent = int(kv.value)
+                            counts[kv.key] = int(kv.value)
                         except ValueError:
                             pass
     return RunData(t_cmd=np.array(t_cmd), u_cmd=_stack(u_cmd), t_z=np.array(t_z),
                    z=_stack(z), t_zd=np.array(t_zd), z_d=_stack(zd), t_shape=np.array(t_shape),
-                   shapes=shapes, feedforward=ff, samples_sent=sent, truncated=rec.truncated,
+                   shapes=shapes, feedforward=ff, samples_sent=counts['samples_sent'],
+                   plant_commands=counts['stream_commands_received'],
+                   truncated=rec.truncated, truncation=rec.error, n_zd_recorded=len(t_zd),
                    topics={'commands': cmd, 'output': out, 'desired_output': des})
 
 
@@ -141,8 +159,55 @@ def tracking_error(run: RunData):
     return t, run.z[keep] - desired_at(run, t)
 
 
+def completeness(run: RunData) -> list[str]:
+    """Why the run is incomplete (empty: complete); see the module docstring."""
+    why = []
+    if run.truncated:
+        why.append('the file is truncated: it ends before its summary'
+                   + (f' ({run.truncation})' if run.truncation else '')
+                   + '; messages after its last complete chunk are lost '
+                   "('stableinv repair' makes it readable for every tool)")
+    sent = run.samples_sent
+    if sent is None:
+        why.append("the player's count of sent samples (samples_sent on /diagnostics) is not "
+                   'in the recording: lost samples cannot be ruled out')
+    else:
+        if run.samples_recorded != sent:
+            why.append(f'{sent - run.samples_recorded} of the {sent} commands the player sent '
+                       f'are missing from the recording ({run.samples_recorded} recorded)')
+        if run.n_zd_recorded != sent:
+            why.append(f'{sent - run.n_zd_recorded} of the {sent} desired outputs the player '
+                       f'sent are missing from the recording ({run.n_zd_recorded} recorded)')
+        if run.plant_commands is not None and run.plant_commands != sent:
+            why.append(f'the plant received {run.plant_commands} of the {sent} commands the '
+                       'player sent (stream_commands_received on its /diagnostics)')
+    if len(run.t_z) > 2:
+        dt = np.diff(run.t_z)
+        k = int(np.argmax(dt))
+        if dt[k] > GAP_FACTOR * np.median(dt):
+            why.append(f'the plant output has a gap of {dt[k]:.3f} s after t = '
+                       f'{run.t_z[k]:.3f} s (median step {np.median(dt):.3f} s)')
+    end = stream_end(run)
+    if end is not None and len(run.t_z) and run.t_z[-1] < end - 1e-9:
+        why.append(f'the recording ends at t = {run.t_z[-1]:.3f} s, before the end of the '
+                   f'stream at {end:.3f} s')
+    return why
+
+
+def stream_end(run: RunData) -> float | None:
+    """Time of the stream's last sample: its first sample plus the feedforward's span."""
+    if run.feedforward is None or len(run.t_zd) == 0:
+        return None
+    return float(run.t_zd[0] + run.feedforward.t[-1] - run.feedforward.t[0])
+
+
 def metrics(run: RunData) -> dict:
-    """The report's figures (keys REPORT_KEYS, plus tf_s and the time window)."""
+    """The report's figures (keys REPORT_KEYS, plus tf_s and the time window).
+
+    The figures are computed whenever the arrays allow it; ``complete`` and
+    ``incomplete_reasons`` say whether they are results (``report_dict``).
+    ``residual_oscillation_deg`` is None when the recording ends before tf.
+    """
     note = ' (the file is truncated: it ends before its summary)' if run.truncated else ''
     try:
         t, e = tracking_error(run)
@@ -152,18 +217,54 @@ def metrics(run: RunData) -> dict:
         raise RecordingError(f'no plant output after the stream started{note}')
     err = np.degrees(np.abs(e)).max(axis=1)
     tf = final_time(run)
+    if run.feedforward is not None:   # the motion's end, also for a file cut before it
+        ff = run.feedforward
+        moving = np.nonzero(np.any(np.abs(ff.z_d - ff.z_d[-1]) > 1e-9, axis=1))[0]
+        tf = float(run.t_zd[0] + (ff.t[moving[-1] + 1] if len(moving) else ff.t[0]) - ff.t[0])
     after = err[t > tf]
+    why = completeness(run)
     return {
+        'complete': not why,
+        'incomplete_reasons': why,
         'max_abs_error_deg': float(err.max()),
         'rms_error_deg': float(np.sqrt(np.mean(err ** 2))),
-        'residual_oscillation_deg': float(after.max()) if len(after) else 0.0,
+        'residual_oscillation_deg': float(after.max()) if len(after) else None,
         'samples_sent': run.samples_sent,
         'samples_recorded': run.samples_recorded,
+        'plant_commands_received': run.plant_commands,
         'tf_s': tf,
         't_start_s': float(t[0]),
         't_end_s': float(t[-1]),
         'truncated': bool(run.truncated),
     }
+
+
+def report_dict(rep: dict) -> dict:
+    """The contract keys (REPORT_KEYS); the figures are None for an incomplete run."""
+    out = {k: rep[k] for k in REPORT_KEYS}
+    if not rep['complete']:
+        out.update(dict.fromkeys(FIGURES))
+    return out
+
+
+def format_report(rep: dict, indent: str = '') -> str:
+    """Text report: the figures of a complete run, the reasons for an incomplete one."""
+    sent = rep['samples_sent']
+    lines = [f'samples sent / recorded  {"?" if sent is None else sent} / '
+             f'{rep["samples_recorded"]}']
+    if rep.get('plant_commands_received') is not None:
+        lines.append(f'commands at the plant    {rep["plant_commands_received"]}')
+    if rep['complete']:
+        res = rep['residual_oscillation_deg']
+        res = 'none recorded' if res is None else f'{res:.4f} deg'
+        lines = [f'max |z - z_d|            {rep["max_abs_error_deg"]:.4f} deg',
+                 f'RMS |z - z_d|            {rep["rms_error_deg"]:.4f} deg',
+                 f'residual after tf        {res} (tf = {rep["tf_s"]:.3f} s)'] + lines
+    else:
+        lines = ['INCOMPLETE RUN: no tracking figures (they would be computed from a '
+                 'recording with holes)'] + [f'  - {r}' for r in rep['incomplete_reasons']] \
+            + lines
+    return '\n'.join(indent + line for line in lines)
 
 
 def offline_difference(run: RunData, result, model, interpolation: str = 'linear',
