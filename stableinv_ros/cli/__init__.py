@@ -14,7 +14,7 @@ import sys
 from ..errors import StableInvError
 
 # Sub-command modules, in the order they appear in --help.
-_COMMANDS = ('solve', 'study', 'modes', 'simulate', 'replay', 'report')
+_COMMANDS = ('solve', 'study', 'modes', 'simulate', 'replay', 'report', 'repair')
 
 
 def build_parser() -> argparse.ArgumentParser:
