@@ -1,8 +1,15 @@
+import sys
 from glob import glob
 
 from setuptools import find_packages, setup
 
 package_name = 'stableinv_ros'
+
+# colcon runs `setup.py install`/`develop`, which put the console scripts in
+# lib/stableinv_ros (setup.cfg) for `ros2 run`; bin/stableinv puts the CLI on PATH
+# after `source install/setup.bash`. pip (wheels) puts console scripts in bin/ itself.
+on_path = ([('bin', ['scripts/stableinv'])]
+           if {'install', 'develop'} & set(sys.argv[1:]) else [])
 
 setup(
     name=package_name,
@@ -13,7 +20,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.py')),
-    ],
+    ] + on_path,
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='stableinv_ros developers',

@@ -21,7 +21,7 @@ def workspace(tmp_path_factory, ros_env):
     src = ws / 'src' / 'stableinv_ros'
     src.mkdir(parents=True)
     for name in ('setup.py', 'setup.cfg', 'package.xml', 'resource', 'stableinv_ros', 'config',
-                 'launch'):
+                 'launch', 'scripts'):
         p = REPO / name
         (shutil.copytree(p, src / name, ignore=shutil.ignore_patterns('__pycache__'))
          if p.is_dir() else shutil.copy2(p, src / name))
@@ -117,6 +117,21 @@ import stableinv_ros; print(stableinv_ros.__file__)
     assert codes == {exe: 0 for exe in EXES}, codes
     for exe in EXES:
         assert 'Traceback' not in (tmp_path / f'{exe}.log').read_text()
+
+
+def test_stableinv_is_on_path_after_sourcing_the_install(workspace, ros_env):
+    """`source install/setup.bash` (the real script colcon wrote) puts `stableinv` on PATH."""
+    env = {k: v for k, v in ros_env.items() if k not in ('PYTHONPATH', 'AMENT_PREFIX_PATH')}
+    env['PATH'] = '/usr/bin:/bin'      # no venv on PATH: only what the install adds
+    script = (f'source {workspace / "install" / "setup.bash"} && command -v stableinv && '
+              'stableinv --help && stableinv report /nonexistent.mcap; echo "rc=$?"')
+    out = subprocess.run(['bash', '-c', script], capture_output=True, text=True, env=env,
+                         cwd=workspace, timeout=120)
+    lines = out.stdout.splitlines()
+    assert lines and lines[0] == str(workspace / 'install' / 'stableinv_ros' / 'bin' /
+                                     'stableinv'), out.stdout + out.stderr
+    assert 'usage: stableinv' in out.stdout and 'repair' in out.stdout
+    assert lines[-1] == 'rc=6' and 'does not exist' in out.stderr, out.stdout + out.stderr
 
 
 def test_out_of_range_parameter_in_a_params_file_is_refused(workspace, ros_env, tmp_path):
