@@ -22,8 +22,11 @@ def _start_recorder(ros_env, path, tmp_path, *extra):
     return proc, log
 
 
-def _publish(ctx, spinner, n, recorder_wait=15.0):
-    """Publish a latched trajectory and n commands once the recorder subscribed to both."""
+def _publish(ctx, spinner, n, recorder_wait=15.0, before=None):
+    """Publish a latched trajectory and n commands once the recorder subscribed to both.
+
+    The commands go out with the nodes' STREAM profile; ``before()`` runs just before.
+    """
     import rclpy
     from rclpy.qos import DurabilityPolicy, QoSProfile
     from std_msgs.msg import Float64MultiArray
@@ -32,7 +35,8 @@ def _publish(ctx, spinner, n, recorder_wait=15.0):
     latched = node.create_publisher(
         JointTrajectory, '/solver_node/feedforward',
         QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
-    pub = node.create_publisher(Float64MultiArray, '/velocity_controller/commands', 10)
+    from stableinv_ros.nodes._qos import STREAM
+    pub = node.create_publisher(Float64MultiArray, '/velocity_controller/commands', STREAM)
     msg = JointTrajectory(joint_names=['gamma', 'z_d'])
     msg.points = [JointTrajectoryPoint(positions=[0.1 * k, 0.2 * k], velocities=[1.0, 2.0])
                   for k in range(3)]
@@ -45,6 +49,8 @@ def _publish(ctx, spinner, n, recorder_wait=15.0):
                         node.get_subscriptions_info_by_topic('/solver_node/feedforward')))
     assert wait_until(subscribed, recorder_wait), 'recorder did not subscribe'
     time.sleep(0.3)
+    if before is not None:
+        before()
     for k in range(n):
         pub.publish(Float64MultiArray(data=[float(k), -0.5 * k]))
         time.sleep(0.001)
@@ -102,3 +108,102 @@ def test_sigkill_leaves_the_file_readable_up_to_its_last_chunk(ros_env, ros_cont
     assert rec.truncated                           # no summary, no footer
     data = [m.data[0] for _, _, m in rec.messages('/velocity_controller/commands')]
     assert data == [float(k) for k in range(300)]
+
+
+def _recorded_counts(ctx, spinner):
+    """{topic: count} from the recorder's /diagnostics, updated as reports arrive."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    seen = {}
+
+    def on_diag(msg):
+        for st in msg.status:
+            if st.name == 'recorder_node: recording':
+                seen.update({kv.key: int(kv.value) for kv in st.values})
+    node = rclpy.create_node('diag_listener', context=ctx)
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 50)
+    spinner(node)
+    return seen
+
+
+def test_a_recorder_kept_off_the_cpu_loses_nothing(ros_env, ros_context, spinner, tmp_path):
+    """The worst starvation: the whole recorder process, its middleware threads
+    included, stopped (SIGSTOP) while 800 commands go out at 1 kHz. The writer's
+    history (STREAM, 1000 samples) keeps what the recorder has not acknowledged;
+    after SIGCONT the reliable protocol repairs it (Fast DDS: within its 3 s
+    heartbeat period) and the recorder reports all 800 before it is stopped."""
+    path = tmp_path / 'starved.mcap'
+    proc, log = _start_recorder(ros_env, path, tmp_path)
+    seen = _recorded_counts(ros_context, spinner)
+    try:
+        _publish(ros_context, spinner, 800, before=lambda: proc.send_signal(signal.SIGSTOP))
+        time.sleep(0.2)
+        proc.send_signal(signal.SIGCONT)
+        assert wait_until(lambda: seen.get('/velocity_controller/commands') == 800, 15.0), seen
+    finally:
+        proc.send_signal(signal.SIGCONT)
+        proc.send_signal(signal.SIGINT)
+        rc = proc.wait(timeout=30)
+        log.close()
+    out = (tmp_path / 'recorder.log').read_text()
+    assert rc == 0 and 'Traceback' not in out, out
+    rec = read_recording(path)
+    assert not rec.truncated
+    data = [m.data[0] for _, _, m in rec.messages('/velocity_controller/commands')]
+    assert data == [float(k) for k in range(800)], f'{len(data)} of 800 recorded'
+
+
+def test_sigint_right_after_a_burst_keeps_every_message(ros_env, ros_context, spinner,
+                                                        tmp_path):
+    """3000 commands as fast as they go out, SIGINT the moment the last one is sent:
+    what the recorder's queues still hold is taken before the file is closed."""
+    import rclpy
+    from std_msgs.msg import Float64MultiArray
+    from stableinv_ros.nodes._qos import STREAM
+    path = tmp_path / 'burst.mcap'
+    proc, log = _start_recorder(ros_env, path, tmp_path)
+    node = rclpy.create_node('burst', context=ros_context)
+    pub = node.create_publisher(Float64MultiArray, '/velocity_controller/commands', STREAM)
+    spinner(node)
+    try:
+        assert wait_until(lambda: pub.get_subscription_count() >= 1, 15.0)
+        time.sleep(0.5)
+        for k in range(3000):
+            pub.publish(Float64MultiArray(data=[float(k)]))
+    finally:
+        proc.send_signal(signal.SIGINT)
+        rc = proc.wait(timeout=30)
+        log.close()
+    out = (tmp_path / 'recorder.log').read_text()
+    assert rc == 0 and 'Traceback' not in out, out
+    data = [m.data[0] for _, _, m in read_recording(path).messages(
+        '/velocity_controller/commands')]
+    assert data == [float(k) for k in range(3000)], f'{len(data)} of 3000 recorded'
+
+
+def test_recorder_exits_0_with_a_closed_file_on_every_stop(ros_env, ros_context, spinner,
+                                                            tmp_path):
+    """Five starts, each stopped by SIGINT or SIGTERM while messages flow: exit 0 and
+    a file with its summary every time (it once ended with SIGSEGV on shutdown)."""
+    import rclpy
+    from std_msgs.msg import Float64MultiArray
+    from stableinv_ros.nodes._qos import STREAM
+    node = rclpy.create_node('flow', context=ros_context)
+    pub = node.create_publisher(Float64MultiArray, '/velocity_controller/commands', STREAM)
+    node.create_timer(0.002, lambda: pub.publish(Float64MultiArray(data=[1.0])))
+    spinner(node)
+    for i, sig in enumerate([signal.SIGINT, signal.SIGTERM] * 2 + [signal.SIGINT]):
+        path = tmp_path / f'r{i}.mcap'
+        proc, log = _start_recorder(ros_env, path, tmp_path)
+        try:
+            assert wait_until(lambda: pub.get_subscription_count() >= 1, 15.0)
+            time.sleep(0.3)
+        finally:
+            proc.send_signal(sig)
+            rc = proc.wait(timeout=30)
+            log.close()
+        assert wait_until(lambda: pub.get_subscription_count() == 0, 10.0)
+        out = (tmp_path / 'recorder.log').read_text()
+        assert rc == 0 and 'Traceback' not in out, (i, sig, rc, out)
+        rec = read_recording(path)
+        assert not rec.truncated and rec.count('/velocity_controller/commands') > 0, i

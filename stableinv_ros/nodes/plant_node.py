@@ -71,6 +71,7 @@ from ..recording.views import joint_view, make_model, shape_points
 from ..simulation import Simulator, default_step
 from ._main import run_node
 from ._params import declare
+from ._qos import STREAM
 from ._rt import PRIORITY_HELP, realtime_node, set_fifo, set_ordinary
 
 ENTER_SILENCE = 0.02  # [s] wall time without commands that ends the entry hold
@@ -140,11 +141,11 @@ class PlantNode(Node):
         self._cmd_group = MutuallyExclusiveCallbackGroup()
         self.create_subscription(Float64MultiArray, topic, self._on_command, COMMAND_DEPTH,
                                  callback_group=self._cmd_group)
-        self._clock_pub = self.create_publisher(Clock, '/clock', 10)
-        self._js_pub = self.create_publisher(JointState, '/joint_states', 10)
-        self._z_pub = self.create_publisher(JointState, '~/output', 100)
-        self._marker_pub = self.create_publisher(Marker, '~/beam', 10)
-        self._diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._clock_pub = self.create_publisher(Clock, '/clock', STREAM)
+        self._js_pub = self.create_publisher(JointState, '/joint_states', STREAM)
+        self._z_pub = self.create_publisher(JointState, '~/output', STREAM)
+        self._marker_pub = self.create_publisher(Marker, '~/beam', STREAM)
+        self._diag = self.create_publisher(DiagnosticArray, '/diagnostics', STREAM)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.rtf = float('nan')
         self._stop = threading.Event()

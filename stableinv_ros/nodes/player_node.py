@@ -31,7 +31,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -44,11 +43,9 @@ from ..recording.convert import feedforward_from_msg, feedforward_from_npz, outp
 from ..recording.stream import StreamSchedule, period_stats
 from ._main import run_node
 from ._params import declare
+from ._qos import LATCHED, STREAM
 from ._rt import PRIORITY_HELP, realtime_node
 
-LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 COMMAND_TOPICS = {'velocity': '/velocity_controller/commands',
                   'torque': '/effort_controller/commands'}
 
@@ -93,8 +90,8 @@ class PlayerNode(Node):
         self._cmd_pubs = {}
         self._stream_group = MutuallyExclusiveCallbackGroup()
         self._srv_group = ReentrantCallbackGroup()
-        self._zd_pub = self.create_publisher(JointState, '~/desired_output', 100)
-        self._diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._zd_pub = self.create_publisher(JointState, '~/desired_output', STREAM)
+        self._diag = self.create_publisher(DiagnosticArray, '/diagnostics', STREAM)
         self.create_subscription(JointTrajectory, '~/feedforward', self._on_feedforward, LATCHED,
                                  callback_group=self._srv_group)
         self.create_service(Trigger, '~/start', self._on_start, callback_group=self._srv_group)
@@ -142,7 +139,7 @@ class PlayerNode(Node):
             self._ff = ff
             topic = self.get_parameter('command_topic').value or COMMAND_TOPICS[ff.input_kind]
             if topic not in self._cmd_pubs:
-                self._cmd_pubs[topic] = self.create_publisher(Float64MultiArray, topic, 10)
+                self._cmd_pubs[topic] = self.create_publisher(Float64MultiArray, topic, STREAM)
             self._cmd_pub = self._cmd_pubs[topic]
         self.get_logger().info(f'feedforward from {where}: {len(ff.t)} points over '
                                f'{ff.duration:.3f} s, {ff.input_kind} input on {topic}')

@@ -42,6 +42,7 @@ from ..params import Param
 from ..recording.bag import BagWriter
 from ..recording.ros import message_class, qos_to_dict, subscription_qos
 from ._params import declare
+from ._qos import STREAM
 from ._rt import PRIORITY_HELP, realtime_node
 
 DRAIN_QUIET = 0.3   # [s] wall time without a new message that ends the drain at stop
@@ -81,7 +82,7 @@ class RecorderNode(Node):
         self._stop_requested = threading.Event()
         self._discovery_group = MutuallyExclusiveCallbackGroup()
         self._record_group = MutuallyExclusiveCallbackGroup()
-        self._diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._diag = self.create_publisher(DiagnosticArray, '/diagnostics', STREAM)
         self.create_timer(p['discovery_period'], self._discover,
                           callback_group=self._discovery_group)
         self.create_timer(1.0, self._report, callback_group=self._discovery_group)

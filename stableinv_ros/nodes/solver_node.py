@@ -25,7 +25,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
@@ -36,10 +35,8 @@ from ..recording.cache import ResultCache, summary_line
 from ..recording.convert import result_to_trajectory
 from ._main import run_node
 from ._params import declare
+from ._qos import LATCHED, STREAM
 
-LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: every parameter of the problem table (params.py), so a new one shows up here by itself
 PROBLEM = tuple(p.name for p in P.PARAMS)
 NODE_PARAMS = (
@@ -58,7 +55,7 @@ class SolverNode(Node):
         self._busy = threading.Lock()
         self._group = ReentrantCallbackGroup()
         self._pub = self.create_publisher(JointTrajectory, '~/feedforward', LATCHED)
-        self._diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._diag = self.create_publisher(DiagnosticArray, '/diagnostics', STREAM)
         self.create_service(Trigger, '~/compute', self._on_compute, callback_group=self._group)
         self._cache = ResultCache(self.get_parameter('cache_dir').value or None)
         self.last_result = None

@@ -1,14 +1,26 @@
-"""The ROS half of replay: publish a Recording's raw CDR with its timing and QoS."""
+"""The ROS half of replay: publish a Recording's raw CDR with its timing and QoS.
+
+The recorded QoS is offered again (as ``ros2 bag play`` does), except that a
+KEEP_LAST writer keeps at least STREAM_DEPTH samples: with the depth 10 that most
+publishers offer, a reliable subscriber that lags by 10 samples loses them (README
+"Reliability"). Before the node ends, every publisher waits (bounded) until its
+reliable subscribers have acknowledged everything.
+"""
 from __future__ import annotations
 
 import time
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
 from ..errors import StableInvError
+from ..nodes._qos import STREAM_DEPTH
 from .reader import Recording
 from .ros import message_class, qos_from_dict
+
+
+ACK_TIMEOUT = 5.0   # [s] longest wait per publisher for its subscribers' acknowledgements
 
 
 def replay(rec: Recording, rate=1.0, topics=None, loop=False, wait=0.5, context=None) -> int:
@@ -34,6 +46,7 @@ def replay(rec: Recording, rate=1.0, topics=None, loop=False, wait=0.5, context=
                                      f'is not installed ({exc})') from None
             qos = qos_from_dict(info.offered_qos_profiles[0] if info.offered_qos_profiles
                                 else {})
+            qos.depth = max(qos.depth, STREAM_DEPTH)
             pubs[name] = node.create_publisher(cls, name, qos)
         end = time.monotonic() + wait
         while time.monotonic() < end:
@@ -55,9 +68,8 @@ def replay(rec: Recording, rate=1.0, topics=None, loop=False, wait=0.5, context=
                 count += 1
             if not loop:
                 break
-        end = time.monotonic() + 0.3  # let reliable samples go out before the node ends
-        while time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.02)
+        for pub in pubs.values():   # reliable samples acknowledged before the node ends
+            pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
