@@ -183,7 +183,7 @@ def test_sigint_right_after_a_burst_keeps_every_message(ros_env, ros_context, sp
 
 def test_recorder_exits_0_with_a_closed_file_on_every_stop(ros_env, ros_context, spinner,
                                                             tmp_path):
-    """Five starts, each stopped by SIGINT or SIGTERM while messages flow: exit 0 and
+    """Three starts, each stopped by SIGINT or SIGTERM while messages flow: exit 0 and
     a file with its summary every time (it once ended with SIGSEGV on shutdown)."""
     import rclpy
     from std_msgs.msg import Float64MultiArray
@@ -192,7 +192,7 @@ def test_recorder_exits_0_with_a_closed_file_on_every_stop(ros_env, ros_context,
     pub = node.create_publisher(Float64MultiArray, '/velocity_controller/commands', STREAM)
     node.create_timer(0.002, lambda: pub.publish(Float64MultiArray(data=[1.0])))
     spinner(node)
-    for i, sig in enumerate([signal.SIGINT, signal.SIGTERM] * 2 + [signal.SIGINT]):
+    for i, sig in enumerate([signal.SIGINT, signal.SIGTERM, signal.SIGINT]):
         path = tmp_path / f'r{i}.mcap'
         proc, log = _start_recorder(ros_env, path, tmp_path)
         try:

@@ -45,8 +45,11 @@ from ._params import declare
 from ._qos import STREAM
 from ._rt import PRIORITY_HELP, realtime_node
 
-DRAIN_QUIET = 0.3   # [s] wall time without a new message that ends the drain at stop
-DRAIN_LIMIT = 5.0   # [s] longest drain
+# The drain at stop takes what is queued: at ~3 us a message even 5000 queued ones
+# take 15 ms, so it ends at the first quiet DRAIN_QUIET, or after DRAIN_LIMIT while
+# publishers go on publishing (what arrives then is recorded too).
+DRAIN_QUIET = 0.2   # [s] wall time without a new message that ends the drain
+DRAIN_LIMIT = 1.0   # [s] longest drain
 
 PARAMS = (
     Param('output', str, 'out/run.mcap', help='MCAP file to write', group='recorder'),
