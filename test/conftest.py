@@ -129,3 +129,31 @@ def wait_until(predicate, timeout, step=0.02):
 @pytest.fixture
 def python():
     return sys.executable
+
+
+@pytest.fixture
+def cpu_hogs():
+    """Two processes that burn a core each (ordinary scheduling), killed by pid after."""
+    import subprocess
+    hogs = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+            for _ in range(max(2, os.cpu_count() or 2))]
+    yield [h.pid for h in hogs]
+    for h in hogs:
+        h.kill()
+        h.wait(timeout=10)
+
+
+def fifo_permitted() -> str:
+    """'' where this process may use SCHED_FIFO, else the OS's reason."""
+    import threading
+    why = []
+
+    def probe():
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+        except (AttributeError, OSError) as exc:
+            why.append(f'SCHED_FIFO not permitted here: {exc}')
+    t = threading.Thread(target=probe)   # a throwaway thread: the test's stay ordinary
+    t.start()
+    t.join()
+    return why[0] if why else ''

@@ -217,3 +217,32 @@ def test_failing_solve_ends_the_pipeline_with_the_reason_and_stops_every_node(ro
             continue
     assert not left, f'processes left: {left}'
     assert read_recording(out).topics                 # the recorder closed its file
+
+
+def _ancf_pipeline_under_load(ros_env, tmp_path, priority):
+    from stableinv_ros.pipeline import run_pipeline
+    rep = run_pipeline(output=tmp_path / 'loaded.mcap', model='ancf', problem={'elements': 4},
+                       cache_dir=str(tmp_path / 'cache'), log_dir=tmp_path / 'logs',
+                       domain_id=int(ros_env['ROS_DOMAIN_ID']), settle=0.5, offline=True,
+                       thread_priority=priority, verbose=False)
+    assert rep['complete'], rep['incomplete_reasons']
+    assert rep['samples_sent'] == rep['samples_recorded'] == rep['plant_commands_received'] \
+        > 1000
+    assert all(c == 0 for c in rep['exit_codes'].values()), rep['exit_codes']
+    assert rep['closed_loop_vs_offline_max_deg'] < 0.05, rep['closed_loop_vs_offline_max_deg']
+    return rep
+
+
+def test_ancf_pipeline_with_both_cores_busy_loses_nothing(ros_env, tmp_path, cpu_hogs):
+    """Two CPU-burning processes on the two cores during the whole run."""
+    _ancf_pipeline_under_load(ros_env, tmp_path, priority=0)
+
+
+def test_ancf_pipeline_with_both_cores_busy_at_fifo_50_loses_nothing(ros_env, tmp_path,
+                                                                     cpu_hogs):
+    """The opt-in real-time case: plant and player at SCHED_FIFO 50, cores busy."""
+    from conftest import fifo_permitted
+    why = fifo_permitted()
+    if why:
+        pytest.skip(why)
+    _ancf_pipeline_under_load(ros_env, tmp_path, priority=50)
