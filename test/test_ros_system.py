@@ -246,3 +246,66 @@ def test_ancf_pipeline_with_both_cores_busy_at_fifo_50_loses_nothing(ros_env, tm
     if why:
         pytest.skip(why)
     _ancf_pipeline_under_load(ros_env, tmp_path, priority=50)
+
+
+def test_recorder_killed_mid_stream_gives_an_incomplete_report_and_a_repairable_file(
+        ros_env, tmp_path):
+    """SIGKILL of the recorder halfway through a lockstep stream (two-link arm)."""
+    import json
+    from pathlib import Path
+    from rosbags.highlevel import AnyReader
+    from stableinv_ros.inversion.solve import problem_from_params, solve
+    from stableinv_ros.nodes.orchestrator import run_session
+    from stableinv_ros.pipeline import Processes
+    ff = solve(problem_from_params({'model': 'two_arm'})).save_npz(tmp_path / 'ff.npz')
+    out = tmp_path / 'killed.mcap'
+    procs = Processes(ros_env, tmp_path / 'logs')
+    rec = procs.start('recorder_node', ['-m', 'stableinv_ros.nodes.recorder_node', '--ros-args',
+                                        '-p', f'output:={out}', '-p', 'use_sim_time:=true',
+                                        '-p', 'flush_period:=0.2'])
+    procs.start('plant_node', ['-m', 'stableinv_ros.nodes.plant_node', '--ros-args', '-p',
+                               'model:=two_arm', '-p', 'lockstep:=true'])
+    procs.start('player_node', ['-m', 'stableinv_ros.nodes.player_node', '--ros-args', '-p',
+                                'use_sim_time:=true', '-p', f'trajectory_file:={ff}',
+                                '-p', 'min_subscribers:=2'])
+
+    def steps(c):
+        c.wait_recording({'/effort_controller/commands', '/player_node/desired_output',
+                          '/plant_node/output'}, timeout=30.0)
+        c.start_stream(timeout=30.0)
+        c.wait_for(lambda: int(c.player_state().get('samples_sent', 0)) > 1000, 60.0,
+                   'half of the stream')
+        rec.kill()
+        return c.wait_stream_done(timeout=60.0)
+    try:
+        state = run_session(steps)
+    finally:
+        codes = procs.stop()
+    assert codes['recorder_node'] == -9 and codes['plant_node'] == codes['player_node'] == 0
+    assert int(state['samples_sent']) > 2000
+
+    def report(path):
+        return subprocess.run([sys.executable, '-c', 'import sys; from stableinv_ros.cli import '
+                               'main; sys.exit(main())', 'report', str(path), '--json'],
+                              capture_output=True, text=True, timeout=120)
+    cut = report(out)
+    assert cut.returncode == 8, cut.stderr
+    rep = json.loads(cut.stdout)
+    assert rep['complete'] is False and rep['max_abs_error_deg'] is None
+    assert rep['incomplete_reasons'][0].startswith('the file is truncated')
+    with pytest.raises(Exception):
+        with AnyReader([Path(out)]) as ar:
+            list(ar.messages())
+    fixed = tmp_path / 'fixed.mcap'
+    proc = subprocess.run([sys.executable, '-c', 'import sys; from stableinv_ros.cli import '
+                           'main; sys.exit(main())', 'repair', str(out), '--out', str(fixed)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    with AnyReader([fixed]) as ar:
+        n = sum(1 for c, _, _ in ar.messages() if c.topic == '/effort_controller/commands')
+    assert n == read_recording(out).count('/effort_controller/commands') > 0
+    again = json.loads(report(fixed).stdout)
+    # whole again, yet still a run with holes: what came after the kill is missing
+    assert again['complete'] is False and again['samples_recorded'] == n
+    assert any('before the player reported its stream done' in r
+               for r in again['incomplete_reasons']), again

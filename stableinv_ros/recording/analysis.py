@@ -69,6 +69,8 @@ class RunData:
     feedforward: Feedforward | None = None
     samples_sent: int | None = None
     plant_commands: int | None = None
+    samples_total: int | None = None    # the player's samples_total (its schedule)
+    player_state: str | None = None     # the player's last reported state
     truncated: bool = False
     truncation: str = ''
     n_zd_recorded: int = 0
@@ -118,11 +120,14 @@ def run_data(source) -> RunData:
                 ff = feedforward_from_msg(msg)
             except ValueError:
                 ff = None
-    counts = {'samples_sent': None, 'stream_commands_received': None}
+    counts = {'samples_sent': None, 'stream_commands_received': None, 'samples_total': None}
+    player_state = None
     for topic in _topics(rec, 'diagnostic_msgs/msg/DiagnosticArray'):
         for _, _, msg in rec.messages(topic):
             for status in msg.status:
                 for kv in status.values:
+                    if kv.key == 'state' and status.name == 'player_node: stream':
+                        player_state = kv.value
                     if kv.key in counts:
                         try:
                             counts[kv.key] = int(kv.value)
@@ -132,6 +137,7 @@ def run_data(source) -> RunData:
                    z=_stack(z), t_zd=np.array(t_zd), z_d=_stack(zd), t_shape=np.array(t_shape),
                    shapes=shapes, feedforward=ff, samples_sent=counts['samples_sent'],
                    plant_commands=counts['stream_commands_received'],
+                   samples_total=counts['samples_total'], player_state=player_state,
                    truncated=rec.truncated, truncation=rec.error, n_zd_recorded=len(t_zd),
                    topics={'commands': cmd, 'output': out, 'desired_output': des})
 
@@ -172,15 +178,20 @@ def completeness(run: RunData) -> list[str]:
         why.append("the player's count of sent samples (samples_sent on /diagnostics) is not "
                    'in the recording: lost samples cannot be ruled out')
     else:
-        if run.samples_recorded != sent:
-            why.append(f'{sent - run.samples_recorded} of the {sent} commands the player sent '
-                       f'are missing from the recording ({run.samples_recorded} recorded)')
-        if run.n_zd_recorded != sent:
-            why.append(f'{sent - run.n_zd_recorded} of the {sent} desired outputs the player '
-                       f'sent are missing from the recording ({run.n_zd_recorded} recorded)')
+        for what, n in (('commands', run.samples_recorded),
+                        ('desired outputs', run.n_zd_recorded)):
+            if n < sent:
+                why.append(f'{sent - n} of the {sent} {what} the player sent are missing '
+                           f'from the recording ({n} recorded)')
+            elif n > sent:
+                why.append(f'the recording holds {n} {what} but the last count of the player '
+                           f'in it is {sent}: its final report is missing')
         if run.plant_commands is not None and run.plant_commands != sent:
             why.append(f'the plant received {run.plant_commands} of the {sent} commands the '
                        'player sent (stream_commands_received on its /diagnostics)')
+    if run.player_state is not None and run.player_state != 'done':
+        why.append(f'the recording ends before the player reported its stream done (last '
+                   f'report: {run.player_state}, {sent} of {run.samples_total} samples sent)')
     if len(run.t_z) > 2:
         dt = np.diff(run.t_z)
         k = int(np.argmax(dt))
