@@ -31,6 +31,25 @@ class ConvergenceError(StableInvError):
         self.last = last
 
 
+class DivergenceError(ConvergenceError):
+    """Newton was recognised early as diverging (README "Hopeless requests").
+
+    ``reason`` names the test that fired ('damping', 'non-finite' or 'stall'),
+    ``report`` holds the Newton report (iterations, factorisations, history).
+    ``infeasible`` is set by ``solve`` when the divergence says the request itself
+    is beyond the arm (no other initial guess is tried then); ``attempts`` holds
+    one line per initial guess ``solve`` tried ('rigid: ...').
+    """
+
+    def __init__(self, message, history=None, last=None, reason='', report=None,
+                 infeasible=False, attempts=None):
+        super().__init__(message, history, last)
+        self.reason = reason
+        self.report = report
+        self.infeasible = infeasible
+        self.attempts = list(attempts or [])
+
+
 class ActuatorLimitError(StableInvError):
     """The feedforward exists but needs more than the actuator can give."""
 

@@ -9,6 +9,27 @@ While full steps contract by at least CHORD_CONTRACTION the LU factor is kept
 (simplified Newton); when a kept factor stops contracting it is refreshed.
 (A watchdog that took one untested full step was tried and dropped: on the
 10-element ANCF arm it led Newton to a spurious discrete solution.)
+
+A diverging Newton is recognised early and ends in DivergenceError (README
+"Hopeless requests") instead of running to ``max_iter``:
+
+* non-finite: the residual is not finite for any damping factor down to
+  DAMPING_MIN (the old loop ended there too, with an infinite residual);
+* damping collapse (Deuflhard's lambda_min): the monotonicity test fails for every
+  damping factor down to DAMPING_MIN; the step is not taken;
+* stall: the last STALL_WINDOW steps were all damped to <= STALL_DAMPING and the
+  Newton correction is no smaller than before them (with such damping the
+  monotonicity test only promises a decrease of ~6 % a step; when not even that
+  shows in the fresh corrections, Newton is not approaching a solution).
+
+The last two apply only when the first correction -- the inverse linearised about
+the initial guess, RMS over q, v relative to 1 + |x| (``NewtonReport.correction``)
+-- exceeds EARLY_STOP_CORRECTION: the request is then far outside the range of the
+linearisation. With a moderate first correction damped Newton can pass through a
+long, strongly damped phase, the damping collapsing to DAMPING_MIN on the way, and
+still converge; there the smallest step is taken and all of ``max_iter`` is used,
+as before. Measured on the test suite and on a sweep of durations, motions, meshes
+and steps: no run that converges meets a test that applies to it.
 """
 from __future__ import annotations
 
@@ -19,7 +40,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from ..errors import ConvergenceError, SingularInverseError
+from ..errors import ConvergenceError, DivergenceError, SingularInverseError
 
 
 @dataclass
@@ -33,17 +54,34 @@ class NewtonReport:
     factorisations: int = 0
     time_s: float = 0.0
     factor_time_s: float = 0.0
+    #: RMS over the weighted unknowns (q, v) of each Newton correction relative to 1 + |x|
+    correction: list = field(default_factory=list)
+    #: why Newton stopped: 'converged', 'iterations', 'damping', 'non-finite' or 'stall'
+    reason: str = ''
 
     def as_dict(self) -> dict:
         return {'iterations': self.iterations, 'factorisations': self.factorisations,
                 'residual': self.residual, 'step': self.step,
                 'damping': self.damping, 'time_s': self.time_s,
-                'factor_time_s': self.factor_time_s}
+                'factor_time_s': self.factor_time_s, 'correction': self.correction,
+                'reason': self.reason}
 
 
 #: keep the LU factor for the next step while a full step contracts at least this much
 CHORD_CONTRACTION = 0.1
-
+#: smallest damping factor tried (Deuflhard's lambda_min)
+DAMPING_MIN = 1e-4
+#: the early divergence tests (damping collapse, stall) apply when the first Newton
+#: correction -- the inverse linearised about the initial guess -- changes the states
+#: by more than this (RMS over q, v relative to 1 + |x|). Below it damped Newton may
+#: wander through a long strongly damped phase and still converge (ANCF arm, rigid
+#: start: 90 deg in 0.4 s in 22 iterations, 180 deg in 0.8 s in 28 with the damping
+#: down to 6e-5; first corrections 0.37 and 0.18), so it keeps all of max_iter.
+EARLY_STOP_CORRECTION = 1.0
+#: stall: STALL_WINDOW steps in a row damped to <= STALL_DAMPING without the Newton
+#: correction shrinking
+STALL_WINDOW = 5
+STALL_DAMPING = 0.25
 
 
 def _factor(J):
@@ -61,7 +99,9 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
     """Solve residual(X) = 0 from X0. Returns (X, NewtonReport, last LU factor, row scale).
 
     ``progress(iteration, residual_norm)`` is called after every iteration.
-    Raises ConvergenceError (with the history) when it does not converge, and
+    Raises ConvergenceError (with the history) when it does not converge in
+    ``max_iter`` iterations, DivergenceError (a ConvergenceError, with the report)
+    as soon as it is recognised as diverging (module docstring), and
     SingularInverseError when the Jacobian is singular.
     """
     t_start = time.perf_counter()
@@ -77,6 +117,10 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
     D = 1.0 / row_max
     Dm = sp.diags(D)
     xscale = (1.0 + np.abs(X)) / (1.0 if weights is None else weights)
+    # unknowns that count in the step norm (weights 1e-300 switch the others off)
+    n_weighted = X.size if weights is None else max(int(np.sum(np.asarray(weights) > 1e-100)), 1)
+    levels = []          # Newton correction norm at the start of every accepted iteration
+    first = None         # RMS size of the first correction (EARLY_STOP_CORRECTION)
     fnorm = np.linalg.norm(D * F)
     rep.residual.append(float(fnorm))
     lu = None
@@ -99,12 +143,25 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
         # affine invariant, so it does not depend on how rows are scaled (a plain
         # residual test rejected good full steps on the ANCF arm).
         dnorm = np.linalg.norm(dX / xscale)
+        if first is None:
+            first = float(dnorm / np.sqrt(n_weighted))
+        early = first > EARLY_STOP_CORRECTION
+        if (early and len(levels) >= STALL_WINDOW
+                and max(rep.damping[-STALL_WINDOW:]) <= STALL_DAMPING
+                and dnorm >= levels[-STALL_WINDOW]):
+            rep.correction.append(float(dnorm / np.sqrt(n_weighted)))
+            _diverged(rep, t_start, name, 'stall',
+                      f'{STALL_WINDOW} steps in a row were damped to <= {STALL_DAMPING:g} and the '
+                      f'Newton correction did not shrink ({levels[-STALL_WINDOW]:.1e} -> '
+                      f'{dnorm:.1e})', X)
         alpha = 1.0
+        finite = False
         while True:
             X_try = X + alpha * dX
             F_try = residual(X_try)
             theta = np.inf
             if np.all(np.isfinite(F_try)):
+                finite = True
                 f_try = np.linalg.norm(D * F_try)
                 dbar = lu.solve(-(D * F_try))
                 theta = np.linalg.norm(dbar / xscale) / max(dnorm, 1e-300)
@@ -112,13 +169,28 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
                     break
             else:
                 f_try = np.inf
-            if alpha < 1e-4 or not fresh:
+            if not fresh:
                 break
+            if alpha < DAMPING_MIN:
+                # no damped step passes the monotonicity test
+                if not finite:
+                    rep.correction.append(float(dnorm / np.sqrt(n_weighted)))
+                    _diverged(rep, t_start, name, 'non-finite',
+                              'the residual is not finite for any damping factor down to '
+                              f'{DAMPING_MIN:g}', X)
+                if early:     # Deuflhard's lambda_min test
+                    rep.correction.append(float(dnorm / np.sqrt(n_weighted)))
+                    _diverged(rep, t_start, name, 'damping',
+                              'the natural monotonicity test failed for every damping factor '
+                              f'down to {DAMPING_MIN:g}', X)
+                break         # take the smallest step and go on
             alpha *= 0.5
         if not fresh and (theta > CHORD_CONTRACTION and f_try >= tol):
             fresh = True          # the old factor no longer contracts: refactorise
             continue
         it += 1
+        levels.append(dnorm)
+        rep.correction.append(float(dnorm / np.sqrt(n_weighted)))
         X, F, fnorm = X_try, F_try, f_try
         rep.residual.append(float(fnorm))
         rep.step.append(step_norm)
@@ -132,9 +204,27 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
         fresh = not (alpha == 1.0 and theta <= CHORD_CONTRACTION)
     rep.time_s = time.perf_counter() - t_start
     if not (np.isfinite(fnorm) and fnorm < tol):
-        hist = rep.residual if len(rep.residual) <= 6 else rep.residual[:3] + rep.residual[-3:]
-        raise ConvergenceError(
+        rep.reason = 'iterations'
+        exc = ConvergenceError(
             f'{name}: Newton did not converge in {rep.iterations} iterations '
             f'(scaled residual {fnorm:.3e} > tol {tol:.1e}; history '
-            + ', '.join(f'{r:.2e}' for r in hist) + ')', rep.residual, last=X)
+            + _history(rep.residual) + ')', rep.residual, last=X)
+        exc.report = rep
+        raise exc
+    rep.reason = 'converged'
     return X, rep, lu, D
+
+
+def _history(residual) -> str:
+    hist = residual if len(residual) <= 6 else residual[:3] + residual[-3:]
+    return ', '.join(f'{r:.2e}' for r in hist)
+
+
+def _diverged(rep: NewtonReport, t_start: float, name: str, reason: str, why: str, X):
+    """Raise DivergenceError: Newton was recognised as diverging (``why``)."""
+    rep.time_s = time.perf_counter() - t_start
+    rep.reason = reason
+    raise DivergenceError(
+        f'{name}: Newton did not converge, it diverges (recognised after {rep.iterations} '
+        f'iterations and {rep.factorisations} factorisations): {why} (scaled residual history '
+        + _history(rep.residual) + ')', rep.residual, last=X, reason=reason, report=rep)

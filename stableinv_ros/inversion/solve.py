@@ -10,6 +10,12 @@ runs Newton. Defaults that the paper leaves open follow documented rules:
   with eps = 1e-10, rounded up to whole steps;
 * the servo-constraint level and the approximated selection come from the model
   (``inversion_defaults()``), e.g. beta(T0) = beta(Tf) = 0 for the two-link arm.
+
+Hopeless requests end early (README "Hopeless requests"): an actuator limit below
+the mean joint rate the motion needs is refused before Newton; Newton stops as
+soon as it is recognised as diverging (``newton``), and when its first correction
+shows the request to be far beyond the arm the 'auto' strategy tries no other
+initial guess.
 """
 from __future__ import annotations
 
@@ -21,7 +27,7 @@ from typing import Callable
 import numpy as np
 
 from .. import params as P
-from ..errors import (ActuatorLimitError, ConvergenceError, ParameterError,
+from ..errors import (ActuatorLimitError, ConvergenceError, DivergenceError, ParameterError,
                       SingularInverseError)
 from ..models.base import MultibodyModel
 from ..results import Result
@@ -30,11 +36,15 @@ from .boundary import (BoundaryConditions, LinearRows, ServoConsistency, default
                        selection)
 from .collocation import Discretisation, SimpsonGrid
 from .inverse_model import InverseModel
-from .newton import newton
+from .newton import EARLY_STOP_CORRECTION, newton
 from .zero_dynamics import ZeroDynamics, zero_dynamics
 
 #: target of the automatic horizon: exp(-2 sigma dT) <= AUTO_HORIZON_EPS
 AUTO_HORIZON_EPS = 1e-10
+#: the velocity-input pre-check refuses u_max below this fraction of the mean joint
+#: rate |Gamma(Tf) - Gamma(T0)| / (Tf - T0), a lower bound of max |u_ffw| (the margin
+#: covers states at T0/Tf that are only near the rest, 'original' BCs, centre modes)
+RATE_BOUND_MARGIN = 0.95
 
 
 @dataclass
@@ -199,17 +209,35 @@ def solve(problem: Problem) -> Result:
 
     With ``guess='auto'`` a failure from the rigid motion on the ANCF arm is
     retried with mesh continuation and then with the paper's stiff-arm guess
-    (README "Initial guess"); the attempts are listed in meta['attempts'].
+    (README "Initial guess"); the attempts are listed in meta['attempts']. A
+    divergence that marks the request itself as beyond the arm
+    (``DivergenceError.infeasible``, see ``explain_divergence``) ends the retries:
+    the error lists the attempts made in ``attempts``.
     """
     if problem.guess != 'auto' or problem.initial_guess is not None \
             or problem.model.name != 'ancf':
         return _solve(problem)
     errors = []
-    for kind in ('rigid', 'coarse', 'paper'):
-        if kind == 'coarse' and problem.model.N <= COARSE_ELEMENTS:
-            continue
+    kinds = [k for k in ('rigid', 'coarse', 'paper')
+             if not (k == 'coarse' and problem.model.N <= COARSE_ELEMENTS)]
+    for i, kind in enumerate(kinds):
         try:
             res = _solve(replace(problem, guess=kind))
+        except DivergenceError as exc:
+            errors.append(f'{kind}: {exc}')
+            if exc.infeasible:
+                # the request itself is beyond the arm: every guess near the rigid
+                # motion meets the same deformation, so stop here
+                rest = kinds[i + 1:]
+                note = (f" Not tried: guess {', '.join(repr(k) for k in rest)} (no guess near "
+                        f"the rigid motion helps here; give guess='{rest[-1]}' to try anyway)."
+                        if rest else '')
+                msg = (f'{exc}.{note}' if len(errors) == 1 else
+                       'stable inversion failed:\n  ' + '\n  '.join(errors) + '.' + note)
+                raise DivergenceError(msg, exc.history, exc.last, reason=exc.reason,
+                                      report=exc.report, infeasible=True,
+                                      attempts=errors) from None
+            continue
         except ConvergenceError as exc:
             errors.append(f'{kind}: {exc}')
             continue
@@ -225,6 +253,7 @@ def _solve(problem: Problem) -> Result:
     report = problem.progress or (lambda stage, frac: None)
     report('setup', 0.0)
     inv, zd, grid, bc, info = prepare(problem)
+    check_rate_bound(problem, inv, grid)
     disc = Discretisation(inv, grid, bc)
     continuation = None
     if problem.initial_guess is not None:
@@ -259,7 +288,12 @@ def _solve(problem: Problem) -> Result:
             try:
                 check_regular(inv, grid.t, exc.last.reshape(grid.npts, inv.nx))
             except SingularInverseError as sing:
-                raise SingularInverseError(f'{exc}; {sing}') from None
+                err = SingularInverseError(f'{exc}; {sing}')
+                err.report = getattr(exc, 'report', None)
+                raise err from None
+        if isinstance(exc, DivergenceError):
+            raise explain_divergence(exc, problem,
+                                     (continuation or {}).get('guess', 'initial guess')) from None
         raise
     Pts = X.reshape(grid.npts, inv.nx)
     if not np.all(np.isfinite(Pts)):
@@ -351,6 +385,73 @@ def initial_guess(problem: Problem, inv: InverseModel, grid: SimpsonGrid, info: 
         if 'tau' in sim.extras else np.zeros((grid.npts, inv.m))
     X = np.concatenate([q, v, w, np.zeros((grid.npts, inv.nc)), tau], axis=1)
     return X.ravel(), {'guess': 'paper', 'stiff_E': 1.2e9}
+
+
+def _request(z_d) -> str:
+    d = z_d.describe()
+    deg = lambda v: ', '.join(f'{x:g}' for x in np.atleast_1d(v))
+    return f"{deg(d['z_start_deg'])} -> {deg(d['z_end_deg'])} deg in {d['tf'] - d['t0']:g} s"
+
+
+def explain_divergence(exc: DivergenceError, problem: Problem, start: str) -> DivergenceError:
+    """DivergenceError with the cause and what to change (README "Hopeless requests").
+
+    The first Newton correction is the inverse linearised about the initial guess.
+    When it changes the states by more than EARLY_STOP_CORRECTION times their size
+    (RMS) and Newton then diverges, the request is far outside the range where any
+    guess near the rigid motion helps: it is marked ``infeasible`` and ``solve``
+    tries no other guess.
+    """
+    rep = exc.report
+    first = rep.correction[0] if rep is not None and rep.correction else float('nan')
+    start = {'rigid': 'rigid motion', 'paper': "paper's stiff-arm guess",
+             'coarse': 'coarse-mesh solution'}.get(start, start)
+    if first > EARLY_STOP_CORRECTION:
+        msg = (f'{exc}. Its first correction, the inverse linearised about the {start}, '
+               f'changes the states by {first:.3g} times their size (RMS over q, v): the '
+               f'request ({_request(problem.z_d)}) is too fast or too large for the arm, '
+               'far outside the range of a solution near the rigid motion; ask for a longer '
+               'duration or a smaller motion')
+        infeasible = True
+    else:
+        other = (" (guess='coarse' or 'paper')" if problem.model.name == 'ancf' else '')
+        msg = (f'{exc}; from the {start} Newton cannot reach a solution: try another '
+               f'initial guess{other}, a longer pre/post-actuation, or a slower or smaller '
+               f'motion than {_request(problem.z_d)}')
+        infeasible = False
+    return DivergenceError(msg, exc.history, exc.last, reason=exc.reason, report=rep,
+                           infeasible=infeasible)
+
+
+def check_rate_bound(problem: Problem, inv: InverseModel, grid: SimpsonGrid):
+    """Refuse an actuator limit that no velocity-input feedforward can meet, before Newton.
+
+    For a velocity input u = d/dt Gamma the mean of u over [T0, Tf] is
+    (Gamma(Tf) - Gamma(T0)) / (Tf - T0), and the arm rests at T0 and Tf, so
+    max |u_ffw| >= |Gamma_eq(z_f) - Gamma_eq(z_0)| / (Tf - T0): a true lower bound
+    (the rigid input's peak |z_d'| is none: the flexible arm's u_ffw peak is lower).
+    A limit below RATE_BOUND_MARGIN times it raises ActuatorLimitError right away;
+    limits above it are checked on the solution.
+    """
+    if not problem.u_max > 0 or problem.model.input_kind != 'velocity':
+        return
+    model, z_d = inv.model, problem.z_d
+    z0, zf = np.atleast_1d(z_d.z0).astype(float), np.atleast_1d(z_d.zf).astype(float)
+    q_rest = np.stack([inv.equilibrium_point(z0)[:inv.n], inv.equilibrium_point(zf)[:inv.n]])
+    gamma = model.actuated_coordinate(q_rest)[0]
+    # the joint turns with the output (unwrapped); the rest angles may differ from z by
+    # a constant offset, which atan2 may have wrapped
+    dz = zf - z0
+    dgamma = gamma[1] - gamma[0]
+    dgamma = dz + (dgamma - dz + np.pi) % (2.0 * np.pi) - np.pi
+    bound = float(np.abs(dgamma).max() / (grid.Tf - grid.T0))
+    if problem.u_max < RATE_BOUND_MARGIN * bound:
+        raise ActuatorLimitError(
+            f'the trajectory is too fast for the actuator: the joint must turn by '
+            f'{np.degrees(np.abs(dgamma).max()):.4g} deg between T0 = {grid.T0:.3f} s and '
+            f'Tf = {grid.Tf:.3f} s, so |u_ffw| averages at least {bound:.4g} rad/s there, '
+            f'u_max = {problem.u_max:g} rad/s (found before solving); ask for a longer '
+            'duration or a smaller motion')
 
 
 def step_weights(inv: InverseModel, grid: SimpsonGrid) -> np.ndarray:

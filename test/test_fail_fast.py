@@ -1,0 +1,133 @@
+"""Hopeless requests fail fast, with the reason (README "Hopeless requests").
+
+Three requests the method cannot meet -- too fast for the ANCF arm, beyond the
+actuator limit, into the two-link singularity -- must end with the right error
+class and a message that names the cause and what to change. No wall-clock times
+are asserted (the machine is shared); the counts on the errors prove the early
+recognition instead: Newton iterations and LU factorisations of the report, the
+initial guesses tried, Newton calls made.
+
+Feasible solves must not be touched: a hard but feasible request whose damped
+Newton passes through a long strongly damped phase still converges, in the same
+number of iterations as before the early tests existed.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import stableinv_ros.inversion.solve as solve_module
+from stableinv_ros.cli import main as cli_main
+from stableinv_ros.errors import (ActuatorLimitError, ConvergenceError, DivergenceError,
+                                  SingularInverseError)
+from stableinv_ros.inversion.newton import EARLY_STOP_CORRECTION
+from stableinv_ros.inversion.solve import Problem, solve
+from stableinv_ros.models.ancf.manipulator import AncfManipulator
+from stableinv_ros.models.two_arm import TwoArm
+from stableinv_ros.trajectories import RestToRest
+
+Z_D = RestToRest.from_degrees(0.0, 30.0, 1.0)
+
+
+@pytest.fixture
+def newton_calls(monkeypatch):
+    """Count the Newton runs ``solve`` starts."""
+    calls = []
+    original = solve_module.newton
+
+    def counting(*args, **kwargs):
+        calls.append(1)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(solve_module, 'newton', counting)
+    return calls
+
+
+# -- (a) too fast for the arm ------------------------------------------------------------
+def test_too_fast_ancf_request_diverges_early_and_tries_no_other_guess(newton_calls):
+    fast = RestToRest.from_degrees(0.0, 30.0, 0.05)
+    with pytest.raises(DivergenceError) as info:
+        solve(Problem(model=AncfManipulator(elements=4), z_d=fast))
+    exc = info.value
+    assert isinstance(exc, ConvergenceError) and exc.exit_code == 4
+    text = str(exc)
+    assert 'did not converge, it diverges' in text
+    assert 'too fast or too large for the arm' in text
+    assert 'longer duration or a smaller motion' in text
+    assert '0 -> 30 deg in 0.05 s' in text
+    # early: a handful of iterations instead of 30, from the rigid motion only
+    # (before: 30 iterations from the rigid motion, then 30 from the paper's guess)
+    assert exc.infeasible and exc.reason in ('stall', 'damping')
+    assert exc.report.iterations <= 8 and exc.report.factorisations <= 9
+    assert exc.report.correction[0] > 10 * EARLY_STOP_CORRECTION
+    assert len(exc.attempts) == 1 and exc.attempts[0].startswith('rigid:')
+    assert "guess='paper'" in text            # how to try the skipped guess anyway
+    assert len(newton_calls) == 1
+
+
+def test_too_fast_ancf_request_on_the_cli(tmp_path, capsys):
+    out = tmp_path / 'r.npz'
+    rc = cli_main(['solve', 'ancf', '--duration', '0.05', '--out', str(out)])
+    err = capsys.readouterr().err
+    assert rc == 4
+    assert 'too fast or too large for the arm' in err and 'Traceback' not in err
+    assert not out.exists()
+
+
+# -- (b) beyond the actuator limit ---------------------------------------------------------
+def test_actuator_limit_below_the_mean_joint_rate_is_refused_before_newton(newton_calls):
+    with pytest.raises(ActuatorLimitError) as info:
+        solve(Problem(model=AncfManipulator(elements=4), z_d=Z_D, u_max=0.1))
+    text = str(info.value)
+    assert 'too fast for the actuator' in text and 'u_max = 0.1 rad/s' in text
+    assert 'found before solving' in text and 'longer duration or a smaller motion' in text
+    assert len(newton_calls) == 0
+
+
+def test_the_mean_joint_rate_is_a_lower_bound_and_limits_above_it_are_checked_after():
+    from stableinv_ros.inversion.solve import prepare
+
+    model = AncfManipulator(elements=2)
+    res = solve(Problem(model=model, z_d=Z_D))
+    inv, _, grid, _, _ = prepare(Problem(model=model, z_d=Z_D))
+    bound = np.radians(30.0) / (grid.Tf - grid.T0)
+    peak = float(np.abs(res.u).max())
+    # the bound holds; the rigid input's peak |z_d'| would not be one
+    assert bound <= peak < float(np.abs(Z_D(grid.t, 1)).max())
+    # between the bound and the peak: found on the solution, as before
+    with pytest.raises(ActuatorLimitError, match='u_ffw reaches'):
+        solve(Problem(model=model, z_d=Z_D, u_max=0.5 * (bound + peak)))
+
+
+# -- (c) into the singularity ---------------------------------------------------------------
+def test_singular_two_link_request_ends_early_with_the_singularity():
+    fast = RestToRest.from_degrees(0.0, 30.0, 0.2)   # drives |beta| towards 48.2 deg
+    with pytest.raises(SingularInverseError, match='48.2 deg') as info:
+        solve(Problem(TwoArm(), fast, step=0.01))
+    exc = info.value
+    assert 'slower or smaller motion' in str(exc)
+    assert exc.exit_code == 3
+    # before: 30 iterations with the damping at its minimum from the 4th on
+    assert exc.report is not None and exc.report.iterations <= 6
+    assert exc.report.reason == 'damping'
+
+
+# -- feasible solves are not touched -------------------------------------------------------------
+def test_default_solve_converges_as_before():
+    res = solve(Problem(model=AncfManipulator(elements=4), z_d=Z_D))
+    newton = res.meta['newton']
+    assert newton['iterations'] == 3 and newton['reason'] == 'converged'
+    assert newton['correction'][0] < EARLY_STOP_CORRECTION
+    assert res.meta['attempts'] == ['rigid: converged']
+
+
+def test_hard_feasible_request_still_converges_after_a_long_damped_phase():
+    """90 deg in 0.4 s: 13 damped steps, the Newton correction growing to 1e5 times
+    its first size, then quadratic convergence in 22 iterations (as before). Its
+    first correction is moderate, so the early tests do not apply."""
+    z_d = RestToRest.from_degrees(0.0, 90.0, 0.4)
+    res = solve(Problem(model=AncfManipulator(elements=4), z_d=z_d))
+    newton = res.meta['newton']
+    assert newton['iterations'] == 22 and newton['reason'] == 'converged'
+    assert newton['correction'][0] < EARLY_STOP_CORRECTION
+    assert sum(1 for a in newton['damping'] if a <= 0.25) >= 8
