@@ -125,7 +125,7 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
                  real_time_factor=1.0, lockstep=True, settle=1.0, domain_id=None,
                  plant_elements=None, cache_dir='', log_dir=None, timeout=600.0,
                  record_sim_time=True, offline=False, thread_priority=0,
-                 verbose=True) -> dict:
+                 node_params=None, verbose=True) -> dict:
     """Run the whole job once; returns the report dict (and 'output', 'solver', 'log_dir').
 
     ``problem``: further solver parameters (params.py names); ``model`` picks the
@@ -140,6 +140,7 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
     1/rate.
     ``thread_priority``: SCHED_FIFO priority of plant and player (0 = ordinary, the
     default; README "Reliability").
+    ``node_params``: further parameters per node, {'plant_node': {'executor': 'single'}}.
     ``offline``: also simulate the solver's result offline (linear interpolation of
     its samples) and report max |z_closed - z_offline| (``closed_loop_vs_offline_max_deg``).
     """
@@ -162,20 +163,22 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
     say = print if verbose else (lambda *a, **k: None)
     procs = Processes(_env(domain_id), log_dir)   # creates log_dir
     sim = {'use_sim_time': True}
+    extra = {k: dict(v) for k, v in (node_params or {}).items()}
     cmd_topic = COMMAND_TOPICS[model]
     try:
         procs.start('recorder_node', ['-m', 'stableinv_ros.nodes.recorder_node', *_ros_args(
-            {'use_sim_time': bool(record_sim_time), 'output': str(output)})])
+            {'use_sim_time': bool(record_sim_time), 'output': str(output),
+             **extra.get('recorder_node', {})})])
         procs.start('plant_node', ['-m', 'stableinv_ros.nodes.plant_node', *_ros_args({
             'model': model, 'elements': int(plant_elements), 'real_time_factor':
             float(real_time_factor), 'lockstep': bool(lockstep), 'step': 1.0 / float(rate),
-            'thread_priority': int(thread_priority)})])
+            'thread_priority': int(thread_priority), **extra.get('plant_node', {})})])
         procs.start('player_node', ['-m', 'stableinv_ros.nodes.player_node', *_ros_args(
             {**sim, 'rate': float(rate), 'sample_at': sample_at, 'min_subscribers': 2,
-             'thread_priority': int(thread_priority)},
+             'thread_priority': int(thread_priority), **extra.get('player_node', {})},
             remaps=[('/player_node/feedforward', '/solver_node/feedforward')])])
         procs.start('solver_node', ['-m', 'stableinv_ros.nodes.solver_node', *_ros_args(
-            {**values, 'cache_dir': cache_dir})])
+            {**values, 'cache_dir': cache_dir, **extra.get('solver_node', {})})])
         client = subprocess.Popen(
             [sys.executable, '-m', 'stableinv_ros.pipeline', '--client',
              '--timeout', str(timeout), '--settle', str(settle), '--rtf', str(real_time_factor),

@@ -46,6 +46,7 @@ objects are frozen; see ``stableinv_ros.nodes._rt``.
 """
 from __future__ import annotations
 
+import math
 import sys
 import threading
 import time
@@ -86,9 +87,10 @@ PARAMS = (
           help='number of ANCF elements of the plant', group='plant'),
     Param('step', float, 0.001, 's', 1e-5, 0.1,
           help='time step of the plant loop (clock period; input held over it)', group='plant'),
-    Param('substeps', int, 4, '', 1, 100,
-          help='integrator steps per plant step (a held input jumps at each plant step; '
-               'the integrator resolves a jump to within one of its own steps)', group='plant'),
+    Param('substeps', int, 0, '', 0, 100,
+          help='integrator steps per plant step; 0 = automatic: the fewest that keep the '
+               "integrator step within the model's default (ANCF 5 ms, two-link 1 ms)",
+          group='plant'),
     Param('real_time_factor', float, 1.0, '', 0.0, 1000.0,
           help='simulated seconds per wall second; 0 = as fast as possible', group='plant'),
     Param('lockstep', bool, False, help='while commands arrive, wait for one each step',
@@ -125,8 +127,9 @@ class PlantNode(Node):
         g = self.get_parameter
         self.model = make_model(g('model').value, g('elements').value)
         self.h = g('step').value
-        sub = self.h / g('substeps').value
-        self._sim = Simulator(self.model, step=min(sub, default_step(self.model)))
+        # held input: it jumps at plant steps only, which are integrator step ends
+        substeps = g('substeps').value or math.ceil(self.h / default_step(self.model) - 1e-9)
+        self._sim = Simulator(self.model, step=self.h / substeps)
         self._lock = threading.Lock()
         self._cmd_event = threading.Event()
         self._u = np.zeros(self.model.m)
@@ -361,6 +364,8 @@ def main(args=None):
         realtime_node(node, exclude=(node.loop_thread_id,))
 
     # short callbacks: the single-threaded executor has the lowest latency
+    # (rclpy 7.1.6's EventsExecutor.spin() busy-looped in a node with a second Python
+    # thread and ignored SIGTERM: README "Executors")
     return run_node('plant_node', PlantNode, SingleThreadedExecutor, before_spin, args)
 
 

@@ -262,6 +262,8 @@ class PlayerNode(Node):
 
 def main(args=None):
     # short callbacks: the single-threaded executor has the lowest latency
+    # (rclpy 7.1.6's EventsExecutor.spin() busy-looped in a node with a second Python
+    # thread and ignored SIGTERM: README "Executors")
     return run_node('player_node', PlayerNode, SingleThreadedExecutor, realtime_node, args)
 
 

@@ -1,0 +1,74 @@
+"""Closed loop at 1 kHz: the plant's real-time factor per integrator step.
+
+The pipeline (ANCF N = 10 inverse model and plant, 1 kHz lockstep, player on the plant's
+clock), recorded on the wall clock so that each plant output sample carries its sim
+time (stamp) and its wall time (log time). The real-time factor over each window of
+WINDOW s of wall time during the stream is d(sim)/d(wall); the table prints its mean,
+p5 (the aim: >= 1.0) and minimum, with the closed loop against an offline simulation
+of the same feedforward (the aim: within 0.05 deg).
+
+Cases: the plant's integrator substeps per 1 ms step (0 = automatic, one 1 ms step;
+4 = the old default, 0.25 ms). Plant and player spin the SingleThreadedExecutor
+(README "Executors": rclpy 7.1.6's EventsExecutor.spin() busy-looped in them).
+
+    .venv/bin/python benchmarks/closed_loop_rtf.py [--repeat 2]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('ROS_DOMAIN_ID', '94')
+
+from stableinv_ros.pipeline import run_pipeline  # noqa: E402
+from stableinv_ros.recording.reader import read_recording  # noqa: E402
+
+WINDOW = 0.1   # [s] wall time
+
+
+def rtf_windows(path) -> np.ndarray:
+    """Real-time factor of the plant over WINDOW-s wall-time windows of the stream."""
+    rec = read_recording(path)
+    cmd = np.array([r[1] for r in rec.raw if r[0].endswith('/commands')]) * 1e-9
+    rows = [(r[1] * 1e-9, rec.decode(r[0], r[3]).header.stamp) for r in rec.raw
+            if r[0] == '/plant_node/output']
+    wall = np.array([w for w, _ in rows])
+    sim = np.array([s.sec + 1e-9 * s.nanosec for _, s in rows])
+    keep = (wall >= cmd[0]) & (wall <= cmd[-1])
+    wall, sim = wall[keep], sim[keep]
+    edges = np.arange(wall[0], wall[-1], WINDOW)
+    s_at = np.interp(edges, wall, sim)
+    return np.diff(s_at) / WINDOW
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap.add_argument('--repeat', type=int, default=1)
+    args = ap.parse_args(argv)
+    tmp = Path(tempfile.mkdtemp(prefix='stableinv_rtf_'))
+    cases = [0, 4]
+    print(f'{"substeps":>8} | {"RTF mean":>8} {"p5":>6} {"min":>6} | '
+          f'{"vs offline [deg]":>16} | {"max err [deg]":>13} | complete')
+    for r in range(args.repeat):
+        for i, substeps in enumerate(cases):
+            path = tmp / f'rtf{r}_{i}.mcap'
+            nodes = {'plant_node': {'substeps': substeps}}
+            rep = run_pipeline(output=path, model='ancf', problem={'elements': 10},
+                               record_sim_time=False, offline=True, settle=0.3,
+                               node_params=nodes, log_dir=tmp / f'logs{r}_{i}', verbose=False)
+            w = rtf_windows(path)
+            print(f'{substeps:>8} | {w.mean():8.3f} {np.percentile(w, 5):6.3f} '
+                  f'{w.min():6.3f} | {rep["closed_loop_vs_offline_max_deg"]:16.4f} | '
+                  f'{rep["max_abs_error_deg"]:13.5f} | {rep["complete"]}', flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
