@@ -45,6 +45,38 @@ def qos_yaml(profiles: list[dict]) -> str:
     return yaml.safe_dump(list(profiles), sort_keys=False, default_flow_style=False)
 
 
+def rosbag2_metadata(file_name: str, topics: list[dict], counts: dict, first, last,
+                     previous: dict | None = None) -> dict:
+    """The rosbag2 metadata.yaml content of one MCAP file (``BagWriter``, ``repair``).
+
+    ``topics`` are rosbag2 topic_metadata dicts; ``previous`` (the file's old
+    ``rosbag2_bagfile_information``, if any) lends its custom_data, ros_distro
+    and compression settings.
+    """
+    previous = previous or {}
+    start = first or 0
+    duration = (last - first) if first is not None else 0
+    total = sum(counts.values())
+    return {'rosbag2_bagfile_information': {
+        'version': 9,
+        'storage_identifier': 'mcap',
+        'duration': {'nanoseconds': duration},
+        'starting_time': {'nanoseconds_since_epoch': start},
+        'message_count': total,
+        'topics_with_message_count': [
+            {'topic_metadata': t, 'message_count': counts.get(t['name'], 0)} for t in topics],
+        'compression_format': previous.get('compression_format', '') or '',
+        'compression_mode': previous.get('compression_mode', '') or '',
+        'relative_file_paths': [file_name],
+        'files': [{'path': file_name,
+                   'starting_time': {'nanoseconds_since_epoch': start},
+                   'duration': {'nanoseconds': duration},
+                   'message_count': total}],
+        'custom_data': dict(previous.get('custom_data') or {}),
+        'ros_distro': previous.get('ros_distro') or 'jazzy',
+    }}
+
+
 class BagWriter:
     """A rosbag2-compatible MCAP file; thread-safe ``write``.
 
@@ -134,28 +166,8 @@ class BagWriter:
 
     def metadata(self) -> dict:
         """The rosbag2 metadata (what ``metadata.yaml`` would hold)."""
-        start = self._first or 0
-        duration = (self._last - self._first) if self._first is not None else 0
-        total = sum(self._counts.values())
-        return {'rosbag2_bagfile_information': {
-            'version': 9,
-            'storage_identifier': 'mcap',
-            'duration': {'nanoseconds': duration},
-            'starting_time': {'nanoseconds_since_epoch': start},
-            'message_count': total,
-            'topics_with_message_count': [
-                {'topic_metadata': self._topics[t], 'message_count': self._counts[t]}
-                for t in self._topics],
-            'compression_format': '',
-            'compression_mode': '',
-            'relative_file_paths': [self.path.name],
-            'files': [{'path': self.path.name,
-                       'starting_time': {'nanoseconds_since_epoch': start},
-                       'duration': {'nanoseconds': duration},
-                       'message_count': total}],
-            'custom_data': {},
-            'ros_distro': 'jazzy',
-        }}
+        return rosbag2_metadata(self.path.name, [self._topics[t] for t in self._topics],
+                                self._counts, self._first, self._last)
 
     def close(self):
         """Write the rosbag2 metadata record and the summary; idempotent."""

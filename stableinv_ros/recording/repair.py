@@ -26,6 +26,7 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
 from ..errors import ParameterError
+from .bag import rosbag2_metadata
 from .reader import RecordingError
 
 _MAGIC = b'\x89MCAP0\r\n'
@@ -146,38 +147,6 @@ def default_output(path) -> Path:
     path = Path(path)
     base = path.name[:-5] if path.name.endswith('.mcap') else path.name
     return path.with_name(base + '.repaired.mcap')
-
-
-def rosbag2_metadata(file_name: str, topics: list[dict], counts: dict, first, last,
-                     previous: dict | None = None) -> dict:
-    """The rosbag2 metadata.yaml content, as ``BagWriter.metadata()`` builds it.
-
-    ``topics`` are rosbag2 topic_metadata dicts; ``previous`` (the file's old
-    ``rosbag2_bagfile_information``, if any) lends its custom_data, ros_distro
-    and compression settings.
-    """
-    previous = previous or {}
-    start = first or 0
-    duration = (last - first) if first is not None else 0
-    total = sum(counts.values())
-    return {'rosbag2_bagfile_information': {
-        'version': 9,
-        'storage_identifier': 'mcap',
-        'duration': {'nanoseconds': duration},
-        'starting_time': {'nanoseconds_since_epoch': start},
-        'message_count': total,
-        'topics_with_message_count': [
-            {'topic_metadata': t, 'message_count': counts.get(t['name'], 0)} for t in topics],
-        'compression_format': previous.get('compression_format', '') or '',
-        'compression_mode': previous.get('compression_mode', '') or '',
-        'relative_file_paths': [file_name],
-        'files': [{'path': file_name,
-                   'starting_time': {'nanoseconds_since_epoch': start},
-                   'duration': {'nanoseconds': duration},
-                   'message_count': total}],
-        'custom_data': dict(previous.get('custom_data') or {}),
-        'ros_distro': previous.get('ros_distro') or 'jazzy',
-    }}
 
 
 def _old_rosbag2(meta: dict) -> dict:
