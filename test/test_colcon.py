@@ -111,7 +111,16 @@ import stableinv_ros; print(stableinv_ros.__file__)
     finally:
         for _, proc, log in procs:
             proc.send_signal(signal.SIGINT)
-        codes = {exe: proc.wait(timeout=20) for exe, proc, _ in procs}
+        codes = {}
+        deadline = time.monotonic() + 60.0
+        for exe, proc, _ in procs:
+            try:
+                codes[exe] = proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:   # say which one, with its log, then end it
+                codes[exe] = 'still running 60 s after SIGINT: ' + \
+                    (tmp_path / f'{exe}.log').read_text()[-1500:]
+                proc.kill()
+                proc.wait(timeout=10)
         for _, _, log in procs:
             log.close()
     assert codes == {exe: 0 for exe in EXES}, codes
