@@ -1,6 +1,12 @@
 """Benchmark of the stable inversion of the ANCF arm (paper Sec. 4): time and memory.
 
-    .venv/bin/python benchmarks/invert_ancf.py [--repeat 1] [--quick]
+    .venv/bin/python benchmarks/invert_ancf.py [--repeat 1] [--quick] [--big]
+
+Every table measures both linear solvers in the same run: the structured
+almost-block-diagonal factor (``inversion/structured.py``, ``linear_solver='auto'``)
+and the reference path, SuperLU in natural order (the default,
+``newton.DEFAULT_LINEAR_SOLVER = 'superlu'``); ratios are SuperLU / structured, and
+u_ffw of the two is compared.
 
 Every case runs in a fresh subprocess, so its peak resident memory (ru_maxrss) is its
 own; the import-only baseline of such a subprocess is printed for comparison.
@@ -11,7 +17,11 @@ own; the import-only baseline of such a subprocess is printed for comparison.
    (Python-level allocations, numpy arrays included; SuperLU's own memory is not
    seen by tracemalloc) in a second subprocess, because tracing slows the run.
 2. Horizon: N = 4, dT = pre = post = 0.25, 0.5, 1, 2 s: time per grid point.
-3. Mesh: N = 2, 4, 6, 8, 10 at dT = 0.36 s: time vs unknowns, fitted exponent.
+3. Mesh: N = 2, 4, 6, 8, 10, 20 (and 40 with --big) at dT = 0.36 s: time vs unknowns
+   and vs the per-point size nx, fitted exponents, ru_maxrss. (N = 20 does not get
+   through ``prepare``: the zero-dynamics computation reports no finite relative
+   degree; benchmarks/linear_solver.py measures the factorisations there.)
+4. Where the time of one N = 4 and one N = 10 solve goes (structured solver).
 
 Figures only, no asserts. Wall times are best of --repeat subprocess runs.
 """
@@ -28,7 +38,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 # -- one case, in the child process ----------------------------------------------------
-def run_case(elements: int, dT: float, trace: bool) -> dict:
+def run_case(elements: int, dT: float, trace: bool, solver: str = 'auto',
+             profile: bool = False) -> dict:
     import resource
     import time
     import tracemalloc
@@ -36,10 +47,26 @@ def run_case(elements: int, dT: float, trace: bool) -> dict:
     sys.path.insert(0, str(ROOT))
     import numpy as np
 
+    from stableinv_ros.inversion import newton as newton_module
+    from stableinv_ros.inversion.collocation import Discretisation
     from stableinv_ros.inversion.solve import Problem, solve
     from stableinv_ros.models.ancf.manipulator import AncfManipulator
     from stableinv_ros.trajectories import RestToRest
 
+    newton_module.DEFAULT_LINEAR_SOLVER = solver
+    clock = {'residual': 0.0, 'jacobian': 0.0, 'residual_calls': 0, 'jacobian_calls': 0}
+    if profile:
+        def timed(name, f):
+            def g(*a, **k):
+                t0 = time.perf_counter()
+                try:
+                    return f(*a, **k)
+                finally:
+                    clock[name] += time.perf_counter() - t0
+                    clock[name + '_calls'] += 1
+            return g
+        Discretisation.residual = timed('residual', Discretisation.residual)
+        Discretisation.jacobian = timed('jacobian', Discretisation.jacobian)
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     problem = Problem(model=AncfManipulator(elements=elements),
                       z_d=RestToRest.from_degrees(0.0, 30.0, 1.0),
@@ -61,7 +88,9 @@ def run_case(elements: int, dT: float, trace: bool) -> dict:
             'max_abs_u': float(np.abs(res.u).max()),
             'attempts': m.get('attempts'), 'tracemalloc_peak_mib': None if peak is None
             else peak / 2 ** 20, 'rss_before_mib': rss0 / 1024,
-            'rss_peak_mib': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+            'rss_peak_mib': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            'linear_solver': nw['linear_solver'], 'nx': int(res.meta['unknowns'] // res.t.size),
+            'u': res.u.ravel().tolist(), 'clock': clock}
 
 
 def baseline() -> dict:
@@ -90,6 +119,22 @@ def best(args: list, repeat: int) -> dict:
     return r
 
 
+def pair(args: list, repeat: int):
+    """The same case with the structured solver and with SuperLU: (structured, superlu, du)."""
+    import numpy as np
+    a = best(args + ['auto'], repeat)
+    b = best(args + ['superlu'], repeat)
+    ua, ub = np.array(a.pop('u')), np.array(b.pop('u'))
+    du = float(np.linalg.norm(ua - ub) / np.linalg.norm(ub))
+    if a['linear_solver'] != 'structured':
+        print(f"    note: N = {a['elements']}: {a['linear_solver']}")
+    return a, b, du
+
+
+def one_lu(r) -> float:
+    return r['factor_s'] / max(r['factorisations'], 1)
+
+
 def note_attempts(r):
     """solve() retries other initial guesses when the rigid motion fails: say so."""
     if r.get('attempts') and len(r['attempts']) > 1:
@@ -105,6 +150,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--repeat', type=int, default=1, help='subprocess runs per case (best)')
     ap.add_argument('--quick', action='store_true', help='fewer cases (a smoke run)')
+    ap.add_argument('--big', action='store_true', help='also N = 40 in the mesh study')
     ap.add_argument('--child', help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.child is not None:
@@ -119,57 +165,95 @@ def main(argv=None) -> int:
     base = child('baseline')
     print(f"import-only subprocess: ru_maxrss {base['rss_peak_mib']:.0f} MiB\n")
 
-    print('1. default settings: bc=approx, automatic dT, h = 0.01 s')
-    hdr = (f"{'N':>3} {'dT s':>5} {'unknowns':>9} {'LU nnz':>10} {'it':>3} {'fact':>4} "
-           f"{'wall s':>7} {'newton s':>8} {'LU s':>6} {'rss MiB':>8} {'tracemalloc MiB':>16}")
-    print(hdr)
+    print('1. default settings: bc=approx, automatic dT, h = 0.01 s; S = structured, '
+          'LU = SuperLU; ratio = SuperLU / structured')
+    print(f"{'N':>3} {'dT s':>5} {'unknowns':>9} {'it':>3} {'fact':>4} {'S wall s':>8} "
+          f"{'LU wall s':>9} {'ratio':>6} {'S fact s':>8} {'LU fact s':>9} {'ratio':>6} "
+          f"{'du_ffw':>8} {'S nnz':>9} {'LU nnz':>9} {'S rss':>6} {'LU rss':>6} {'target':>12}")
+    targets = {4: 0.15, 10: 0.5}
     for N in ((4,) if a.quick else (4, 10)):
-        r = best([N, -1.0, False], a.repeat)
-        tm = child([N, -1.0, True])
-        print(f"{N:>3} {r['pre']:>5.2f} {r['unknowns']:>9} {r['lu_nnz']:>10} "
-              f"{r['iterations']:>3} {r['factorisations']:>4} {r['wall_s']:>7.2f} "
-              f"{r['newton_s']:>8.2f} {r['factor_s']:>6.2f} {r['rss_peak_mib']:>8.0f} "
-              f"{tm['tracemalloc_peak_mib']:>16.0f}")
+        r, q, du = pair([N, -1.0, False], a.repeat)
+        tgt = targets[N]
+        print(f"{N:>3} {r['pre']:>5.2f} {r['unknowns']:>9} {r['iterations']:>3} "
+              f"{r['factorisations']:>4} {r['wall_s']:>8.3f} {q['wall_s']:>9.3f} "
+              f"{q['wall_s'] / r['wall_s']:>6.1f} {one_lu(r):>8.4f} {one_lu(q):>9.4f} "
+              f"{one_lu(q) / one_lu(r):>6.1f} {du:>8.1e} {r['lu_nnz']:>9} {q['lu_nnz']:>9} "
+              f"{r['rss_peak_mib']:>6.0f} {q['rss_peak_mib']:>6.0f} "
+              f"{'<= %.2f s: ' % tgt + ('met' if r['wall_s'] <= tgt else 'NOT met'):>12}")
+        if (r['iterations'], r['factorisations']) != (q['iterations'], q['factorisations']):
+            print(f"    note: SuperLU path took {q['iterations']} it, {q['factorisations']} fact")
         note_attempts(r)
 
-    print('\n2. horizon: N = 4, pre = post = dT')
-    print(f"{'dT s':>5} {'points':>7} {'unknowns':>9} {'it':>3} {'fact':>4} {'wall s':>7} "
-          f"{'ms/point':>9} {'LU us/pt/fact':>13} {'rss MiB':>8}")
-    pts, walls, lus = [], [], []
+    print('\n2. horizon: N = 4, pre = post = dT (times per factorisation: one LU)')
+    print(f"{'dT s':>5} {'points':>7} {'unknowns':>9} {'it':>3} {'fact':>4} {'S wall s':>8} "
+          f"{'LU wall s':>9} {'ratio':>6} {'S LU ms':>8} {'LU LU ms':>8} {'ratio':>6} "
+          f"{'S us/pt':>8} {'du_ffw':>8}")
+    pts, ws, wq, ls, lq = [], [], [], [], []
     for dT in ((0.25, 1.0) if a.quick else (0.25, 0.5, 1.0, 2.0)):
-        r = best([4, dT, False], a.repeat)
+        r, q, du = pair([4, dT, False], a.repeat)
         pts.append(r['points'])
-        walls.append(r['wall_s'])
-        lus.append(r['factor_s'] / r['factorisations'])
+        ws.append(r['wall_s'])
+        wq.append(q['wall_s'])
+        ls.append(one_lu(r))
+        lq.append(one_lu(q))
         print(f"{dT:>5.2f} {r['points']:>7} {r['unknowns']:>9} {r['iterations']:>3} "
-              f"{r['factorisations']:>4} {r['wall_s']:>7.2f} "
-              f"{1e3 * r['wall_s'] / r['points']:>9.3f} "
-              f"{1e6 * lus[-1] / r['points']:>13.0f} {r['rss_peak_mib']:>8.0f}")
+              f"{r['factorisations']:>4} {r['wall_s']:>8.3f} {q['wall_s']:>9.3f} "
+              f"{q['wall_s'] / r['wall_s']:>6.1f} {1e3 * ls[-1]:>8.1f} {1e3 * lq[-1]:>8.1f} "
+              f"{lq[-1] / ls[-1]:>6.1f} {1e6 * ls[-1] / r['points']:>8.0f} {du:>8.1e}")
         note_attempts(r)
-    print(f'   fitted exponents: wall ~ points^{fit_exponent(pts, walls):.2f}, one LU ~ '
-          f'points^{fit_exponent(pts, lus):.2f} (wall also follows the number of '
-          'factorisations: chord steps reuse the LU)')
+    print(f'   fitted exponents vs points (horizon): one factorisation structured '
+          f'^{fit_exponent(pts, ls):.2f}, SuperLU ^{fit_exponent(pts, lq):.2f}; whole solve '
+          f'structured ^{fit_exponent(pts, ws):.2f}, SuperLU ^{fit_exponent(pts, wq):.2f}')
 
     print('\n3. mesh: dT = 0.36 s (the N = 4 automatic value)')
-    print(f"{'N':>3} {'unknowns':>9} {'LU nnz':>10} {'it':>3} {'fact':>4} {'wall s':>7} "
-          f"{'newton s':>8} {'one LU s':>8} {'us/unknown':>10} {'rss MiB':>8}")
-    unk, walls, newt, lus, nnz = [], [], [], [], []
-    for N in ((2, 6) if a.quick else (2, 4, 6, 8, 10)):
-        r = best([N, 0.36, False], a.repeat)
+    print(f"{'N':>3} {'nx':>4} {'unknowns':>9} {'it':>3} {'fact':>4} {'S wall s':>8} "
+          f"{'LU wall s':>9} {'ratio':>6} {'S LU s':>7} {'LU LU s':>7} {'ratio':>6} "
+          f"{'S nnz':>10} {'LU nnz':>10} {'S rss':>6} {'LU rss':>6} {'du_ffw':>8}")
+    nxs, unk, ws, wq, ls, lq = [], [], [], [], [], []
+    Ns = (2, 6) if a.quick else ((2, 4, 6, 8, 10, 20, 40) if a.big else (2, 4, 6, 8, 10, 20))
+    done = []
+    for N in Ns:
+        try:
+            r, q, du = pair([N, 0.36, False], a.repeat)
+        except RuntimeError as exc:
+            last = [ln for ln in str(exc).splitlines() if ln.strip()][-1]
+            print(f"{N:>3}  solve() failed before Newton: {last[-150:]}")
+            print('      (the linear solvers alone, for every N: benchmarks/linear_solver.py)')
+            continue
+        done.append(N)
+        nxs.append(r['nx'])
         unk.append(r['unknowns'])
-        walls.append(r['wall_s'])
-        newt.append(r['newton_s'])
-        lus.append(r['factor_s'] / r['factorisations'])
-        nnz.append(r['lu_nnz'])
-        print(f"{N:>3} {r['unknowns']:>9} {r['lu_nnz']:>10} {r['iterations']:>3} "
-              f"{r['factorisations']:>4} {r['wall_s']:>7.2f} {r['newton_s']:>8.2f} "
-              f"{lus[-1]:>8.3f} "
-              f"{1e6 * r['wall_s'] / r['unknowns']:>10.1f} {r['rss_peak_mib']:>8.0f}")
+        ws.append(r['wall_s'])
+        wq.append(q['wall_s'])
+        ls.append(one_lu(r))
+        lq.append(one_lu(q))
+        print(f"{N:>3} {r['nx']:>4} {r['unknowns']:>9} {r['iterations']:>3} "
+              f"{r['factorisations']:>4} {r['wall_s']:>8.2f} {q['wall_s']:>9.2f} "
+              f"{q['wall_s'] / r['wall_s']:>6.1f} {ls[-1]:>7.3f} {lq[-1]:>7.3f} "
+              f"{lq[-1] / ls[-1]:>6.1f} {r['lu_nnz']:>10} {q['lu_nnz']:>10} "
+              f"{r['rss_peak_mib']:>6.0f} {q['rss_peak_mib']:>6.0f} {du:>8.1e}")
         note_attempts(r)
-    print(f'   fitted exponents: wall ~ unknowns^{fit_exponent(unk, walls):.2f}, '
-          f'Newton ~ unknowns^{fit_exponent(unk, newt):.2f}, one LU ~ '
-          f'unknowns^{fit_exponent(unk, lus):.2f}, LU nnz ~ unknowns^{fit_exponent(unk, nnz):.2f}'
-          ' (the time-ordered band is ~nx wide: fill ~ points nx^2)')
+    big = [i for i, N in enumerate(done) if N >= 4]
+    sel = lambda v: [v[i] for i in big]
+    print(f'   fitted exponents (N >= 4) vs nx (per-point size, fixed horizon): one factorisation '
+          f'structured ^{fit_exponent(sel(nxs), sel(ls)):.2f}, SuperLU '
+          f'^{fit_exponent(sel(nxs), sel(lq)):.2f}; vs unknowns: structured '
+          f'^{fit_exponent(sel(unk), sel(ls)):.2f}, SuperLU ^{fit_exponent(sel(unk), sel(lq)):.2f}; '
+          f'whole solve vs unknowns: structured ^{fit_exponent(sel(unk), sel(ws)):.2f}, SuperLU '
+          f'^{fit_exponent(sel(unk), sel(wq)):.2f}')
+
+    print('\n4. where the time goes (structured solver, one run each, timers on)')
+    for N in ((4,) if a.quick else (4, 10)):
+        r = child([N, -1.0, False, 'auto', True])
+        c = r['clock']
+        lin = r['factor_s']
+        other = r['newton_s'] - c['residual'] - c['jacobian'] - lin
+        print(f"   N = {N}: whole {r['wall_s']:.3f} s = setup/guess {r['setup_s']:.3f} "
+              f"+ Newton {r['newton_s']:.3f} [residual {c['residual']:.3f} "
+              f"({c['residual_calls']} calls), Jacobian assembly {c['jacobian']:.3f} "
+              f"({c['jacobian_calls']}), factorisation {lin:.3f} ({r['factorisations']}), "
+              f"solves + rest {other:.3f}] + after Newton "
+              f"{r['wall_s'] - r['setup_s'] - r['newton_s']:.3f}")
     return 0
 
 

@@ -29,6 +29,7 @@ import scipy.sparse as sp
 
 from .boundary import BoundaryConditions
 from .inverse_model import InverseModel
+from .structured import BlockStructure
 
 
 class SimpsonGrid:
@@ -197,6 +198,29 @@ class Discretisation:
             raise RuntimeError('duplicate Jacobian entries in the block layout')
         self._perm = order.data.astype(np.int64) - 1
         self._indices, self._indptr = order.indices, order.indptr
+
+    def block_structure(self) -> BlockStructure:
+        """The time-ordered row layout, for the structured linear solver (``structured``).
+
+        Checked against ``_time_ordered_rows``: a change of the row order here must
+        show up as an error, not as a wrong factor.
+        """
+        st = BlockStructure(self.grid.K, self.n, self.p, self.bc.k0, self.bc.kf)
+        n, p, K = self.n, self.p, self.grid.K
+        pos = self._row_position
+        i = np.arange(K)
+        expect = {  # equation (untimed numbering) -> time-ordered row
+            'T0 rows': (self.bc_row0 + np.arange(self.bc.k0), np.arange(self.bc.k0)),
+            'node 0': (np.arange(n + p), self.bc.k0 + np.arange(n + p)),
+            'midpoints': ((2 * i + 1) * (n + p), st.row0 + i * st.per),
+            'right nodes': ((2 * i + 2) * (n + p), st.row0 + i * st.per + n + p),
+            'collocation': (self.n_point_rows + 4 * n * i, st.row0 + i * st.per + 2 * (n + p)),
+            'Tf rows': (self.bc_row0 + self.bc.k0 + np.arange(self.bc.kf),
+                        self.size - self.bc.kf + np.arange(self.bc.kf))}
+        for what, (eq, row) in expect.items():
+            if not np.array_equal(pos[eq], row):
+                raise RuntimeError(f'block_structure: the time-ordered rows moved ({what})')
+        return st
 
     # -- Jacobian values ---------------------------------------------------------
     def jacobian(self, X: np.ndarray) -> sp.csc_matrix:

@@ -58,13 +58,15 @@ class NewtonReport:
     correction: list = field(default_factory=list)
     #: why Newton stopped: 'converged', 'iterations', 'damping', 'non-finite' or 'stall'
     reason: str = ''
+    #: the linear solver used: 'structured', 'superlu' or 'superlu (fallback: why)'
+    linear_solver: str = 'superlu'
 
     def as_dict(self) -> dict:
         return {'iterations': self.iterations, 'factorisations': self.factorisations,
                 'residual': self.residual, 'step': self.step,
                 'damping': self.damping, 'time_s': self.time_s,
                 'factor_time_s': self.factor_time_s, 'correction': self.correction,
-                'reason': self.reason}
+                'reason': self.reason, 'linear_solver': self.linear_solver}
 
 
 #: keep the LU factor for the next step while a full step contracts at least this much
@@ -82,6 +84,12 @@ EARLY_STOP_CORRECTION = 1.0
 #: correction shrinking
 STALL_WINDOW = 5
 STALL_DAMPING = 0.25
+#: linear solver when ``newton`` gets none: 'superlu' (the reference path, default:
+#: the structured factor wins 1.1-2x per refactorisation but ties on whole solves,
+#: README "Linear algebra"); 'auto' = the structured factor (``structured.py``) when a
+#: block structure is given, SuperLU otherwise
+DEFAULT_LINEAR_SOLVER = 'superlu'
+LINEAR_SOLVERS = ('auto', 'structured', 'superlu')
 
 
 def _factor(J):
@@ -95,8 +103,16 @@ def _factor(J):
 
 
 def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='BVP',
-           weights=None):
+           weights=None, structure=None, linear_solver=None):
     """Solve residual(X) = 0 from X0. Returns (X, NewtonReport, last LU factor, row scale).
+
+    ``structure``: the ``structured.BlockStructure`` of the Jacobian
+    (``Discretisation.block_structure()``); with it ``linear_solver`` 'auto' (the
+    default, DEFAULT_LINEAR_SOLVER) or 'structured' factors with the
+    almost-block-diagonal solver, 'superlu' with SuperLU. Where the structured factor
+    cannot be used (a Jacobian outside the layout, growth above
+    structured.GROWTH_LIMIT) Newton falls back to SuperLU and says why in
+    ``NewtonReport.linear_solver``.
 
     ``progress(iteration, residual_norm)`` is called after every iteration.
     Raises ConvergenceError (with the history) when it does not converge in
@@ -123,6 +139,13 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
     first = None         # RMS size of the first correction (EARLY_STOP_CORRECTION)
     fnorm = np.linalg.norm(D * F)
     rep.residual.append(float(fnorm))
+    solver = DEFAULT_LINEAR_SOLVER if linear_solver is None else linear_solver
+    if solver not in LINEAR_SOLVERS:
+        raise ValueError(f'linear_solver must be one of {LINEAR_SOLVERS}, got {solver!r}')
+    if solver == 'structured' and structure is None:
+        raise ValueError("linear_solver='structured' needs the block structure")
+    structured = solver != 'superlu' and structure is not None
+    rep.linear_solver = 'structured' if structured else 'superlu'
     lu = None
     fresh = True        # factorise a new Jacobian before the next step
     it = 0
@@ -131,7 +154,15 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
             if lu is not None:
                 J = jacobian(X)
             tf0 = time.perf_counter()
-            lu = _factor((Dm @ J).tocsc())
+            if structured:
+                from . import structured as _st
+                try:
+                    lu = _st.factor(J, D, structure)
+                except _st.StructureError as exc:
+                    structured = False
+                    rep.linear_solver = f'superlu (fallback: {exc})'
+            if not structured:
+                lu = _factor((Dm @ J).tocsc())
             rep.factor_time_s += time.perf_counter() - tf0
             rep.factorisations += 1
         dX = lu.solve(-(D * F))

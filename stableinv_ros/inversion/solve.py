@@ -281,7 +281,8 @@ def _solve(problem: Problem) -> Result:
         X, rep, lu, D = newton(disc.residual, disc.jacobian, X0, tol=problem.tol,
                                max_iter=problem.max_iter, progress=progress,
                                name=f'stable inversion of {problem.model.name}',
-                               weights=step_weights(inv, grid))
+                               weights=step_weights(inv, grid),
+                               structure=disc.block_structure())
     except ConvergenceError as exc:
         # Best diagnostic: does the last iterate run into the singular inverse?
         if exc.last is not None and np.all(np.isfinite(exc.last)):
@@ -312,7 +313,7 @@ def _solve(problem: Problem) -> Result:
     report('done', 1.0)
     meta = {'model': problem.model.describe(), 'trajectory': problem.z_d.describe(),
             'input_kind': problem.model.input_kind, 'solver': 'simpson_bvp',
-            **info, 'unknowns': disc.size, 'lu_nnz': int(lu.L.nnz + lu.U.nnz),
+            **info, 'unknowns': disc.size, 'lu_nnz': factor_nnz(lu),
             'newton': rep.as_dict(), 'setup_time_s': t_setup, 'continuation': continuation,
             'condition_estimate': (condition_estimate(lu, D, disc, X)
                                    if problem.estimate_condition else None),
@@ -463,6 +464,11 @@ def step_weights(inv: InverseModel, grid: SimpsonGrid) -> np.ndarray:
     w = np.full((grid.npts, inv.nx), 1e-300)
     w[:, :2 * inv.n] = 1.0
     return w.ravel()
+
+
+def factor_nnz(lu) -> int:
+    """Stored entries of the last factor: L.nnz + U.nnz (SuperLU) or ``nnz`` (structured)."""
+    return int(lu.L.nnz + lu.U.nnz) if hasattr(lu, 'L') else int(lu.nnz)
 
 
 def condition_estimate(lu, D, disc, X) -> float:

@@ -1,0 +1,713 @@
+"""A linear solver made for the Simpson collocation Jacobian (README "Linear algebra").
+
+The time-ordered Jacobian of ``collocation.Discretisation`` with its separated
+boundary rows is almost block diagonal, the classical structure of collocation BVP
+codes (COLSYS/COLNEW, bvp4c). This module factors it with a method made for that
+structure instead of a general sparse LU, in three steps:
+
+1. **Condensing, substitution** (all intervals at once, O(K n^2)): the midpoint
+   unknowns q_m, v_m, w_m of interval i appear with a single entry in the Hermite-q,
+   Hermite-v and Simpson-v rows of that interval; these rows are the pivots for
+   them and the other rows of the interval (midpoint point rows, Simpson-q rows)
+   are cleared of q_m, v_m, w_m. In the row-scaled matrix (every row max-norm 1, as
+   Newton uses it) the pivots are 1, 1 and 2h/3, so the multipliers are bounded by
+   1, 1 and 3/(2h): the local growth is bounded by ~2/h, independent of the
+   horizon, and the step cannot amplify a growing mode.
+2. **Condensing, batched GEPP** (all intervals at once): the remaining midpoint
+   unknowns mu_m (p of them) appear only in the n + p midpoint point rows;
+   Gaussian elimination with partial pivoting on that (n + p) x p block, vectorised
+   over the K intervals, leaves n rows free of midpoint unknowns. With the n
+   Simpson-q rows they form the condensed block row [A_i, B_i] (2n rows) that
+   couples the node states y_i, y_{i+1} (nx each).
+3. **Almost-block-diagonal staircase** (sequential in K, dense LAPACK per block):
+   the condensed system -- T0 boundary rows and the point rows of node 0, then per
+   interval [A_i, B_i] and the point rows of node i+1, then the Tf rows -- is
+   factored by Gaussian elimination with row pivoting restricted to each block
+   column's window (de Boor & Weiss, SOLVEBLOK): at node s the window holds the
+   k0 rows left over from node s-1, the point rows of node s and the interval rows
+   [A_s, B_s]; getrf on its nx columns, the rows carried to node s+1 are its Schur
+   complement. Because every row below the window is zero in these columns, this
+   *is* Gaussian elimination with partial pivoting of the whole condensed matrix in
+   time order: it has GEPP's backward-error bound c nx eps rho |A| with the growth
+   factor rho, and unlike block-tridiagonal elimination without pivoting (or
+   marching/condensing onto y_0, which amplifies the growing modes of the zero
+   dynamics by e^(lambda_u T)) it picks each pivot where the mode is resolved. The
+   growth factor is computed for every factorisation (``growth``); above
+   GROWTH_LIMIT (Wright's exponential-growth examples) the factor is refused with
+   StructureError and Newton falls back to SuperLU.
+
+``ELIMINATION = 'alternate'`` replaces step 3 by alternate column and row
+elimination (``ReducedStaircase``, COLROW-style: the point rows of each node are
+eliminated with column pivoting, then the 2n-column blocks with row pivoting). It
+saves flops in the row step and spends them in the column step: measured equal at
+N = 10 and slower at N = 4, so the default stays 'row'.
+
+Cost: steps 1-2 are O(K n^2 + K (n + p) p nx) in a few batched numpy operations;
+step 3 is O(K nx^3) in K calls of dense LAPACK: linear in the horizon and cubic in
+the per-point size (measured ~nx^2.3 for nx = 93..741, where the LAPACK calls are not
+yet at their asymptotic rate), with memory ~(2 nx + k0) nx doubles per node. SuperLU
+in the natural order fills the same band and scales alike (README "Linear algebra");
+in our runs the structured factor was 1.1-1.8x faster per factorisation after the
+first of a solve, and about as fast in the first (benchmarks/linear_solver.py).
+The first factorisation of a solve also builds the map from the sparse pattern to
+the blocks (``BlockStructure.destinations``, cached per layout). The dense work runs
+with OpenBLAS single-threaded (``single_blas_thread``).
+
+``factor`` returns a ``StructuredLU`` with ``solve(b, trans='N'|'T')``, ``nnz``
+(stored factor entries, dense blocks, the counterpart of SuperLU's L.nnz + U.nnz)
+and ``growth``. The reference path stays SuperLU (``newton._factor``);
+test/test_structured_solver.py checks both give the same Newton steps to round-off.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg.blas import dgemm, dtrsm
+from scipy.linalg.lapack import dgetrf, dlaswp
+
+from ..errors import SingularInverseError
+
+#: growth factor (largest |entry| of the factors over the largest of the row-scaled
+#: Jacobian) above which the structured factor is refused and Newton falls back to SuperLU
+GROWTH_LIMIT = 1e10
+
+
+#: how the condensed ABD system is factored: 'alternate' (column pivoting on the point
+#: rows of each node, then row pivoting across the blocks; ``ReducedStaircase``) or
+#: 'row' (row pivoting over all columns of each node; ``Staircase``)
+ELIMINATION = 'row'
+#: layouts whose destination maps are kept (``BlockStructure.destinations``)
+DEST_CACHE_SIZE = 4
+_DEST_CACHE: dict = {}
+
+
+class single_blas_thread:
+    """Context: OpenBLAS single-threaded for the calling thread (``openblas_set_num_threads_local``).
+
+    The blocks here are small (nx <= a few hundred) and the staircase is a chain of
+    K short LAPACK calls: threads buy nothing, and with every core busy (ROS nodes
+    beside the solver) OpenBLAS's thread hand-offs made one factorisation 5x slower.
+    Every OpenBLAS copy loaded in the process (numpy's and scipy's) is set; where
+    none is found this does nothing.
+    """
+
+    _setters = None
+
+    @classmethod
+    def _find(cls):
+        if cls._setters is None:
+            import ctypes
+            setters = []
+            try:
+                with open('/proc/self/maps') as f:
+                    paths = sorted({line.split()[-1] for line in f
+                                    if 'openblas' in line and '.so' in line.split()[-1]})
+                for path in paths:
+                    fn = getattr(ctypes.CDLL(path), 'openblas_set_num_threads_local', None)
+                    if fn is not None:
+                        fn.argtypes, fn.restype = [ctypes.c_int], ctypes.c_int
+                        setters.append(fn)
+            except OSError:
+                setters = []
+            cls._setters = setters
+        return cls._setters
+
+    def __enter__(self):
+        self._prev = [(fn, fn(1)) for fn in self._find()]
+        return self
+
+    def __exit__(self, *exc):
+        for fn, prev in self._prev:
+            fn(prev)
+        return False
+
+
+class StructureError(ValueError):
+    """The matrix does not have the layout the structured solver needs."""
+
+
+class BlockStructure:
+    """Row layout of the time-ordered Simpson Jacobian (``Discretisation.block_structure``).
+
+    Rows (time order): k0 boundary rows at T0; the n + p point rows of node 0; per
+    interval i (``per`` = 2(n + p) + 4n rows from ``row0 + i per``) the n + p point
+    rows of its midpoint, the n + p point rows of its right node and its 4n
+    collocation rows (Simpson q, Hermite q, Simpson v, Hermite v; n each); the kf
+    boundary rows at Tf. Columns: point by point, x_j = [q, v, w, mu] (nx).
+    """
+
+    def __init__(self, K, n, p, k0, kf):
+        self.K, self.n, self.p, self.k0, self.kf = int(K), int(n), int(p), int(k0), int(kf)
+        self.nx = 3 * self.n + self.p
+        self.per = 2 * (self.n + self.p) + 4 * self.n
+        self.row0 = self.k0 + self.n + self.p
+        self.size = (2 * self.K + 1) * self.nx
+        self._cache = None      # (indices, indptr, destination map)
+        # work arrays reused by the factorisations of one Newton run (no factor keeps a
+        # reference to them): the block buffer and the condensed rows
+        self._buf = None
+        self._cond = None
+        self._outside = (np.zeros(0, int), np.zeros(0, int))
+
+    def __repr__(self):
+        return (f'BlockStructure(K={self.K}, n={self.n}, p={self.p}, k0={self.k0}, '
+                f'kf={self.kf})')
+
+    # -- where every non-zero of a CSC matrix goes -----------------------------------
+    def _layout(self):
+        K, n, p, nx, k0, kf = self.K, self.n, self.p, self.nx, self.k0, self.kf
+        sizes = [('top', k0 * nx), ('bot', kf * nx), ('node', (K + 1) * (n + p) * nx),
+                 ('mid', K * (n + p) * nx), ('midn', K * (n + p) * 2 * nx),
+                 ('cn', K * 4 * n * 2 * 3), ('cm', K * 4 * n * 3)]
+        off, o = {}, 0
+        for name, s in sizes:
+            off[name] = o
+            o += s
+        return off, o
+
+    def destinations(self, indices, indptr):
+        """Position in the block buffer of every stored entry of a CSC matrix.
+
+        Cached per layout and sparsity pattern (also across Discretisations: repeated
+        solves of one configuration reuse it; _DEST_CACHE keeps the last few).
+        """
+        c = self._cache
+        if c is not None and c[0] is indices:
+            return c[2]
+        key = (self.K, self.n, self.p, self.k0, self.kf)
+        hit = _DEST_CACHE.get(key)
+        if hit is not None and hit[0].shape == indices.shape and hit[1].shape == indptr.shape \
+                and np.array_equal(hit[0], indices) and np.array_equal(hit[1], indptr):
+            dest, self._outside = hit[2], hit[3]
+        else:
+            dest = self._destinations(indices, indptr)
+            _DEST_CACHE.pop(key, None)
+            _DEST_CACHE[key] = (indices.copy(), indptr.copy(), dest, self._outside)
+            while len(_DEST_CACHE) > DEST_CACHE_SIZE:
+                _DEST_CACHE.pop(next(iter(_DEST_CACHE)))
+        self._cache = (indices, indptr, dest)
+        return dest
+
+    def _destinations(self, indices, indptr):
+        K, n, p, nx, k0, kf = self.K, self.n, self.p, self.nx, self.k0, self.kf
+        size, npp = self.size, n + p
+        if indptr.size != size + 1:
+            raise StructureError(f'matrix of size {indptr.size - 1}, layout {size}')
+        off, _ = self._layout()
+        # per row: the point its block starts at (jref) and, for the three points
+        # jref, jref + 1, jref + 2, the buffer offset of its entries (-1: none)
+        jref = np.zeros(size, dtype=np.int64)
+        tab = np.full((size, 3), -1, dtype=np.int64)
+        kcol = np.full(size, -1, dtype=np.int64)       # collocation rows: component k
+        r = np.arange(k0)
+        tab[r, 0] = off['top'] + r * nx
+        r = np.arange(kf)
+        jref[size - kf + r] = 2 * K
+        tab[size - kf + r, 0] = off['bot'] + r * nx
+        r = np.arange(npp)
+        tab[k0 + r, 0] = off['node'] + r * nx
+        i, o = np.divmod(np.arange(K * self.per), self.per)
+        rows = self.row0 + i * self.per + o
+        jref[rows] = 2 * i
+        m = o < npp                                      # midpoint point rows
+        base = (i[m] * npp + o[m])
+        tab[rows[m], 0] = off['midn'] + (base * 2) * nx
+        tab[rows[m], 1] = off['mid'] + base * nx
+        tab[rows[m], 2] = off['midn'] + (base * 2 + 1) * nx
+        m = (o >= npp) & (o < 2 * npp)                   # right-node point rows
+        jref[rows[m]] = 2 * i[m] + 2
+        tab[rows[m], 0] = off['node'] + ((i[m] + 1) * npp + o[m] - npp) * nx
+        m = o >= 2 * npp                                 # collocation rows
+        b, k = np.divmod(o[m] - 2 * npp, n)
+        cb = (i[m] * 4 + b) * n + k
+        tab[rows[m], 0] = off['cn'] + (cb * 2) * 3
+        tab[rows[m], 1] = off['cm'] + cb * 3
+        tab[rows[m], 2] = off['cn'] + (cb * 2 + 1) * 3
+        kcol[rows[m]] = k
+        # per column: point, local column, section and component
+        cols = np.arange(size, dtype=np.int64)
+        jc_c, lc_c = np.divmod(cols, nx)
+        sec_c, comp_c = np.divmod(lc_c, n)
+        # per stored entry
+        row = indices.astype(np.int64)
+        col = np.repeat(cols, np.diff(indptr))
+        delta = jc_c[col] - jref[row]
+        ok = (delta >= 0) & (delta <= 2)
+        dest = tab.ravel()[row * 3 + np.clip(delta, 0, 2)]
+        ok &= dest >= 0
+        kc = kcol[row]
+        iscol = kc >= 0
+        sec = sec_c[col]
+        dest += np.where(iscol, sec, lc_c[col])
+        ok &= ~iscol | ((comp_c[col] == kc) & (sec < 3))
+        dest[~ok] = -1
+        # entries outside the layout (e.g. the boundary rows are stored dense over the
+        # first and the last point) must hold exact zeros: they go to a scratch region
+        # that ``factor`` checks
+        bad = np.flatnonzero(dest < 0)
+        _, total = self._layout()
+        dest[bad] = total + np.arange(bad.size)
+        self._outside = (row[bad], col[bad])
+        return dest
+
+
+def _swap_rows(X, idx, a, b):
+    """Swap rows a (int) and b (K,) of the stacked arrays X (K, R, ...)."""
+    tmp = X[idx, a].copy()
+    X[idx, a] = X[idx, b]
+    X[idx, b] = tmp
+
+
+class StructuredLU:
+    """Factor of the row-scaled collocation Jacobian; see the module docstring."""
+
+    transpose_solve = True
+
+    def __init__(self, st: BlockStructure, buf: np.ndarray, amax: float = 1.0):
+        self.st = st
+        K, n, p, nx = st.K, st.n, st.p, st.nx
+        npp = n + p
+        off, _ = st._layout()
+        view = lambda name, shape: buf[off[name]:off[name] + int(np.prod(shape))].reshape(shape)
+        top = view('top', (st.k0, nx))
+        bot = view('bot', (st.kf, nx))
+        node = view('node', (K + 1, npp, nx))
+        mid = view('mid', (K, npp, nx))
+        midn = view('midn', (K, npp, 2, nx))
+        cn = view('cn', (K, 4, n, 2, 3))       # [interval, block, k, side, section]
+        cm = view('cm', (K, 4, n, 3))          # [interval, block, k, section]
+        # -- 1. substitution of q_m (Hermite q), v_m (Hermite v), w_m (Simpson v)
+        need_zero = [(1, 1), (1, 2), (3, 0), (3, 2), (2, 0), (2, 1), (0, 0), (0, 2)]
+        for blk, sec in need_zero:
+            if np.any(cm[:, blk, :, sec]):
+                raise StructureError('collocation rows couple midpoint unknowns other than '
+                                     'the Hermite-Simpson pattern')
+        piv_q, piv_v, piv_w = cm[:, 1, :, 0], cm[:, 3, :, 1], cm[:, 2, :, 2]
+        for piv in (piv_q, piv_v, piv_w):
+            if np.any(np.abs(piv) < 1e-300):
+                raise StructureError('zero pivot in a collocation row')
+        self.piv = np.stack([piv_q, piv_v, piv_w], axis=1)          # (K, 3, n)
+        self.cn = cn.copy()
+        self.m_sq = cm[:, 0, :, 1] / piv_v                           # (K, n)
+        # Simpson-q rows without v_m: node coefficients (K, n, side, section)
+        sq = cn[:, 0] - self.m_sq[:, :, None, None] * cn[:, 3]
+        L = np.empty((K, 3, npp, n))                                 # multipliers
+        L[:, 0] = mid[:, :, :n] / piv_q[:, None, :]
+        L[:, 1] = mid[:, :, n:2 * n] / piv_v[:, None, :]
+        L[:, 2] = mid[:, :, 2 * n:3 * n] / piv_w[:, None, :]
+        self.L1 = L
+        # clear q_m, v_m, w_m from the midpoint rows: their node coefficients (K, npp,
+        # side, nx) take -L times the pivot rows' (Hermite q, Hermite v, Simpson v)
+        # pivot-row node coefficients per eliminated unknown: Hq, Hv, Sv
+        R = np.stack([cn[:, 1], cn[:, 3], cn[:, 2]], axis=1)         # (K, 3, n, 2, 3)
+        W = midn                                                     # (K, npp, 2, nx), ours
+        for side in (0, 1):
+            for sec in range(3):
+                W[:, :, side, sec * n:(sec + 1) * n] -= np.einsum(
+                    'kurn,kun->krn', L, R[:, :, :, side, sec])
+        W = W.reshape(K, npp, 2 * nx)
+        # -- 2. batched GEPP on the mu_m columns of the midpoint rows: P Wm = Lm Um
+        Wm = mid[:, :, 3 * n:].copy()                                # (K, npp, p)
+        idx = np.arange(K)
+        perm = np.tile(np.arange(npp), (K, 1))
+        for j in range(p):
+            r = j + np.argmax(np.abs(Wm[:, j:, j]), axis=1)
+            for X in (Wm, perm):
+                _swap_rows(X, idx, j, r)
+            pv = Wm[idx, j, j]
+            if np.any(pv == 0.0):
+                i0 = int(np.argmax(pv == 0.0))
+                raise SingularInverseError(
+                    'the discrete inverse-model Jacobian is singular (the reactions at the '
+                    f'midpoint of interval {i0} are not determined); check the '
+                    'boundary-condition selection')
+            Wm[:, j + 1:, j] /= pv[:, None]                          # multipliers
+            Wm[:, j + 1:, j + 1:] -= Wm[:, j + 1:, j, None] * Wm[:, j, None, j + 1:]
+        Lmu = np.tril(Wm, -1)                                        # (K, npp, p)
+        self.perm2, self.Lmu = perm, Lmu
+        self.Umu = np.triu(Wm[:, :p, :p])                            # (K, p, p)
+        # apply P and Lm^-1 to the node columns of the midpoint rows
+        Upn = W[idx[:, None], perm[:, :p]]                           # (K, p, 2nx)
+        for j in range(1, p):
+            Upn[:, j] -= np.einsum('ki,kic->kc', Lmu[:, j, :j], Upn[:, :j])
+        self.Upn = Upn
+        # condensed interval rows [A_i, B_i] (K, 2n, 2nx): midpoint rows, Simpson q rows
+        if st._cond is None or st._cond.shape != (K, 2 * n, 2, nx):
+            st._cond = np.empty((K, 2 * n, 2, nx))
+        cond = st._cond                                              # fully overwritten
+        rest = cond[:, :n].reshape(K, n, 2 * nx)
+        rest[...] = W[idx[:, None], perm[:, p:]]
+        rest -= np.matmul(Lmu[:, p:], Upn)
+        cond[:, n:] = 0.0
+        kk = np.arange(n)
+        for sec in range(3):
+            cond[:, n + kk, :, sec * n + kk] = np.moveaxis(sq[:, :, :, sec], 1, 0)
+        cond = cond.reshape(K, 2 * n, 2 * nx)
+        # -- 3. staircase: GEPP with the row window of each node
+        self.abd = (ReducedStaircase if ELIMINATION == 'alternate' else Staircase)(
+            top, node, cond, bot)
+        # growth factor: largest entry of the factors over the largest of the matrix
+        amax = max(amax, 1e-300)
+        self.growth = self.abd.umax / amax
+        self.local_growth = max(float(np.abs(L).max(initial=0.0)) / amax, 1.0)
+        if not np.isfinite(self.growth) or self.growth > GROWTH_LIMIT:
+            raise StructureError(f'growth factor {self.growth:.1e} of the staircase '
+                                 f'elimination exceeds {GROWTH_LIMIT:.0e}')
+        self.nnz = int(self.abd.nnz + L.size + Lmu.size + self.Umu.size + self.Upn.size)
+        del W, rest
+        self.shape = (st.size, st.size)
+
+    # -- solves -------------------------------------------------------------------
+    def solve(self, b, trans='N'):
+        """x with A x = b (trans='N') or A^T x = b ('T'); b (size,) or (size, r)."""
+        b = np.asarray(b, dtype=float)
+        vec = b.ndim == 1
+        B = b.reshape(b.shape[0], -1)
+        with single_blas_thread():
+            X = self._solve(B) if trans == 'N' else self._solve_t(B)
+        return X[:, 0] if vec else X
+
+    def _split_rows(self, B):
+        st = self.st
+        K, n, p, k0, kf = st.K, st.n, st.p, st.k0, st.kf
+        npp, r = n + p, B.shape[1]
+        body = B[st.row0:st.size - kf].reshape(K, st.per, r)
+        return (B[:k0], B[k0:st.row0], body[:, :npp], body[:, npp:2 * npp],
+                body[:, 2 * npp:].reshape(K, 4, n, r), B[st.size - kf:])
+
+    def _solve(self, B):
+        st = self.st
+        K, n, p, nx, k0 = st.K, st.n, st.p, st.nx, st.k0
+        r = B.shape[1]
+        top, node0, bm, bn, bc, bot = self._split_rows(B)
+        # 1. substitution
+        bsq = bc[:, 0] - self.m_sq[:, :, None] * bc[:, 3]
+        bh = np.stack([bc[:, 1], bc[:, 3], bc[:, 2]], axis=1)        # (K, 3, n, r)
+        bm = bm - np.einsum('kurn,kunj->krj', self.L1, bh)
+        # 2. batched GEPP
+        bm = np.take_along_axis(bm, self.perm2[:, :, None], axis=1)
+        for j in range(p):
+            bm[:, j + 1:] -= self.Lmu[:, j + 1:, j, None] * bm[:, j, None, :]
+        cr = np.concatenate([bm[:, p:], bsq], axis=1)                # (K, 2n, r)
+        nodes = np.concatenate([node0[None], bn], axis=0)            # (K+1, npp, r)
+        # 3. staircase
+        Y = self.abd.solve(top, nodes, cr, bot)
+        # midpoints: mu_m from the GEPP pivot rows, then w_m, v_m, q_m
+        YN = np.concatenate([Y[:-1], Y[1:]], axis=1)                 # (K, 2nx, r)
+        rhs = bm[:, :p] - np.einsum('kpc,kcj->kpj', self.Upn, YN)
+        mu = np.empty((K, p, r))
+        for j in range(p - 1, -1, -1):
+            acc = rhs[:, j] - np.einsum('ki,kij->kj', self.Umu[:, j, j + 1:], mu[:, j + 1:])
+            mu[:, j] = acc / self.Umu[:, j, j, None]
+        Yq = Y[:, :3 * n].reshape(K + 1, 3, n, r)                    # q, v, w sections
+        YS = np.stack([Yq[:-1], Yq[1:]], axis=3)                     # (K, 3, n, 2, r)
+        out = np.empty((2 * K + 1, nx, r))
+        out[0::2] = Y
+        # blocks: Hermite q (1) -> q_m, Hermite v (3) -> v_m, Simpson v (2) -> w_m
+        for sec, blk in ((0, 1), (1, 3), (2, 2)):
+            part = np.einsum('knsc,kcnsj->knj', self.cn[:, blk], YS)
+            out[1::2, sec * n:(sec + 1) * n] = (bc[:, blk] - part) / self.piv[:, sec, :, None]
+        out[1::2, 3 * n:] = mu
+        return out.reshape(st.size, r)
+
+    def _solve_t(self, C):
+        """A^T x = c: the transposes of the steps of ``_solve`` in reverse order."""
+        st = self.st
+        K, n, p, nx, k0, kf = st.K, st.n, st.p, st.nx, st.k0, st.kf
+        npp, r = n + p, C.shape[1]
+        Cp = C.reshape(2 * K + 1, nx, r)
+        # adjoints of the quantities of _solve (names with a trailing _a)
+        cY = Cp[0::2].copy()                                          # (K+1, nx, r)
+        cm = Cp[1::2]                                                 # (K, nx, r)
+        bc_a = np.zeros((K, 4, n, r))
+        YS_a = np.zeros((K, 3, n, 2, r))
+        for sec, blk in ((0, 1), (1, 3), (2, 2)):
+            t = cm[:, sec * n:(sec + 1) * n] / self.piv[:, sec, :, None]   # (K, n, r)
+            bc_a[:, blk] += t
+            YS_a -= np.einsum('knsc,knj->kcnsj', self.cn[:, blk], t)
+        cY[:-1, :3 * n] += YS_a[:, :, :, 0].reshape(K, 3 * n, r)
+        cY[1:, :3 * n] += YS_a[:, :, :, 1].reshape(K, 3 * n, r)
+        # mu back-substitution transposed: Umu mu = rhs -> Umu^T rhs_a = mu_a
+        mu_a = cm[:, 3 * n:]
+        rhs_a = np.empty((K, p, r))
+        for j in range(p):
+            acc = mu_a[:, j] - np.einsum('ki,kij->kj', self.Umu[:, :j, j], rhs_a[:, :j])
+            rhs_a[:, j] = acc / self.Umu[:, j, j, None]
+        bm_a = np.zeros((K, npp, r))
+        bm_a[:, :p] = rhs_a
+        YN_a = -np.einsum('kpc,kpj->kcj', self.Upn, rhs_a)            # (K, 2nx, r)
+        cY[:-1] += YN_a[:, :nx]
+        cY[1:] += YN_a[:, nx:]
+        # staircase transposed
+        top_a, nodes_a, cr_a, bot_a = self.abd.solve_t(cY)
+        bm_a[:, p:] += cr_a[:, :n]
+        bsq_a = cr_a[:, n:]
+        # batched GEPP transposed
+        for j in range(p - 1, -1, -1):
+            bm_a[:, j] -= np.einsum('ki,kij->kj', self.Lmu[:, j + 1:, j], bm_a[:, j + 1:])
+        tmp = np.empty_like(bm_a)
+        np.put_along_axis(tmp, self.perm2[:, :, None], bm_a, axis=1)
+        bm_a = tmp
+        # substitution transposed
+        bh_a = -np.einsum('kurn,krj->kunj', self.L1, bm_a)
+        bc_a[:, 1] += bh_a[:, 0]
+        bc_a[:, 3] += bh_a[:, 1]
+        bc_a[:, 2] += bh_a[:, 2]
+        bc_a[:, 0] += bsq_a
+        bc_a[:, 3] -= self.m_sq[:, :, None] * bsq_a
+        out = np.empty((st.size, r))
+        out[:k0] = top_a
+        out[k0:st.row0] = nodes_a[0]
+        body = out[st.row0:st.size - kf].reshape(K, st.per, r)
+        body[:, :npp] = bm_a
+        body[:, npp:2 * npp] = nodes_a[1:]
+        body[:, 2 * npp:] = bc_a.reshape(K, 4 * n, r)
+        out[st.size - kf:] = bot_a
+        return out
+
+
+class Staircase:
+    """Gaussian elimination with row pivoting in column windows of an ABD matrix.
+
+    The matrix (columns y_0 .. y_K, m each) has, in this row order: ``top`` (k0, m)
+    on y_0; per node s the ``local`` rows (K+1, l, m) on y_s, and for s < K the
+    coupling rows ``cond[s]`` (r, 2m) on [y_s, y_{s+1}]; ``bot`` (kf, m) on y_K
+    after the local rows of node K. Square when l + r = m and k0 + l + kf = m.
+    At node s the window holds the k0 rows carried from node s-1, the local rows of
+    s and the coupling rows of s (or ``bot``); LU with partial pivoting of its m
+    columns of y_s (LAPACK getrf), and the k0 rows that are not pivots carry their
+    Schur complement on y_{s+1} to the next node. Every row outside the window is
+    zero in these columns, so this is GEPP of the whole matrix, with fill only
+    inside the windows (de Boor & Weiss's SOLVEBLOK order).
+    """
+
+    def __init__(self, top, local, cond, bot):
+        K, r, m2 = cond.shape
+        m = top.shape[1]
+        k0, l, kf = top.shape[0], local.shape[1], bot.shape[0]
+        if m2 != 2 * m or l + r != m or k0 + l + kf != m or local.shape[0] != K + 1:
+            raise StructureError(f'not a square staircase: k0={k0}, l={l}, r={r}, kf={kf}, '
+                                 f'm={m}, K={K}')
+        self.K, self.m, self.k0, self.l, self.r, self.kf = K, m, k0, l, r, kf
+        self.stages = []
+        S = top
+        umax = 0.0
+        if not cond.flags.c_contiguous:
+            cond = np.ascontiguousarray(cond)
+        self.amax = max(float(np.abs(a).max(initial=0.0)) for a in (top, local, bot))
+        for s in range(K + 1):
+            last = s == K
+            M = k0 + l + (kf if last else r)
+            Wn = np.empty((M, m), order='F')
+            Wn[:k0] = S
+            Wn[k0:k0 + l] = local[s]
+            Wn[k0 + l:] = bot if last else cond[s, :, :m]
+            lu, ipiv, info = dgetrf(Wn, overwrite_a=1)
+            if info > 0:
+                raise SingularInverseError(
+                    'the discrete inverse-model Jacobian is singular (zero pivot at node '
+                    f'{s} of {K}); check the boundary-condition selection')
+            pr = _perm_from_ipiv(ipiv, M)
+            lu11 = np.asfortranarray(lu[:m])
+            l21 = np.asfortranarray(lu[m:])
+            U12 = None
+            umax = max(umax, float(np.abs(lu11).max()))
+            if not last:
+                # right block: only the coupling rows (the last r of the window) are
+                # non-zero; scatter them to their pivoted positions
+                ipr = np.empty(M, dtype=np.int64)
+                ipr[pr] = np.arange(M)
+                dst = ipr[M - r:]
+                Rtop = np.zeros((m, m), order='F')
+                Rbot = np.zeros((M - m, m), order='F')
+                up = dst < m
+                Rtop[dst[up]] = cond[s, :, m:][up]
+                Rbot[dst[~up] - m] = cond[s, :, m:][~up]
+                U12 = dtrsm(1.0, lu11, Rtop, lower=1, diag=1, overwrite_b=1)
+                S = dgemm(-1.0, l21, U12, beta=1.0, c=Rbot, overwrite_c=1) if M > m else Rbot
+                umax = max(umax, float(np.abs(U12).max(initial=0.0)),
+                           float(np.abs(S).max(initial=0.0)))
+            self.stages.append((lu11, l21, pr, U12))
+        self.umax = umax
+        self.nnz = int(sum(a.size + b.size + (0 if c is None else c.size)
+                           for a, b, _, c in self.stages))
+
+    def solve(self, top, local, cond, bot):
+        """Y (K+1, m, nrhs) from the right-hand sides of the row groups (same split)."""
+        K, m = self.K, self.m
+        g = top
+        zs = []
+        for s, (lu, l21, pr, U12) in enumerate(self.stages):
+            w = np.concatenate([g, local[s], cond[s] if s < K else bot])[pr]
+            z = dtrsm(1.0, lu, w[:m], lower=1, diag=1)
+            if s < K:
+                g = w[m:] - l21 @ z
+            zs.append(z)
+        Y = np.empty((K + 1, m, top.shape[1]))
+        Y[K] = dtrsm(1.0, self.stages[K][0], zs[K], lower=0)
+        for s in range(K - 1, -1, -1):
+            lu, _, _, U12 = self.stages[s]
+            Y[s] = dtrsm(1.0, lu, zs[s] - U12 @ Y[s + 1], lower=0)
+        return Y
+
+    def solve_t(self, Ya):
+        """Transpose solve: (top, local, cond, bot) parts of A^-T applied to Ya (K+1, m, r)."""
+        K, m, k0, l = self.K, self.m, self.k0, self.l
+        nrhs = Ya.shape[2]
+        acc = np.array(Ya, dtype=float)
+        zs_a = [None] * (K + 1)
+        for s in range(K):
+            lu, _, _, U12 = self.stages[s]
+            zs_a[s] = dtrsm(1.0, lu, acc[s], lower=0, trans_a=1)
+            acc[s + 1] -= U12.T @ zs_a[s]
+        zs_a[K] = dtrsm(1.0, self.stages[K][0], acc[K], lower=0, trans_a=1)
+        cond_a = np.zeros((K, self.r, nrhs))
+        local_a = np.zeros((K + 1, l, nrhs))
+        g_a = bot_a = None
+        for s in range(K, -1, -1):
+            lu, l21, pr, _ = self.stages[s]
+            w_a = np.zeros((m + l21.shape[0], nrhs))
+            z_a = zs_a[s]
+            if s < K:
+                w_a[m:] = g_a
+                z_a = z_a - l21.T @ g_a
+            w_a[:m] = dtrsm(1.0, lu, z_a, lower=1, diag=1, trans_a=1)
+            wa = np.empty_like(w_a)
+            wa[pr] = w_a
+            g_a = wa[:k0]
+            local_a[s] = wa[k0:k0 + l]
+            if s < K:
+                cond_a[s] = wa[k0 + l:]
+            else:
+                bot_a = wa[k0 + l:]
+        return g_a, local_a, cond_a, bot_a
+
+
+class ReducedStaircase:
+    """Alternate column and row elimination (COLROW-style) of the same ABD matrix.
+
+    Same matrix and interface as ``Staircase``. The local rows of node s (l of them,
+    on y_s only) are eliminated first with *column* pivoting (GEPP of their
+    transpose, getrf): with z = y_s[pr] = [z1; z2] they read U^T xi = b, xi =
+    L1^T z1 + L2^T z2, so xi follows from them alone and z1 = L1^-T (xi - L2^T z2).
+    Every other row on y_s is rewritten in z2 (m - l unknowns): C y = C1 L1^-T xi +
+    (C2 - C1 L1^-T L2^T) z2. The multipliers of this column elimination are bounded
+    by 1 (partial pivoting of the transpose); it touches only rows of node s, so all
+    nodes are independent. The rows left -- boundary and coupling rows in z2 --
+    form an ABD matrix with blocks of m - l columns that ``Staircase`` factors with
+    row pivoting. This is the alternation of Varah (1976) and Diaz, Fairweather &
+    Keast (COLROW, 1983): column pivoting for the rows that see one block column,
+    row pivoting across blocks, with no fill outside the blocks. Per node it costs
+    ~(m l^2 + 4 r l (m - l)) for the column step and ~(8/3 (m - l)^3) for the row
+    step, against ~(8/3 m^3) for row pivoting over all m columns.
+    """
+
+    def __init__(self, top, local, cond, bot):
+        K, r, m2 = cond.shape
+        m = top.shape[1]
+        k0, l, kf = top.shape[0], local.shape[1], bot.shape[0]
+        if m2 != 2 * m or l + r != m or k0 + l + kf != m or local.shape[0] != K + 1:
+            raise StructureError(f'not a square staircase: k0={k0}, l={l}, r={r}, kf={kf}, '
+                                 f'm={m}, K={K}')
+        self.K, self.m, self.k0, self.l, self.r, self.kf = K, m, k0, l, r, kf
+        mr = m - l
+        self.amax = max(float(np.abs(a).max(initial=0.0)) for a in (top, local, bot))
+        top_r = np.empty((k0, mr))
+        bot_r = np.empty((kf, mr))
+        cond_r = np.empty((K, r, 2 * mr))
+        self.nodes = []
+        umax = 0.0
+        for s in range(K + 1):
+            lu, ipiv, info = dgetrf(np.asfortranarray(local[s].T))
+            if info > 0:
+                raise SingularInverseError(
+                    'the discrete inverse-model Jacobian is singular (the point equations of '
+                    f'node {s} of {K} are rank deficient)')
+            pr = _perm_from_ipiv(ipiv, m)
+            lu1 = np.asfortranarray(lu[:l])
+            L2 = np.ascontiguousarray(lu[l:])                         # (m - l, l)
+            umax = max(umax, float(np.abs(lu1).max(initial=0.0)))
+            parts = ([top] if s == 0 else [cond[s - 1, :, m:]]) + \
+                ([cond[s, :, :m]] if s < K else [bot])
+            C = np.concatenate(parts)[:, pr]
+            E = dtrsm(1.0, lu1, np.asfortranarray(C[:, :l]), side=1, lower=1, trans_a=1, diag=1)
+            Ct = C[:, l:] - E @ L2.T
+            umax = max(umax, float(np.abs(Ct).max(initial=0.0)),
+                       float(np.abs(E).max(initial=0.0)))
+            q0 = parts[0].shape[0]
+            E0, E1 = np.ascontiguousarray(E[:q0]), np.ascontiguousarray(E[q0:])
+            if s == 0:
+                top_r[:] = Ct[:q0]
+            else:
+                cond_r[s - 1, :, mr:] = Ct[:q0]
+            if s < K:
+                cond_r[s, :, :mr] = Ct[q0:]
+            else:
+                bot_r[:] = Ct[q0:]
+            self.nodes.append((lu1, L2, pr, E0, E1))
+        self.inner = Staircase(top_r, np.zeros((K + 1, 0, mr)), cond_r, bot_r)
+        self.umax = max(umax, self.inner.umax)
+        self.nnz = int(self.inner.nnz + sum(a.size + b.size + c.size + d.size
+                                            for a, b, _, c, d in self.nodes))
+
+    def solve(self, top, local, cond, bot):
+        """Y (K+1, m, nrhs) from the right-hand sides of the row groups (same split)."""
+        K, m, l = self.K, self.m, self.l
+        xi = [dtrsm(1.0, lu1, local[s], lower=0, trans_a=1)
+              for s, (lu1, _, _, _, _) in enumerate(self.nodes)]
+        top_r = top - self.nodes[0][3] @ xi[0]
+        bot_r = bot - self.nodes[K][4] @ xi[K]
+        cond_r = np.array(cond, dtype=float)
+        for s in range(K):
+            cond_r[s] -= self.nodes[s][4] @ xi[s] + self.nodes[s + 1][3] @ xi[s + 1]
+        Z2 = self.inner.solve(top_r, np.zeros((K + 1, 0, top.shape[1])), cond_r, bot_r)
+        Y = np.empty((K + 1, m, top.shape[1]))
+        for s, (lu1, L2, pr, _, _) in enumerate(self.nodes):
+            z1 = dtrsm(1.0, lu1, xi[s] - L2.T @ Z2[s], lower=1, trans_a=1, diag=1)
+            Y[s, pr[:l]] = z1
+            Y[s, pr[l:]] = Z2[s]
+        return Y
+
+    def solve_t(self, Ya):
+        """Transpose solve: (top, local, cond, bot) parts of A^-T applied to Ya (K+1, m, r)."""
+        K, l = self.K, self.l
+        nrhs = Ya.shape[2]
+        Z2a = np.empty((K + 1, self.m - l, nrhs))
+        xia = []
+        for s, (lu1, L2, pr, _, _) in enumerate(self.nodes):
+            za = Ya[s][pr]
+            t = dtrsm(1.0, lu1, za[:l], lower=1, diag=1)
+            xia.append(t)
+            Z2a[s] = za[l:] - L2 @ t
+        top_a, _, cond_a, bot_a = self.inner.solve_t(Z2a)
+        xia[0] = xia[0] - self.nodes[0][3].T @ top_a
+        xia[K] = xia[K] - self.nodes[K][4].T @ bot_a
+        for s in range(K):
+            xia[s] = xia[s] - self.nodes[s][4].T @ cond_a[s]
+            xia[s + 1] = xia[s + 1] - self.nodes[s + 1][3].T @ cond_a[s]
+        local_a = np.stack([dtrsm(1.0, lu1, xia[s], lower=0)
+                            for s, (lu1, _, _, _, _) in enumerate(self.nodes)])
+        return top_a, local_a, cond_a, bot_a
+
+def _perm_from_ipiv(ipiv, M):
+    """Row permutation (gather order) of LAPACK's sequential interchanges (0-based, as
+    scipy's getrf returns them): dlaswp applied to 0..M-1."""
+    return dlaswp(np.arange(M, dtype=float)[:, None], ipiv).ravel().astype(np.int64)
+
+
+def factor(J, D, st: BlockStructure) -> StructuredLU:
+    """Structured factor of diag(D) J (J sparse in the ``st`` layout)."""
+    if J.format != 'csc':
+        J = J.tocsc()
+    dest = st.destinations(J.indices, J.indptr)
+    _, total = st._layout()
+    buf = np.zeros(max(total, int(dest.max()) + 1 if dest.size else 0))
+    vals = J.data * D[J.indices]
+    buf[dest] = vals
+    outside = buf[total:]
+    if np.any(outside != 0.0):
+        k = int(np.flatnonzero(outside)[0])
+        r, c = st._outside[0][k], st._outside[1][k]
+        raise StructureError(f'{int(np.count_nonzero(outside))} Jacobian entries outside the '
+                             f'block layout (first at row {r}, column {c})')
+    with single_blas_thread():
+        return StructuredLU(st, buf[:total], float(np.abs(vals).max(initial=0.0)))

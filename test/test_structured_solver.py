@@ -1,0 +1,290 @@
+"""The structured (almost-block-diagonal) linear solver against SuperLU and dense references.
+
+References: SuperLU in the natural order (the reference path, ``newton._factor``) on
+the same row-scaled Jacobian; a manufactured solution of a random almost-block-diagonal
+(ABD) matrix with growing and decaying modes, where marching (condensing onto y_0) and
+Gaussian elimination without pivoting are shown to lose the solution.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from stableinv_ros.inversion import newton as newton_module
+from stableinv_ros.inversion import structured
+from stableinv_ros.inversion.collocation import Discretisation
+from stableinv_ros.inversion.newton import newton
+from stableinv_ros.inversion.solve import Problem, prepare, solve, step_weights
+from stableinv_ros.models.ancf.manipulator import AncfManipulator
+from stableinv_ros.models.two_arm import TwoArm
+from stableinv_ros.trajectories import RestToRest
+
+Z_D = RestToRest.from_degrees(0.0, 30.0, 1.0)
+
+CASES = {
+    'two_arm-approx': lambda: Problem(TwoArm(), Z_D, pre=0.5, post=0.5, step=0.01, bc='approx'),
+    'two_arm-original': lambda: Problem(TwoArm(), Z_D, pre=0.5, post=0.5, step=0.01,
+                                        bc='original'),
+    'ancf2-approx': lambda: Problem(AncfManipulator(elements=2), Z_D, pre=0.2, post=0.2,
+                                    step=0.01, bc='approx'),
+    'ancf2-original': lambda: Problem(AncfManipulator(elements=2), Z_D, pre=0.2, post=0.2,
+                                      step=0.01, bc='original'),
+    'ancf4-approx': lambda: Problem(AncfManipulator(elements=4), Z_D, pre=0.2, post=0.2,
+                                    step=0.01, bc='approx'),
+}
+
+
+def scaled_system(problem, seed=0):
+    """Discretisation, Jacobian at a perturbed rigid motion and Newton's row scale."""
+    inv, _, grid, bc, _ = prepare(problem)
+    disc = Discretisation(inv, grid, bc)
+    rng = np.random.default_rng(seed)
+    n, p = inv.n, inv.p
+    scale = np.r_[np.full(n, 1e-3), np.full(n, 1e-2), np.full(n, 1e-1), np.full(p, 1e-2)]
+    X = (inv.rigid_guess(grid.t) + scale * rng.normal(size=(grid.npts, inv.nx))).ravel()
+    J = disc.jacobian(X)
+    D = 1.0 / abs(J).max(axis=1).toarray().ravel()
+    return disc, J, D
+
+
+@pytest.mark.parametrize('case', list(CASES))
+def test_structured_factor_solves_like_superlu(case):
+    disc, J, D = scaled_system(CASES[case]())
+    A = (sp.diags(D) @ J).tocsc()
+    ref = spla.splu(A, permc_spec='NATURAL')
+    lu = structured.factor(J, D, disc.block_structure())
+    rng = np.random.default_rng(1)
+    b = rng.normal(size=(disc.size, 2))
+    for trans in ('N', 'T'):
+        x, x_ref = lu.solve(b, trans), ref.solve(b, trans)
+        rel = np.linalg.norm(x - x_ref, axis=0) / np.linalg.norm(x_ref, axis=0)
+        M = A if trans == 'N' else A.T
+        back = np.linalg.norm(M @ x - b, axis=0) / (spla.norm(M, np.inf) * np.abs(x).max(0))
+        print(f'\n[{case} {trans}] {disc.size} unknowns: |x - x_superlu|/|x| = '
+              f'{rel.max():.1e}, backward error {back.max():.1e}, growth {lu.growth:.1f} '
+              f'(condensing {lu.local_growth:.0f}), factor entries {lu.nnz}')
+        assert rel.max() < 1e-10
+        assert back.max() < 1e-14
+    # a vector right-hand side gives the same as a column of a matrix one
+    x1 = lu.solve(b[:, 0])
+    assert np.linalg.norm(x1 - lu.solve(b)[:, 0]) <= 1e-10 * np.linalg.norm(x1)
+
+
+#: u_ffw agreement of the two solvers. The eigenspace ('original') conditions on the
+#: ANCF arm give a row-scaled Jacobian with a condition estimate ~9e15 (both factors
+#: agree on it): its discrete solution is determined only to ~1e-8 relative, and two
+#: backward-stable LU orderings differ by that much (also with tol = 1e-12).
+U_TOL = {'ancf2-original': 1e-7}
+
+
+@pytest.mark.parametrize('case', ['two_arm-approx', 'two_arm-original', 'ancf2-approx',
+                                  'ancf2-original', 'ancf4-default'])
+def test_full_solve_same_as_superlu(case, monkeypatch):
+    make = CASES.get(case) or (lambda: Problem(AncfManipulator(elements=4), Z_D))
+    cond = case.startswith('two_arm')
+    problem = make()
+    problem.estimate_condition = cond
+    monkeypatch.setattr(newton_module, 'DEFAULT_LINEAR_SOLVER', 'auto')
+    res = solve(problem)
+    monkeypatch.setattr(newton_module, 'DEFAULT_LINEAR_SOLVER', 'superlu')
+    ref = solve(problem)
+    m, mr = res.meta['newton'], ref.meta['newton']
+    rel = np.linalg.norm(res.u - ref.u) / np.linalg.norm(ref.u)
+    print(f"\n[{case}] u_ffw relative difference {rel:.1e}; iterations {m['iterations']} / "
+          f"{mr['iterations']}, factorisations {m['factorisations']} / {mr['factorisations']}; "
+          f"factor time {m['factor_time_s']:.3f} / {mr['factor_time_s']:.3f} s")
+    assert m['linear_solver'] == 'structured' and mr['linear_solver'] == 'superlu'
+    assert m['iterations'] == mr['iterations']
+    assert m['factorisations'] == mr['factorisations']
+    assert m['reason'] == mr['reason'] == 'converged'
+    assert rel < U_TOL.get(case, 1e-9)
+    np.testing.assert_allclose(res.q, ref.q, rtol=0,
+                               atol=U_TOL.get(case, 1e-9) * np.abs(ref.q).max())
+    if cond:   # the 1-norm estimate through the structured transpose solve
+        ratio = res.meta['condition_estimate'] / ref.meta['condition_estimate']
+        assert 0.5 < ratio < 2.0
+
+
+def test_jacobian_outside_the_layout_falls_back_to_superlu():
+    problem = CASES['two_arm-approx']()
+    inv, _, grid, bc, _ = prepare(problem)
+    disc = Discretisation(inv, grid, bc)
+    extra = sp.csc_matrix(([1e-30], ([0], [disc.size - 1])), shape=(disc.size, disc.size))
+    X0 = inv.rigid_guess(grid.t).ravel()
+    X, rep, lu, _ = newton(disc.residual, lambda X: (disc.jacobian(X) + extra).tocsc(), X0,
+                           weights=step_weights(inv, grid), structure=disc.block_structure(),
+                           linear_solver='auto')
+    assert rep.linear_solver.startswith('superlu (fallback: ')
+    assert 'outside the block layout' in rep.linear_solver
+    X_ref, rep_ref, _, _ = newton(disc.residual, disc.jacobian, X0,
+                                  weights=step_weights(inv, grid),
+                                  structure=disc.block_structure(), linear_solver='auto')
+    assert rep_ref.linear_solver == 'structured'
+    assert rep.iterations == rep_ref.iterations
+    np.testing.assert_allclose(X, X_ref, rtol=0, atol=1e-9 * np.abs(X_ref).max())
+    with pytest.raises(ValueError, match='linear_solver'):
+        newton(disc.residual, disc.jacobian, X0, linear_solver='structured')
+
+
+# -- a random ABD matrix with a dichotomy ----------------------------------------------
+def dichotomic_abd(K=40, d=3, h=0.1, lam=25.0, seed=3):
+    """Trapezoidal rule for y' = A(t) y with d growing and d decaying modes (|lam| h = 2.5-3.75,
+    each growing mode amplified 3-9x per step), boundary rows that pin y_0 and y_K in
+    coordinates other than the first (so the natural first pivot is ~0)."""
+    rng = np.random.default_rng(seed)
+    m = 2 * d
+    Q, _ = np.linalg.qr(rng.normal(size=(m, m)))
+    rates = lam * np.r_[1.0 + 0.5 * rng.random(d), -(1.0 + 0.5 * rng.random(d))]
+    cond = np.empty((K, m, 2 * m))
+    for s in range(K):
+        Qs, _ = np.linalg.qr(Q + 0.05 * rng.normal(size=(m, m)))
+        A = Qs @ np.diag(rates) @ Qs.T
+        cond[s, :, :m] = -(np.eye(m) + 0.5 * h * A)
+        cond[s, :, m:] = np.eye(m) - 0.5 * h * A
+    top = rng.normal(size=(d, m))
+    bot = rng.normal(size=(d, m))
+    top[:, 0] = 1e-13 * rng.normal(size=d)
+    local = np.zeros((K + 1, 0, m))
+    # dense matrix in the same row order
+    N = (K + 1) * m
+    Adense = np.zeros((N, N))
+    Adense[:d, :m] = top
+    for s in range(K):
+        Adense[d + s * m:d + (s + 1) * m, s * m:(s + 2) * m] = cond[s]
+    Adense[N - d:, N - m:] = bot
+    return top, local, cond, bot, Adense
+
+
+def lu_without_pivoting_solve(A, b):
+    A, b = A.copy(), b.copy()
+    n = A.shape[0]
+    for j in range(n - 1):
+        l = A[j + 1:, j] / A[j, j]
+        A[j + 1:, j:] -= np.outer(l, A[j, j:])
+        b[j + 1:] -= l * b[j]
+    x = np.zeros(n)
+    for j in range(n - 1, -1, -1):
+        x[j] = (b[j] - A[j, j + 1:] @ x[j + 1:]) / A[j, j]
+    return x
+
+
+def marching_solve(top, cond, bot, b, K, m, d):
+    """Condensing onto y_0 (single shooting): y_{s+1} = -B_s^-1 (A_s y_s - c_s)."""
+    Phi, c = np.eye(m), np.zeros(m)       # y_s = Phi y_0 + c
+    for s in range(K):
+        A, B = cond[s, :, :m], cond[s, :, m:]
+        rhs = b[d + s * m:d + (s + 1) * m]
+        Phi, c = -np.linalg.solve(B, A @ Phi), np.linalg.solve(B, rhs - A @ c)
+    M = np.vstack([top, bot @ Phi])
+    y0 = np.linalg.solve(M, np.r_[b[:d], b[-d:] - bot @ c])
+    ys = [y0]
+    for s in range(K):
+        A, B = cond[s, :, :m], cond[s, :, m:]
+        ys.append(np.linalg.solve(B, b[d + s * m:d + (s + 1) * m] - A @ ys[-1]))
+    return np.concatenate(ys)
+
+
+def test_staircase_is_stable_where_unpivoted_elimination_is_not():
+    K, d = 40, 3
+    m = 2 * d
+    top, local, cond, bot, Adense = dichotomic_abd(K=K, d=d)
+    rng = np.random.default_rng(5)
+    x_true = rng.normal(size=Adense.shape[0])
+    b = Adense @ x_true
+    abd = structured.Staircase(top, local, cond, bot)
+    rhs_cond = b[d:d + K * m].reshape(K, m, 1)
+    Y = abd.solve(b[:d, None], np.zeros((K + 1, 0, 1)), rhs_cond, b[-d:, None])
+    err = lambda x: np.linalg.norm(x - x_true) / np.linalg.norm(x_true)
+    e_ours = err(Y.ravel())
+    e_dense = err(np.linalg.solve(Adense, b))
+    with np.errstate(all='ignore'):
+        e_nopiv = err(lu_without_pivoting_solve(Adense, b))
+        e_march = err(marching_solve(top, cond, bot, b, K, m, d))
+    growth = abd.umax / abd.amax
+    print(f'\nABD K={K}, m={m}: cond {np.linalg.cond(Adense):.1e}; relative error: staircase '
+          f'{e_ours:.1e} (growth {growth:.1f}), dense GEPP {e_dense:.1e}, no pivoting '
+          f'{e_nopiv:.1e}, marching {e_march:.1e}')
+    assert e_ours < 1e-12 and e_ours < 100 * max(e_dense, 1e-16)
+    assert growth < 100
+    assert not e_nopiv < 1e-6           # lost (or NaN)
+    assert not e_march < 1e-3           # the growing modes amplify round-off >= 3^K
+    # the transpose solve against the dense transpose
+    c = rng.normal(size=Adense.shape[0])
+    ta, la, ca, ba = abd.solve_t(c.reshape(K + 1, m, 1))
+    z = np.concatenate([ta.ravel(), ca.ravel(), ba.ravel()])
+    np.testing.assert_allclose(z, np.linalg.solve(Adense.T, c), rtol=1e-10,
+                               atol=1e-12 * np.abs(z).max())
+
+
+def test_alternate_column_row_elimination_matches_dense():
+    """ReducedStaircase (column pivoting on the point rows, then row pivoting) and
+    Staircase on an ABD matrix with local rows and a dichotomy, against dense GEPP."""
+    rng = np.random.default_rng(11)
+    K, d, l, h, lam = 30, 2, 2, 0.1, 25.0
+    ns = 2 * d                       # state dimension, coupling rows r = ns
+    m = ns + l
+    Q, _ = np.linalg.qr(rng.normal(size=(ns, ns)))
+    A = Q @ np.diag(lam * np.r_[np.ones(d), -np.ones(d)] * (1 + 0.3 * rng.random(ns))) @ Q.T
+    local = np.concatenate([rng.normal(size=(K + 1, l, ns)),
+                            np.eye(l) + 0.3 * rng.normal(size=(K + 1, l, l))], axis=2)
+    local[:, :, 0] *= 1e-12          # the natural first pivot of a point row is ~0
+    cond = np.zeros((K, ns, 2 * m))
+    cond[:, :, :ns] = -(np.eye(ns) + 0.5 * h * A)
+    cond[:, :, m:m + ns] = np.eye(ns) - 0.5 * h * A
+    cond[:, :, ns:m] = rng.normal(size=(K, ns, l))
+    cond[:, :, m + ns:] = rng.normal(size=(K, ns, l))
+    top, bot = rng.normal(size=(d, m)), rng.normal(size=(d, m))
+    N = (K + 1) * m
+    Ad = np.zeros((N, N))
+    r0 = 0
+    Ad[r0:r0 + d, :m] = top
+    r0 += d
+    for s in range(K + 1):
+        Ad[r0:r0 + l, s * m:(s + 1) * m] = local[s]
+        r0 += l
+        if s < K:
+            Ad[r0:r0 + ns, s * m:(s + 2) * m] = cond[s]
+            r0 += ns
+    Ad[r0:, K * m:] = bot
+    x_true = rng.normal(size=N)
+    b = Ad @ x_true
+    # split b into the row groups
+    bt, bl, bc, r0 = b[:d, None], np.empty((K + 1, l, 1)), np.empty((K, ns, 1)), d
+    for s in range(K + 1):
+        bl[s, :, 0] = b[r0:r0 + l]
+        r0 += l
+        if s < K:
+            bc[s, :, 0] = b[r0:r0 + ns]
+            r0 += ns
+    bb = b[r0:, None]
+    c = rng.normal(size=N)
+    z_ref = np.linalg.solve(Ad.T, c)
+    for cls in (structured.Staircase, structured.ReducedStaircase):
+        abd = cls(top, local, cond, bot)
+        x = abd.solve(bt, bl, bc, bb).ravel()
+        err = np.linalg.norm(x - x_true) / np.linalg.norm(x_true)
+        ta, la, ca, ba = abd.solve_t(c.reshape(K + 1, m, 1))
+        z = [ta.ravel()]
+        for s in range(K + 1):
+            z.append(la[s].ravel())
+            if s < K:
+                z.append(ca[s].ravel())
+        z = np.concatenate(z + [ba.ravel()])
+        errt = np.linalg.norm(z - z_ref) / np.linalg.norm(z_ref)
+        print(f'\n{cls.__name__}: error {err:.1e}, transpose {errt:.1e}, growth '
+              f'{abd.umax / abd.amax:.1f}')
+        assert err < 1e-12 and errt < 1e-12
+
+
+def test_alternate_elimination_in_the_structured_factor(monkeypatch):
+    monkeypatch.setattr(structured, 'ELIMINATION', 'alternate')
+    disc, J, D = scaled_system(CASES['ancf2-original']())
+    A = (sp.diags(D) @ J).tocsc()
+    lu = structured.factor(J, D, disc.block_structure())
+    assert isinstance(lu.abd, structured.ReducedStaircase)
+    b = np.random.default_rng(2).normal(size=disc.size)
+    for trans in ('N', 'T'):
+        x, x_ref = lu.solve(b, trans), spla.splu(A, permc_spec='NATURAL').solve(b, trans)
+        assert np.linalg.norm(x - x_ref) < 1e-10 * np.linalg.norm(x_ref)
