@@ -155,8 +155,10 @@ def test_a_recorder_kept_off_the_cpu_loses_nothing(ros_env, ros_context, spinner
 
 def test_sigint_right_after_a_burst_keeps_every_message(ros_env, ros_context, spinner,
                                                         tmp_path):
-    """3000 commands as fast as they go out, SIGINT the moment the last one is sent:
-    what the recorder's queues still hold is taken before the file is closed."""
+    """3000 commands as fast as they go out, SIGINT the moment the middleware has them
+    all at the recorder (the publisher's wait_for_all_acked: on a busy machine a sample
+    dropped in transport is repaired first, by Fast DDS within its 3 s heartbeat): what
+    the recorder's queues still hold is taken before the file is closed."""
     import rclpy
     from std_msgs.msg import Float64MultiArray
     from stableinv_ros.nodes._qos import STREAM
@@ -170,6 +172,8 @@ def test_sigint_right_after_a_burst_keeps_every_message(ros_env, ros_context, sp
         time.sleep(0.5)
         for k in range(3000):
             pub.publish(Float64MultiArray(data=[float(k)]))
+        from rclpy.duration import Duration
+        assert pub.wait_for_all_acked(Duration(seconds=15.0))
     finally:
         proc.send_signal(signal.SIGINT)
         rc = proc.wait(timeout=30)
