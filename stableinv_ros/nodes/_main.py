@@ -1,24 +1,44 @@
 """The one ``main()`` every node shares, after ros2/demos.
 
-Spin inside ``try/except (KeyboardInterrupt, ExternalShutdownException)`` so that
-Ctrl-C and SIGTERM end without a traceback; a parameter or model error at start-up
-ends with its message and exit code 2; ``finally`` shuts the executor down,
-destroys the node and shuts rclpy down.
+SIGINT and SIGTERM only set a flag that the spin loop checks every SPIN_PERIOD s:
+rclpy's own handlers wake the executors that exist when the signal comes, so a
+signal that arrived while the node was still being built (the solver's start-up
+takes a second) was lost, and the node spun on until SIGKILL (measured: a
+solver_node still running 20 s after SIGTERM). Here a signal at any moment after
+``rclpy.init`` ends the node with exit code 0. A parameter or model error at
+start-up ends with its message and exit code 2; ``finally`` shuts the executor
+down, destroys the node and shuts rclpy down.
 """
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
+from rclpy.signals import SignalHandlerOptions
 
 from ..errors import StableInvError
 
 
+SPIN_PERIOD = 0.1   # [s] longest time between two looks at the stop flag
+
+
+def stop_on_signals() -> threading.Event:
+    """rclpy without its signal handlers; SIGINT/SIGTERM set the returned event."""
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    return stop
+
+
 def run_node(name, make_node, make_executor, before_spin=None, args=None) -> int:
-    """Create the node and its executor, call ``before_spin(node)``, spin; exit code."""
-    rclpy.init(args=args)
+    """Create the node and its executor, call ``before_spin(node)``, spin until
+    SIGINT/SIGTERM; exit code."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = stop_on_signals()
     node = executor = None
     try:
         node = make_node()
@@ -26,7 +46,8 @@ def run_node(name, make_node, make_executor, before_spin=None, args=None) -> int
         executor.add_node(node)
         if before_spin is not None:
             before_spin(node)
-        executor.spin()
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_PERIOD)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:

@@ -23,7 +23,6 @@ on), value = messages written.
 """
 from __future__ import annotations
 
-import signal
 import sys
 import threading
 import time
@@ -41,6 +40,7 @@ from ..errors import StableInvError
 from ..params import Param
 from ..recording.bag import BagWriter
 from ..recording.ros import message_class, qos_to_dict, subscription_qos
+from ._main import stop_on_signals
 from ._params import declare
 from ._qos import STREAM
 from ._rt import PRIORITY_HELP, realtime_node
@@ -199,9 +199,7 @@ def main(args=None) -> int:
     its own, which only ask the spin loop to end.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop = stop_on_signals()
     node = executor = None
     code = 0
     try:
