@@ -140,7 +140,7 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
     1/rate.
     ``thread_priority``: SCHED_FIFO priority of plant and player (0 = ordinary, the
     default; README "Reliability").
-    ``node_params``: further parameters per node, {'plant_node': {'executor': 'single'}}.
+    ``node_params``: further parameters per node, e.g. {'plant_node': {'substeps': 4}}.
     ``offline``: also simulate the solver's result offline (linear interpolation of
     its samples) and report max |z_closed - z_offline| (``closed_loop_vs_offline_max_deg``).
     """
