@@ -465,6 +465,18 @@ class StructuredLU:
         return out
 
 
+
+def _staircase_shape(top, local, cond, bot):
+    """(K, m, k0, l, r, kf) of a staircase: top (k0, m), local (K+1, l, m) rows per node,
+    cond (K, r, 2m) coupling rows, bot (kf, m); StructureError unless it is square."""
+    K, r, m2 = cond.shape
+    m = top.shape[1]
+    k0, l, kf = top.shape[0], local.shape[1], bot.shape[0]
+    if m2 != 2 * m or l + r != m or k0 + l + kf != m or local.shape[0] != K + 1:
+        raise StructureError(f'not a square staircase: k0={k0}, l={l}, r={r}, kf={kf}, '
+                             f'm={m}, K={K}')
+    return K, m, k0, l, r, kf
+
 class Staircase:
     """Gaussian elimination with row pivoting in column windows of an ABD matrix.
 
@@ -481,12 +493,7 @@ class Staircase:
     """
 
     def __init__(self, top, local, cond, bot):
-        K, r, m2 = cond.shape
-        m = top.shape[1]
-        k0, l, kf = top.shape[0], local.shape[1], bot.shape[0]
-        if m2 != 2 * m or l + r != m or k0 + l + kf != m or local.shape[0] != K + 1:
-            raise StructureError(f'not a square staircase: k0={k0}, l={l}, r={r}, kf={kf}, '
-                                 f'm={m}, K={K}')
+        K, m, k0, l, r, kf = _staircase_shape(top, local, cond, bot)
         self.K, self.m, self.k0, self.l, self.r, self.kf = K, m, k0, l, r, kf
         self.stages = []
         S = top
@@ -602,12 +609,7 @@ class ReducedStaircase:
     """
 
     def __init__(self, top, local, cond, bot):
-        K, r, m2 = cond.shape
-        m = top.shape[1]
-        k0, l, kf = top.shape[0], local.shape[1], bot.shape[0]
-        if m2 != 2 * m or l + r != m or k0 + l + kf != m or local.shape[0] != K + 1:
-            raise StructureError(f'not a square staircase: k0={k0}, l={l}, r={r}, kf={kf}, '
-                                 f'm={m}, K={K}')
+        K, m, k0, l, r, kf = _staircase_shape(top, local, cond, bot)
         self.K, self.m, self.k0, self.l, self.r, self.kf = K, m, k0, l, r, kf
         mr = m - l
         self.amax = max(float(np.abs(a).max(initial=0.0)) for a in (top, local, bot))
