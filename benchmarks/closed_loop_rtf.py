@@ -10,8 +10,9 @@ of the same feedforward (the aim: within 0.05 deg).
 Cases: the plant's integrator substeps per 1 ms step (0 = automatic, one 1 ms step;
 4 = the old default, 0.25 ms), and the player's ``lead``: 0 = one sample per tick (the
 serial lockstep), LEAD = samples sent ahead, stamped, queued by the plant; and the
-plant's ``clock_divider`` (its /clock every that many steps while stamped commands run). Plant and player spin the SingleThreadedExecutor
-(README "Executors": rclpy 7.1.6's EventsExecutor.spin() busy-looped in them).
+plant's ``clock_divider`` (its /clock every that many steps while stamped commands run);
+and the executor plant and player spin (their ``executor`` parameter), both in a
+``spin_once`` loop (README "Executors").
 
     .venv/bin/python benchmarks/closed_loop_rtf.py [--repeat 2]
 """
@@ -54,22 +55,30 @@ def rtf_windows(path) -> np.ndarray:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--repeat', type=int, default=1)
+    ap.add_argument('--cases', default='', help='only these case numbers, e.g. 0,5')
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix='stableinv_rtf_'))
-    cases = [(0, 0, 1), (4, 0, 1), (0, LEAD, 1), (0, LEAD, 5), (0, 50, 10)]
-    print(f'{"substeps":>8} {"lead":>5} {"clock/":>6} | {"RTF mean":>8} {"p5":>6} {"min":>6} | '
-          f'{"vs offline [deg]":>16} | {"max err [deg]":>13} | complete')
+    cases = [(0, 0, 1, 'single_threaded'), (0, 0, 1, 'events'), (4, 0, 1, 'single_threaded'),
+             (0, LEAD, 1, 'single_threaded'), (0, LEAD, 5, 'single_threaded'),
+             (0, LEAD, 5, 'events'), (0, 50, 10, 'single_threaded')]
+    pick = [int(c) for c in args.cases.split(',') if c] or range(len(cases))
+    print(f'{"case":>4} {"executor":>15} {"substeps":>8} {"lead":>5} {"clock/":>6} | '
+          f'{"RTF mean":>8} {"p5":>6} {"min":>6} | {"vs offline [deg]":>16} | '
+          f'{"max err [deg]":>13} | complete')
     for r in range(args.repeat):
-        for i, (substeps, lead, divider) in enumerate(cases):
+        for i in pick:
+            substeps, lead, divider, executor = cases[i]
             path = tmp / f'rtf{r}_{i}.mcap'
-            nodes = {'plant_node': {'substeps': substeps, 'clock_divider': divider},
-                     'player_node': {'lead': lead}}
+            nodes = {'plant_node': {'substeps': substeps, 'clock_divider': divider,
+                                    'executor': executor},
+                     'player_node': {'lead': lead, 'executor': executor}}
             rep = run_pipeline(output=path, model='ancf', problem={'elements': 10},
                                record_sim_time=False, offline=True, settle=0.3,
                                node_params=nodes, log_dir=tmp / f'logs{r}_{i}', verbose=False)
             w = rtf_windows(path)
-            print(f'{substeps:>8} {lead:>5} {divider:>6} | {w.mean():8.3f} {np.percentile(w, 5):6.3f} '
-                  f'{w.min():6.3f} | {rep["closed_loop_vs_offline_max_deg"]:16.4f} | '
+            print(f'{i:>4} {executor:>15} {substeps:>8} {lead:>5} {divider:>6} | {w.mean():8.3f} '
+                  f'{np.percentile(w, 5):6.3f} {w.min():6.3f} | '
+                  f'{rep["closed_loop_vs_offline_max_deg"]:16.4f} | '
                   f'{rep["max_abs_error_deg"]:13.5f} | {rep["complete"]}', flush=True)
     return 0
 

@@ -51,6 +51,8 @@ def main(argv=None) -> int:
     ap.add_argument('--grace', type=float, default=5.0, help='start-up time not counted [s]')
     ap.add_argument('--priority', type=int, default=None,
                     help='thread_priority of plant and player (default: the params files)')
+    ap.add_argument('--executor', default=None, choices=('single_threaded', 'events'),
+                    help='executor of plant and player (default: the params files)')
     ap.add_argument('--domain-id', type=int, default=93)
     args = ap.parse_args(argv)
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
@@ -68,6 +70,8 @@ def main(argv=None) -> int:
             argv_ += ['-r', '/player_node/feedforward:=/solver_node/feedforward']
         if args.priority is not None and name in ('plant_node', 'player_node'):
             argv_ += ['-p', f'thread_priority:={args.priority}']
+        if args.executor is not None and name in ('plant_node', 'player_node'):
+            argv_ += ['-p', f'executor:={args.executor}']
         procs[name] = subprocess.Popen(argv_, env=env, stdout=open(tmp / f'{name}.log', 'wb'),
                                        stderr=subprocess.STDOUT)
     try:

@@ -32,3 +32,4 @@ plant_node:
     z0_deg: 0.0
     frame_id: world
     thread_priority: 0      # 0 = ordinary; 1-99 = SCHED_FIFO (opt-in, see README "Reliability")
+    executor: events        # 'events' (rclpy EventsExecutor) | 'single_threaded'; README "Executors"

@@ -9,3 +9,4 @@ player_node:
     min_subscribers: 1
     autostart: false
     thread_priority: 0      # 0 = ordinary; 1-99 = SCHED_FIFO (opt-in, see README "Reliability")
+    executor: events        # 'events' (rclpy EventsExecutor) | 'single_threaded'; README "Executors"

@@ -164,6 +164,18 @@ def test_out_of_range_parameter_in_a_params_file_is_refused(workspace, ros_env, 
     assert 'Traceback' not in proc.stderr
 
 
+def test_unknown_executor_is_refused_with_the_choices(workspace, ros_env):
+    env = _installed_env(workspace, ros_env)
+    for exe in ('plant_node', 'player_node'):
+        proc = subprocess.run([_ros2_run_lookup(env, exe), '--ros-args', '-p',
+                               'executor:=multi'], env=env, capture_output=True, text=True,
+                              timeout=60)
+        assert proc.returncode == 2, proc.stderr
+        assert f'{exe}: error:' in proc.stderr and 'executor' in proc.stderr
+        assert 'single_threaded' in proc.stderr and 'events' in proc.stderr
+        assert 'Traceback' not in proc.stderr
+
+
 def test_launch_file_is_valid_python_that_starts_the_four_nodes():
     import ast
     path = REPO / 'launch' / 'stableinv_demo.launch.py'

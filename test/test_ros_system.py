@@ -173,19 +173,24 @@ def test_a_run_inverts_one_arm_and_drives_another_and_the_recording_says_both(ro
     from stableinv_ros.recording.analysis import format_report
     assert 'differ in joint_stiffness (0.5 vs 0.6)' in format_report(rep)
 
-@pytest.mark.parametrize('lead, divider', [(0, 1), (20, 5)])
-def test_lockstep_and_lead_protocols_lose_nothing_and_match_offline(lead, divider, ros_env,
-                                                                   tmp_path):
+@pytest.mark.parametrize('lead, divider, executor', [(0, 1, 'events'),
+                                                     (20, 5, 'single_threaded')])
+def test_lockstep_and_lead_protocols_lose_nothing_and_match_offline(lead, divider, executor,
+                                                                   ros_env, tmp_path):
     """lead 0: one sample per tick (the serial lockstep, unstamped commands); lead 20 +
     clock_divider 5 (the pipeline's default): samples sent ahead with their sample time,
-    queued by the plant. Nothing lost either way, the same closed loop."""
+    queued by the plant. Nothing lost either way, the same closed loop. Plant and player
+    spin the EventsExecutor (their default) in one case, the SingleThreadedExecutor in
+    the other."""
     from stableinv_ros.pipeline import run_pipeline
     from stableinv_ros.recording.reader import read_recording
     from stableinv_ros.recording.stream import command_sample_time
     rep = run_pipeline(output=tmp_path / 'run.mcap', model='ancf', problem={'elements': 4},
                        offline=True, cache_dir=str(tmp_path / 'cache'),
                        log_dir=tmp_path / 'logs', domain_id=int(ros_env['ROS_DOMAIN_ID']),
-                       settle=0.5, verbose=False, lead=lead, clock_divider=divider)
+                       settle=0.5, verbose=False, lead=lead, clock_divider=divider,
+                       node_params={'plant_node': {'executor': executor},
+                                    'player_node': {'executor': executor}})
     assert rep['complete'], rep['incomplete_reasons']
     assert rep['samples_sent'] == rep['samples_recorded'] == rep['plant_commands_received']
     assert rep['closed_loop_vs_offline_max_deg'] < 0.05

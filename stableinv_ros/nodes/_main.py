@@ -17,13 +17,31 @@ import threading
 
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 
 from ..errors import StableInvError
+from ..params import Param
 
 
+#: the executors a streaming node can spin (its ``executor`` parameter)
+EXECUTORS = {'single_threaded': SingleThreadedExecutor, 'events': EventsExecutor}
 SPIN_PERIOD = 0.1   # [s] longest time between two looks at the stop flag
+
+EXECUTOR_HELP = ("rclpy executor: 'single_threaded' or 'events' (rclpy.experimental."
+                 "EventsExecutor, spun with spin_once: README \"Executors\")")
+
+
+def executor_param(group: str) -> Param:
+    """The ``executor`` parameter of a streaming node (read-only: chosen before spinning)."""
+    return Param('executor', str, 'events', choices=tuple(EXECUTORS), help=EXECUTOR_HELP,
+                 group=group)
+
+
+def chosen_executor(node):
+    """The executor the node's ``executor`` parameter names, on the node's context."""
+    return EXECUTORS[node.get_parameter('executor').value](context=node.context)
 
 
 def stop_on_signals() -> threading.Event:
@@ -35,14 +53,14 @@ def stop_on_signals() -> threading.Event:
 
 
 def run_node(name, make_node, make_executor, before_spin=None, args=None) -> int:
-    """Create the node and its executor, call ``before_spin(node)``, spin until
-    SIGINT/SIGTERM; exit code."""
+    """Create the node, its executor ``make_executor(node)``, call ``before_spin(node)``,
+    spin until SIGINT/SIGTERM; exit code."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = stop_on_signals()
     node = executor = None
     try:
         node = make_node()
-        executor = make_executor()
+        executor = make_executor(node)
         executor.add_node(node)
         if before_spin is not None:
             before_spin(node)

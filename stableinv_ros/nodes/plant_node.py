@@ -68,7 +68,6 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -83,7 +82,7 @@ from ..models.factory import make_model
 from ..recording.stream import command_sample_time
 from ..recording.views import joint_view, shape_points
 from ..simulation import Simulator, default_step
-from ._main import run_node
+from ._main import chosen_executor, executor_param, run_node
 from ._params import declare
 from ._qos import LATCHED, STREAM
 from ._rt import PRIORITY_HELP, realtime_node, set_fifo, set_ordinary
@@ -126,6 +125,7 @@ PARAMS = (
     Param('clock_divider', int, 1, '', 1, 1000,
           help='while stamped commands (sent ahead by the player) stream: publish /clock '
                'every this many steps; it must stay below the player lead', group='plant'),
+    executor_param('plant'),
 )
 #: the plant's own arm: the physical parameters of params.py (same names as the
 #: solver node's, set independently, so a run can invert one arm and drive another)
@@ -141,7 +141,7 @@ class PlantNode(Node):
     def __init__(self, **kwargs):
         super().__init__('plant_node', **kwargs)
         ro = ('model', 'elements', 'command_topic', 'step', 'substeps', 'frame_id',
-              'thread_priority') + tuple(p.name for p in ARM)
+              'thread_priority', 'executor') + tuple(p.name for p in ARM)
         self._table = declare(self, PARAMS + ARM, read_only=ro)
         if self.get_parameter('use_sim_time').value:
             self.get_logger().warn('plant_node owns the clock: use_sim_time is ignored')
@@ -431,10 +431,10 @@ def main(args=None):
         # the loop thread sets its own policy (ordinary at real_time_factor 0)
         realtime_node(node, exclude=(node.loop_thread_id,))
 
-    # short callbacks: the single-threaded executor has the lowest latency
-    # (rclpy 7.1.6's EventsExecutor.spin() busy-looped in a node with a second Python
-    # thread and ignored SIGTERM: README "Executors")
-    return run_node('plant_node', PlantNode, SingleThreadedExecutor, before_spin, args)
+    # the ``executor`` parameter: EventsExecutor by default (lockstep RTF 0.85 against
+    # 0.5 with the SingleThreadedExecutor), always in run_node's spin_once loop
+    # (its spin() busy-looped in a node with a second Python thread: README "Executors")
+    return run_node('plant_node', PlantNode, chosen_executor, before_spin, args)
 
 
 if __name__ == '__main__':

@@ -32,7 +32,6 @@ import time
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -44,7 +43,7 @@ from ..errors import StableInvError
 from ..params import Param
 from ..recording.convert import feedforward_from_msg, feedforward_from_npz, output_names
 from ..recording.stream import StreamSchedule, period_stats, sample_time_label
-from ._main import run_node
+from ._main import chosen_executor, executor_param, run_node
 from ._params import declare
 from ._qos import LATCHED, STREAM
 from ._rt import PRIORITY_HELP, realtime_node
@@ -70,6 +69,7 @@ PARAMS = (
           help='with use_sim_time: send each sample this many samples ahead of its time, '
                'stamped with its sample time (the plant queues it); 0 = each sample at '
                'its own tick (the lockstep protocol)', group='player'),
+    executor_param('player'),
 )
 
 
@@ -82,7 +82,7 @@ class PlayerNode(Node):
     def __init__(self, **kwargs):
         super().__init__('player_node', **kwargs)
         self._table = declare(self, PARAMS, read_only=('command_topic', 'trajectory_file',
-                                                      'thread_priority'))
+                                                      'thread_priority', 'executor'))
         self._lock = threading.Lock()
         self._ff = None
         self._schedule = None
@@ -285,10 +285,10 @@ class PlayerNode(Node):
 
 
 def main(args=None):
-    # short callbacks: the single-threaded executor has the lowest latency
-    # (rclpy 7.1.6's EventsExecutor.spin() busy-looped in a node with a second Python
-    # thread and ignored SIGTERM: README "Executors")
-    return run_node('player_node', PlayerNode, SingleThreadedExecutor, realtime_node, args)
+    # the ``executor`` parameter: EventsExecutor by default (lockstep RTF 0.85 against
+    # 0.5 with the SingleThreadedExecutor), always in run_node's spin_once loop
+    # (its spin() busy-looped in a node with a second Python thread: README "Executors")
+    return run_node('player_node', PlayerNode, chosen_executor, realtime_node, args)
 
 
 if __name__ == '__main__':
