@@ -191,6 +191,15 @@ def test_cli_simulate_rigid_and_from_file(tmp_path, capsys):
     zi = np.interp(rigid.t, sim.t, sim.z[:, 0])
     assert np.abs(zi - rigid.z[:, 0]).max() < 1e-5
     assert (tmp_path / 'plots' / 'simulation_xy.png').is_file()
+    out3 = tmp_path / 'extrapolated.npz'
+    assert main(['simulate', 'ancf', '--elements', '4', '--input', 'rigid', '--t-end', '1.5',
+                 '--step', '0.01', '--extrapolate', '--out', str(out3)]) == 0
+    assert 'Richardson-extrapolated' in capsys.readouterr().out
+    extra = Result.load_npz(out3)
+    assert extra.meta['simulation']['extrapolate'] and np.isclose(extra.t[1] - extra.t[0], 0.01)
+    # the 2.5 ms default run is within 0.03 deg of it (its own error, ~h^2)
+    zi = np.interp(extra.t, rigid.t, rigid.z[:, 0])
+    assert np.degrees(np.abs(zi - extra.z[:, 0]).max()) < 0.03
 
 
 @pytest.mark.parametrize('argv, word', [
@@ -221,3 +230,70 @@ def test_zoh_imposes_the_left_riemann_sum_and_lags():
     assert np.allclose(smp.extras['gamma'][k, 0], TRAJ(t_u[1:])[:, 0], atol=1e-6)
     lag = np.degrees(np.abs(zoh.z - smp.z).max())
     assert 0.25 < lag < 0.8
+
+
+def _two_arm_against_radau():
+    """The torque-driven two-link arm of the ODE test, its Radau reference and z_ref(t)."""
+    model = TwoArm()
+    t_u = np.linspace(0.0, 1.0, 201)
+    u = 0.05 * np.sin(2 * np.pi * t_u) * np.sin(np.pi * t_u)
+    sig = InputSignal(t_u, u, 'simpson')
+
+    def rhs(t, x):
+        q, v = x[None, :2], x[None, 2:]
+        f = model.forces(q, v, np.array([t]))[0] + model.input_matrix(q)[0] @ sig(t)[0]
+        return np.concatenate([x[2:], np.linalg.solve(model.mass_matrix(q)[0], f)])
+
+    ref = solve_ivp(rhs, (0.0, 1.0), np.zeros(4), method='Radau', rtol=1e-12, atol=1e-14,
+                    dense_output=True)
+    return model, t_u, u, lambda t: ref.sol(t)[0] + ref.sol(t)[1] / 2
+
+
+@pytest.mark.parametrize('rho_inf', [1.0, 0.9])
+def test_richardson_extrapolation_raises_the_order(rho_inf):
+    """Grid refinement against Radau: the plain generalized-alpha error falls as h^2,
+    the extrapolated one as h^4 (measured 3.95-3.98 for both rho_inf; the theory
+    guarantees h^3 for rho_inf < 1); the error estimate is the h/2 run's error to
+    10 % (measured 0.97-1.00)."""
+    model, t_u, u, z_ref = _two_arm_against_radau()
+    plain, extra = [], []
+    for h in (0.02, 0.01, 0.005):
+        a = simulate(model, t_u, u, 1.0, step=h, rho_inf=rho_inf, tol=1e-12)
+        b = simulate(model, t_u, u, 1.0, step=h, rho_inf=rho_inf, tol=1e-12, extrapolate=True)
+        assert np.array_equal(a.t, b.t) and b.meta['simulation']['extrapolate']
+        plain.append(np.abs(a.z[:, 0] - z_ref(a.t)).max())
+        extra.append(np.abs(b.z[:, 0] - z_ref(b.t)).max())
+        half = simulate(model, t_u, u, 1.0, step=h / 2, rho_inf=rho_inf, tol=1e-12)
+        e_half = np.abs(half.z[:, 0] - z_ref(half.t)).max()
+        assert 0.9 < b.meta['simulation']['output_error_estimate'] / e_half < 1.1
+    p_plain = np.log2(np.array(plain[:-1]) / plain[1:])
+    p_extra = np.log2(np.array(extra[:-1]) / extra[1:])
+    assert np.all(np.abs(p_plain - 2.0) < 0.3), p_plain
+    assert np.all(p_extra > 3.7), p_extra
+    assert extra[-1] < plain[-1] / 50
+
+
+def test_richardson_on_the_ancf_arm_with_the_rigid_input():
+    """The rigid-beam input's residual oscillation (the case the period error spoils):
+    the extrapolated 20 ms run is within 0.02 deg of a 0.25 ms run, where the plain
+    20 ms run is 0.4 deg off, and the plain 10 ms run that it also contains 0.1 deg."""
+    model = AncfManipulator(4)
+    t_u, u = RigidBeamInverse(TRAJ).samples()
+    ref = simulate(model, t_u, u, 3.0, step=2.5e-4, tol=1e-10)
+    res = simulate(model, t_u, u, 3.0, step=0.02, extrapolate=True)
+    plain = simulate(model, t_u, u, 3.0, step=0.02)
+    z_ref = np.interp(res.t, ref.t, ref.z[:, 0])
+    err = np.degrees(np.abs(res.z[:, 0] - z_ref).max())
+    err_plain = np.degrees(np.abs(plain.z[:, 0] - z_ref).max())
+    assert err < 0.02 and err_plain > 0.3, (err, err_plain)
+    assert 0.05 < np.degrees(res.meta['simulation']['output_error_estimate']) < 0.3
+    # the joint angle is the input's exact integral in both runs: extrapolation keeps it
+    g_exact = res.extras['gamma'][0] + np.interp(res.t, plain.t, plain.extras['gamma'][:, 0]
+                                                 - plain.extras['gamma'][0, 0])
+    assert np.abs(res.extras['gamma'][:, 0] - g_exact).max() < 1e-12
+
+
+def test_extrapolate_must_be_a_bool():
+    model = TwoArm()
+    with pytest.raises(ParameterError, match='extrapolate'):
+        simulate(model, np.array([0.0, 1.0]), np.zeros((2, 1)), 1.0, extrapolate='yes')

@@ -32,6 +32,10 @@ def register(sub):
                    help='integrator step [s] (default 2.5 ms for ancf)')
     p.add_argument('--rho-inf', type=float, default=0.9, dest='rho_inf',
                    help='generalized-alpha spectral radius at infinity in [0, 1] (default 0.9)')
+    p.add_argument('--extrapolate', action='store_true',
+                   help='also integrate with step/2 and return the Richardson extrapolation '
+                        '(third order; about 1.5x the speed at equal accuracy, README '
+                        '"Forward simulation"), with an error estimate')
     p.add_argument('--out', required=True, help='simulation result file (.npz)')
     p.add_argument('--plot', metavar='DIR', help='write PNG figures into DIR')
     p.add_argument('--gif', action='store_true', help='with --plot: also an animated GIF')
@@ -100,7 +104,7 @@ def run(args) -> int:
     if not 0.0 <= args.rho_inf <= 1.0:
         raise ParameterError(f'rho_inf must be in [0, 1], got {args.rho_inf!r}')
     res = simulate(model, t_u, u, t_end, interpolation=args.interpolation, step=args.step,
-                   z_d=z_d, rho_inf=args.rho_inf)
+                   z_d=z_d, rho_inf=args.rho_inf, extrapolate=args.extrapolate)
     res.meta['input_source'] = source
     res.meta['trajectory'] = traj
     from ..models.factory import params_of
@@ -116,6 +120,10 @@ def run(args) -> int:
     print(f'{model.name}: input {source} ({sim["interpolation"]}), t = {res.t[0]:g} .. '
           f'{res.t[-1]:g} s, step {sim["step"]:.4g} s, rho_inf {sim["rho_inf"]:g}')
     print(f'  max |z - z_d| = {s["max_abs_error_deg"]:.4f} deg')
+    if sim['extrapolate']:
+        print(f'  Richardson-extrapolated (step {sim["step"]:.4g} s and half of it); the '
+              f'half-step run is within about '
+              f'{np.degrees(sim["output_error_estimate"]):.2g} deg of the exact solution')
     print(f'  residual oscillation after tf = {tf:g} s: {s["residual_amplitude_deg"]:.4f} deg '
           f'(max |z - z_d|), {s["residual_half_peak_to_peak_deg"]:.4f} deg (half peak-to-peak)')
     print(f'  wall time {sim["wall_time_s"]:.3f} s (real-time factor '

@@ -38,9 +38,37 @@ def _desired_output(z_d, m):
     return f
 
 
+def _integrate(sim: Simulator, t, drive, velocity: bool):
+    """Step ``sim`` through the grid t (K+1,); (Q, V, TAU, GAM) at every grid time and the
+    wall time [s]."""
+    k = t.size - 1
+    n, m = sim.model.n, sim.model.m
+    Q, V = np.empty((k + 1, n)), np.empty((k + 1, n))
+    TAU, GAM = np.empty((k + 1, m)), np.zeros((k + 1, m))
+    Q[0], V[0], TAU[0] = sim.q, sim.v, sim.tau
+    if velocity:
+        GAM[0] = sim.gamma_ref
+    wall = time.perf_counter()
+    for i in range(1, k + 1):
+        sim.run(t[i], drive)
+        Q[i], V[i], TAU[i] = sim._q, sim._v, sim.tau
+        if velocity:
+            GAM[i] = sim._gref
+    return (Q, V, TAU, GAM), time.perf_counter() - wall
+
+
+def richardson(coarse, fine):
+    """Richardson extrapolation of a second-order method: (4 X_{h/2} - X_h) / 3 at the
+    coarse grid, for each pair of arrays (K+1, ...) and (2K+1, ...). It cancels the
+    O(h^2) term of the global error (generalized-alpha: the period error of the
+    modes), leaving O(h^3) in general; measured O(h^4) on the two-link arm for
+    rho_inf = 0.9 and 1 (test_simulation.py)."""
+    return tuple((4.0 * f[::2] - c) / 3.0 for c, f in zip(coarse, fine))
+
+
 def simulate(model: MultibodyModel, t_u, u, t_end, interpolation='simpson', step=None,
              q0=None, z_d=None, v0=None, rho_inf=0.9, tol=1e-8, shape_samples=200,
-             points_per_element=5) -> Result:
+             points_per_element=5, extrapolate=False) -> Result:
     """Simulate ``model`` driven by samples (t_u (K,), u (K, m)) from t_u[0] to t_end.
 
     ``interpolation``: 'simpson' | 'linear' | 'zoh' (see ``InputSignal``).
@@ -48,6 +76,10 @@ def simulate(model: MultibodyModel, t_u, u, t_end, interpolation='simpson', step
     ``q0``: start configuration (default: equilibrium of z_d(t_u[0]), or of 0).
     ``z_d``: desired output, a callable or samples (t, z) (held after their end);
     None: the start output held (then z - z_d is the motion itself).
+    ``extrapolate``: also integrate with step/2 and return the Richardson
+    extrapolation (``richardson``) on the step grid; ``meta['simulation']`` then
+    holds ``output_error_estimate`` = max |z_{h/2} - z_h| / 3 [rad], the estimated
+    error of the step/2 run (the extrapolated one is smaller).
     Returns a Result on the step grid: q are the coordinates (ANCF: absolute nodal
     coordinates e), u the interpolated input, extras 'tau' (actuator effort),
     'gamma' (actuated coordinate, velocity input), and for models with a centre line
@@ -61,48 +93,54 @@ def simulate(model: MultibodyModel, t_u, u, t_end, interpolation='simpson', step
     t_end = float(t_end)
     if not (np.isfinite(t_end) and t_end > t0):
         raise ParameterError(f't_end must be > the first input time {t0:g} s, got {t_end!r}')
+    if not isinstance(extrapolate, (bool, np.bool_)):
+        raise ParameterError(f'extrapolate must be True or False, got {extrapolate!r}')
     zfun = _desired_output(z_d, model.m)
     if q0 is None:
         q0 = model.equilibrium(zfun(np.array([t0]))[0] if zfun else np.zeros(model.m))
-    sim = Simulator(model, step=step, rho_inf=rho_inf, tol=tol)
-    sim.reset(q0, v0, t0, u0=signal(np.array([t0]))[0],
-              du0=signal.derivative(np.array([t0]))[0])
 
+    def start(h):
+        sim = Simulator(model, step=h, rho_inf=rho_inf, tol=tol)
+        sim.reset(q0, v0, t0, u0=signal(np.array([t0]))[0],
+                  du0=signal.derivative(np.array([t0]))[0])
+        return sim
+
+    sim = start(step)
     k = max(1, int(np.ceil((t_end - t0) / sim.h - 1e-9)))
-    t = t0 + (t_end - t0) * np.arange(k + 1) / k
-    t[-1] = t_end
+    # the fine grid (every other point is the step grid) when extrapolating
+    kk = 2 * k if extrapolate else k
+    tt = t0 + (t_end - t0) * np.arange(kk + 1) / kk
+    tt[-1] = t_end
+    t = tt[::2] if extrapolate else tt
     # the drive at every grid time in one vectorised call; exact off the grid
     if sim.velocity:
         g0 = sim.gamma_ref
-        table = g0 + signal.integral(t)
+        table = g0 + signal.integral(tt)
 
         def exact(s):
             return g0 + signal.integral(np.array([s]))[0]
     else:
-        table = signal(t)
+        table = signal(tt)
 
         def exact(s):
             return signal(np.array([s]))[0]
-    lookup = {float(s): row for s, row in zip(t, table)}
+    lookup = {float(s): row for s, row in zip(tt, table)}
 
     def drive(s):
         row = lookup.get(float(s))
         return exact(s) if row is None else row
 
-    n = model.n
-    Q = np.empty((k + 1, n))
-    V = np.empty((k + 1, n))
-    TAU = np.empty((k + 1, model.m))
-    GAM = np.empty((k + 1, model.m))
-    Q[0], V[0], TAU[0] = sim.q, sim.v, sim.tau
-    GAM[0] = sim.gamma_ref if sim.velocity else 0.0
-    wall = time.perf_counter()
-    for i in range(1, k + 1):
-        sim.run(t[i], drive)
-        Q[i], V[i], TAU[i] = sim._q, sim._v, sim.tau
-        if sim.velocity:
-            GAM[i] = sim._gref
-    wall = time.perf_counter() - wall
+    states, wall = _integrate(sim, t, drive, sim.velocity)
+    stats = dict(sim.stats)
+    estimate = None
+    if extrapolate:
+        half = start((t_end - t0) / kk)
+        fine, wall_fine = _integrate(half, tt, drive, sim.velocity)
+        estimate = float(np.abs(model.output(fine[0][::2]) - model.output(states[0])).max() / 3)
+        states = richardson(states, fine)
+        wall += wall_fine
+        stats = {key: stats[key] + half.stats[key] for key in stats}
+    Q, V, TAU, GAM = states
 
     z = model.output(Q)
     zd = zfun(t) if zfun else np.broadcast_to(z[0], z.shape).copy()
@@ -121,8 +159,9 @@ def simulate(model: MultibodyModel, t_u, u, t_end, interpolation='simpson', step
                            'interpolation_requested': interpolation,
                            'input_last_time': signal.t_last, 'wall_time_s': wall,
                            'real_time_factor': (t_end - t0) / wall if wall > 0 else None,
-                           **sim.stats}}
+                           'extrapolate': bool(extrapolate),
+                           'output_error_estimate': estimate, **stats}}
     return Result(t=t, u=signal(t), q=Q, v=V, z=z, z_d=zd, meta=meta, extras=extras)
 
 
-__all__ = ['simulate', 'Simulator', 'default_step', 'InputSignal']
+__all__ = ['simulate', 'richardson', 'Simulator', 'default_step', 'InputSignal']
