@@ -65,6 +65,24 @@ def main():
         print('equal accuracy: no solve_bvp tolerance in the sweep reaches stableinv accuracy; '
               f'tightest: {rows[-1][2]:.2e} rad in {1e3 * rows[-1][1]:.2f} ms '
               f'(ratio {rows[-1][1] / t_ours:.2f})')
+    # the other way round: for each solve_bvp tolerance, our cheapest step that is as
+    # accurate (Simpson is fourth order: the error falls ~16x per halving of h)
+    ours_rows = []
+    for h in (0.02, 0.01, 0.005, 0.0025, 0.00125, 0.000625, 0.0003125):
+        t_h, r = timed(lambda: solve(Problem(TwoArm(), z_d, pre=0.5, post=0.5, step=h,
+                                             bc='original', tol=1e-12)), repeats=3)
+        ours_rows.append((h, t_h, np.abs(r.q[:, 1] - fine.sol(r.t)[0]).max()))
+        print(f'  stableinv h = {h:<9g}          {1e3 * t_h:7.2f} ms   max|dbeta| = '
+              f'{ours_rows[-1][2]:.2e} rad')
+    for tol, t_b, err in rows:
+        ok = [o for o in ours_rows if o[2] <= err]
+        if ok:
+            h, t_h, e = min(ok, key=lambda o: o[1])
+            print(f'  at the accuracy of solve_bvp tol {tol:.0e} ({err:.1e} rad): stableinv '
+                  f'h = {h:g} in {1e3 * t_h:.2f} ms vs {1e3 * t_b:.2f} ms: ratio {t_b / t_h:.2f}')
+        else:
+            print(f'  at the accuracy of solve_bvp tol {tol:.0e} ({err:.1e} rad): no step of '
+                  f'the sweep reaches it')
     print(f'  for scale (issue text, not measured here): CasADi + IPOPT index-1 '
           f'Hermite-Simpson about 14 ms -> ratio {0.014 / t_ours:.2f}')
 
