@@ -407,3 +407,27 @@ def test_plant_applies_a_stamped_command_at_its_sample_time(ros_context, spinner
     assert plant.t < t_apply - 0.2 and not np.any(plant._u)     # queued, not yet applied
     assert wait_until(lambda: plant.t > t_apply + 0.05, 5.0)
     assert plant._u[0] == 0.02 and not plant._queue
+
+
+def test_plant_commands_are_taken_by_a_hidden_node_on_the_plants_resolved_topic(
+        ros_context, spinner):
+    """The loop thread takes the commands from a hidden node in the plant's namespace; a
+    relative (and a private) command_topic resolves as it would on the plant node."""
+    import rclpy
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Float64MultiArray
+    from stableinv_ros.nodes.plant_node import PlantNode
+    plant = PlantNode(context=ros_context, namespace='/arm1', parameter_overrides=[
+        Parameter('model', value='two_arm'), Parameter('command_topic', value='~/torque')])
+    client = rclpy.create_node('client_hidden', context=ros_context)
+    spinner(plant, client)
+    topic = '/arm1/plant_node/torque'
+    assert wait_until(lambda: len(client.get_subscriptions_info_by_topic(topic)) == 1, 10.0)
+    info = client.get_subscriptions_info_by_topic(topic)[0]
+    assert (info.node_name, info.node_namespace) == ('_plant_node_commands', '/arm1')
+    pub = client.create_publisher(Float64MultiArray, topic, 10)
+    assert wait_until(lambda: pub.get_subscription_count() >= 1, 10.0)
+    pub.publish(Float64MultiArray(data=[0.01]))
+    assert wait_until(lambda: plant.commands_received == 1, 10.0)
+    pub.publish(Float64MultiArray(data=[float('nan')]))
+    assert wait_until(lambda: plant.commands_rejected == 1, 10.0)

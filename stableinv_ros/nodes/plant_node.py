@@ -48,6 +48,10 @@ the plant does not integrate and ticks only every ``publish_period`` (a command
 wakes it at once, still at the tick the player answered). A plant that moves
 (after a stream, until it is at rest again) integrates every step.
 
+Commands: the loop thread takes them itself (a hidden node ``_<name>_commands`` in the
+same namespace holds the subscription, spun by the loop thread while it waits or
+paces), so no hand-off between threads sits in the lockstep's round trip.
+
 Scheduling: ``thread_priority`` (default 0 = ordinary; opt-in) runs the node's
 threads in SCHED_FIFO, the loop only while a paced stream runs (a loop that cannot
 keep pace must not hold a CPU at FIFO), and the garbage collector's start-up
@@ -67,7 +71,6 @@ import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -82,7 +85,7 @@ from ..models.factory import make_model
 from ..recording.stream import command_sample_time
 from ..recording.views import joint_view, shape_points
 from ..simulation import Simulator, default_step
-from ._main import chosen_executor, executor_param, run_node
+from ._main import EXECUTORS, chosen_executor, executor_param, run_node
 from ._params import declare
 from ._qos import LATCHED, STREAM
 from ._rt import PRIORITY_HELP, realtime_node, set_fifo, set_ordinary
@@ -165,9 +168,16 @@ class PlantNode(Node):
         self._last_cmd_wall = time.monotonic()
         self._reset_state(0.0)
         topic = g('command_topic').value or COMMAND_TOPICS[self.model.input_kind]
-        self._cmd_group = MutuallyExclusiveCallbackGroup()
-        self.create_subscription(Float64MultiArray, topic, self._on_command, COMMAND_DEPTH,
-                                 callback_group=self._cmd_group)
+        # The commands are taken by the loop thread itself, from a hidden node of its
+        # own (README "Executors"): the hand-off from the executor thread cost 0.12 ms
+        # of each 1.2 ms lockstep step.
+        self._cmd_node = rclpy.create_node(f'_{self.get_name()}_commands',
+                                           namespace=self.get_namespace(),
+                                           context=self.context)
+        self._cmd_node.create_subscription(Float64MultiArray, self.resolve_topic_name(topic),
+                                           self._on_command, COMMAND_DEPTH)
+        self._cmd_exec = EXECUTORS[g('executor').value](context=self.context)
+        self._cmd_exec.add_node(self._cmd_node)
         from ..models.factory import params_of
         self._arm_pub = self.create_publisher(String, '~/arm', LATCHED)
         self._arm_pub.publish(String(data=json.dumps(params_of(self.model))))
@@ -242,6 +252,25 @@ class PlantNode(Node):
         return response
 
     # -- loop ------------------------------------------------------------------------
+    def _wait_command(self, timeout: float) -> bool:
+        """Take commands (this thread runs their callback) until one has come since the
+        last clear or ``timeout`` s passed; whether one came."""
+        end = time.monotonic() + timeout
+        while not self._cmd_event.is_set():
+            left = end - time.monotonic()
+            if left <= 0 or not self.context.ok():
+                return self._cmd_event.is_set()
+            self._cmd_exec.spin_once(timeout_sec=left)
+        return True
+
+    def _sleep_until(self, due: float):
+        """Pace to ``due`` (monotonic), taking the commands that arrive meanwhile."""
+        while self.context.ok():
+            left = due - time.monotonic()
+            if left <= 0:
+                return
+            self._cmd_exec.spin_once(timeout_sec=left)
+
     def _idle(self, lockstep: bool) -> bool:
         """At rest under a zero command with no lockstep stream running: nothing changes."""
         with self._lock:
@@ -287,12 +316,12 @@ class PlantNode(Node):
                 # Nothing moves: no integration, a tick every publish_period. A command
                 # wakes the plant at once, still at the tick the player answered.
                 wait = due - now if rtf > 0 else span
-                if wait > 0 and self._cmd_event.wait(wait):
+                if wait > 0 and self._wait_command(wait):
                     self._cmd_event.clear()
                     anchor_wall, anchor_sim = time.monotonic(), self._sim.t
                     continue
             elif rtf > 0 and due - now > 0:
-                time.sleep(due - now)
+                self._sleep_until(due)
             if lockstep and self._streaming:
                 if self._entering:
                     # The first commands of a stream answer ticks published while the plant
@@ -306,7 +335,7 @@ class PlantNode(Node):
                         left = self._last_cmd_wall + ENTER_SILENCE - time.monotonic()
                         if left <= 0:
                             break
-                        self._cmd_event.wait(left)
+                        self._wait_command(left)
                         self._cmd_event.clear()
                 elif self._latest_stamp > -np.inf:
                     # stamped commands (sent ahead): wait only while the one for this
@@ -314,7 +343,7 @@ class PlantNode(Node):
                     end = time.monotonic() + g('lockstep_timeout').value
                     while not self._stamped_due():
                         left = end - time.monotonic()
-                        if left <= 0 or not self._cmd_event.wait(left):
+                        if left <= 0 or not self._wait_command(left):
                             if not self._stamped_due():
                                 with self._lock:
                                     self._streaming = False
@@ -322,15 +351,17 @@ class PlantNode(Node):
                                 self._report()
                             break
                         self._cmd_event.clear()
-                elif not self._cmd_event.wait(g('lockstep_timeout').value):
+                elif not self._wait_command(g('lockstep_timeout').value):
                     with self._lock:
                         self._streaming = False
                     self._report()   # the stream's final count, at once
             now = time.monotonic()
             if rtf <= 0:
                 anchor_wall, anchor_sim = now, self._sim.t
-                # As fast as possible: still let the executor thread take the GIL,
-                # else it cannot even reach spin() (measured: > 8 s).
+                # As fast as possible: take what commands are there, and let the
+                # executor thread take the GIL, else it cannot even reach spin()
+                # (measured: > 8 s).
+                self._cmd_exec.spin_once(timeout_sec=0.0)
                 time.sleep(0)
             elif now - due > (LATE_LIMIT_STAMPED if self._latest_stamp > -np.inf
                               else min(span / rtf, LATE_LIMIT)):
@@ -422,17 +453,19 @@ class PlantNode(Node):
         self._stop.set()
         if self._thread.is_alive() and self._thread is not threading.current_thread():
             self._thread.join(timeout=2.0)
+        self._cmd_exec.shutdown(timeout_sec=1.0)
+        self._cmd_node.destroy_node()
         return super().destroy_node()
 
 
 def main(args=None):
     def before_spin(node):
-        # the executor (this thread) takes the commands the loop waits for in lockstep;
-        # the loop thread sets its own policy (ordinary at real_time_factor 0)
+        # the executor (this thread) serves services and parameters; the loop thread
+        # takes the commands and sets its own policy (ordinary at real_time_factor 0)
         realtime_node(node, exclude=(node.loop_thread_id,))
 
-    # the ``executor`` parameter: EventsExecutor by default (lockstep RTF 0.85 against
-    # 0.5 with the SingleThreadedExecutor), always in run_node's spin_once loop
+    # the ``executor`` parameter: EventsExecutor by default (lockstep RTF 0.9-0.95
+    # against 0.65-0.83 with the SingleThreadedExecutor), always in spin_once loops
     # (its spin() busy-looped in a node with a second Python thread: README "Executors")
     return run_node('plant_node', PlantNode, chosen_executor, before_spin, args)
 

@@ -285,8 +285,8 @@ class PlayerNode(Node):
 
 
 def main(args=None):
-    # the ``executor`` parameter: EventsExecutor by default (lockstep RTF 0.85 against
-    # 0.5 with the SingleThreadedExecutor), always in run_node's spin_once loop
+    # the ``executor`` parameter: EventsExecutor by default (lockstep RTF 0.9-0.95
+    # against 0.65-0.83 with the SingleThreadedExecutor), always in run_node's spin_once loop
     # (its spin() busy-looped in a node with a second Python thread: README "Executors")
     return run_node('player_node', PlayerNode, chosen_executor, realtime_node, args)
 
