@@ -1,4 +1,6 @@
 """Forward simulation: input interpolation, integrator accuracy, energy, the rigid case."""
+import functools
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -232,6 +234,7 @@ def test_zoh_imposes_the_left_riemann_sum_and_lags():
     assert 0.25 < lag < 0.8
 
 
+@functools.lru_cache(maxsize=1)
 def _two_arm_against_radau():
     """The torque-driven two-link arm of the ODE test, its Radau reference and z_ref(t)."""
     model = TwoArm()
