@@ -54,12 +54,12 @@ def test_spectral_radius_limits():
     assert 1 - spectral_radius(0.9, 0.05) < 1e-8
 
 
-def test_two_arm_torque_input_matches_an_ode_solver():
-    """Generic path (torque input enters as B u) vs scipy's Radau on M(q) v' = f + B u."""
+@functools.lru_cache(maxsize=1)
+def _two_arm_against_radau():
+    """The torque-driven two-link arm of the ODE test, its Radau reference and z_ref(t)."""
     model = TwoArm()
     t_u = np.linspace(0.0, 1.0, 201)
     u = 0.05 * np.sin(2 * np.pi * t_u) * np.sin(np.pi * t_u)
-    res = simulate(model, t_u, u, 1.0, interpolation='simpson', step=1e-3)
     sig = InputSignal(t_u, u, 'simpson')
 
     def rhs(t, x):
@@ -67,10 +67,16 @@ def test_two_arm_torque_input_matches_an_ode_solver():
         f = model.forces(q, v, np.array([t]))[0] + model.input_matrix(q)[0] @ sig(t)[0]
         return np.concatenate([x[2:], np.linalg.solve(model.mass_matrix(q)[0], f)])
 
-    ref = solve_ivp(rhs, (0.0, 1.0), np.zeros(4), method='Radau', rtol=1e-10, atol=1e-12,
-                    t_eval=res.t[::100])
-    z_ref = ref.y[0] + ref.y[1] / 2                       # L1 = L2: z = alpha + beta/2
-    assert np.abs(res.z[::100, 0] - z_ref).max() < 1e-5
+    ref = solve_ivp(rhs, (0.0, 1.0), np.zeros(4), method='Radau', rtol=1e-12, atol=1e-14,
+                    dense_output=True)
+    return model, t_u, u, lambda t: ref.sol(t)[0] + ref.sol(t)[1] / 2
+
+
+def test_two_arm_torque_input_matches_an_ode_solver():
+    """Generic path (torque input enters as B u) vs scipy's Radau on M(q) v' = f + B u."""
+    model, t_u, u, z_ref = _two_arm_against_radau()
+    res = simulate(model, t_u, u, 1.0, interpolation='simpson', step=1e-3)
+    assert np.abs(res.z[::100, 0] - z_ref(res.t[::100])).max() < 1e-5
     assert np.abs(res.z[::100, 0]).max() > 1e-2          # it did move
 
 
@@ -232,24 +238,6 @@ def test_zoh_imposes_the_left_riemann_sum_and_lags():
     assert np.allclose(smp.extras['gamma'][k, 0], TRAJ(t_u[1:])[:, 0], atol=1e-6)
     lag = np.degrees(np.abs(zoh.z - smp.z).max())
     assert 0.25 < lag < 0.8
-
-
-@functools.lru_cache(maxsize=1)
-def _two_arm_against_radau():
-    """The torque-driven two-link arm of the ODE test, its Radau reference and z_ref(t)."""
-    model = TwoArm()
-    t_u = np.linspace(0.0, 1.0, 201)
-    u = 0.05 * np.sin(2 * np.pi * t_u) * np.sin(np.pi * t_u)
-    sig = InputSignal(t_u, u, 'simpson')
-
-    def rhs(t, x):
-        q, v = x[None, :2], x[None, 2:]
-        f = model.forces(q, v, np.array([t]))[0] + model.input_matrix(q)[0] @ sig(t)[0]
-        return np.concatenate([x[2:], np.linalg.solve(model.mass_matrix(q)[0], f)])
-
-    ref = solve_ivp(rhs, (0.0, 1.0), np.zeros(4), method='Radau', rtol=1e-12, atol=1e-14,
-                    dense_output=True)
-    return model, t_u, u, lambda t: ref.sol(t)[0] + ref.sol(t)[1] / 2
 
 
 @pytest.mark.parametrize('rho_inf', [1.0, 0.9])
