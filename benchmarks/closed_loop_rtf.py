@@ -14,7 +14,7 @@ plant's ``clock_divider`` (its /clock every that many steps while stamped comman
 and the executor plant and player spin (their ``executor`` parameter), both in a
 ``spin_once`` loop (README "Executors").
 
-    .venv/bin/python benchmarks/closed_loop_rtf.py [--repeat 2]
+    .venv/bin/python benchmarks/closed_loop_rtf.py [--repeat 2] [--cases 0,1] [--priority 50]
 """
 from __future__ import annotations
 
@@ -56,6 +56,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--repeat', type=int, default=1)
     ap.add_argument('--cases', default='', help='only these case numbers, e.g. 0,5')
+    ap.add_argument('--priority', type=int, default=0,
+                    help='thread_priority of plant and player (0 = ordinary, the default)')
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix='stableinv_rtf_'))
     cases = [(0, 0, 1, 'single_threaded'), (0, 0, 1, 'events'), (4, 0, 1, 'single_threaded'),
@@ -70,8 +72,9 @@ def main(argv=None) -> int:
             substeps, lead, divider, executor = cases[i]
             path = tmp / f'rtf{r}_{i}.mcap'
             nodes = {'plant_node': {'substeps': substeps, 'clock_divider': divider,
-                                    'executor': executor},
-                     'player_node': {'lead': lead, 'executor': executor}}
+                                    'executor': executor, 'thread_priority': args.priority},
+                     'player_node': {'lead': lead, 'executor': executor,
+                                     'thread_priority': args.priority}}
             rep = run_pipeline(output=path, model='ancf', problem={'elements': 10},
                                record_sim_time=False, offline=True, settle=0.3,
                                node_params=nodes, log_dir=tmp / f'logs{r}_{i}', verbose=False)
