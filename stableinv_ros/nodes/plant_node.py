@@ -96,6 +96,7 @@ LATE_LIMIT = 1e-3     # [s] wall time: later than this (or a step) restarts the 
 #: by one, so a short burst of steps is harmless; only a longer stall restarts the pacing
 LATE_LIMIT_STAMPED = 0.05
 COMMAND_DEPTH = 100   # reliable KEEP_LAST queue of the command subscription
+STOP_SLICE = 0.1      # [s] longest wait for a command between two looks at the stop flag
 COMMAND_TOPICS = {'velocity': '/velocity_controller/commands',
                   'torque': '/effort_controller/commands'}
 
@@ -258,9 +259,10 @@ class PlantNode(Node):
         end = time.monotonic() + timeout
         while not self._cmd_event.is_set():
             left = end - time.monotonic()
-            if left <= 0 or not self.context.ok():
+            if left <= 0 or self._stop.is_set() or not self.context.ok():
                 return self._cmd_event.is_set()
-            self._cmd_exec.spin_once(timeout_sec=left)
+            # in slices, so that destroy_node is not kept waiting for lockstep_timeout
+            self._cmd_exec.spin_once(timeout_sec=min(left, STOP_SLICE))
         return True
 
     def _sleep_until(self, due: float):

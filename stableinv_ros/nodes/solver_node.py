@@ -174,7 +174,8 @@ class SolverNode(Node):
 
 
 def main(args=None):
-    return run_node('solver_node', SolverNode, lambda node: MultiThreadedExecutor(num_threads=4, context=node.context),
+    return run_node('solver_node', SolverNode,
+                    lambda node: MultiThreadedExecutor(num_threads=4, context=node.context),
                     args=args)
 
 
