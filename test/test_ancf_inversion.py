@@ -244,11 +244,14 @@ def test_newton_quadratic_from_rigid_motion_and_servo_at_nodes(n4):
           + ' '.join(f'{x:.2e}' for x in r) + f"; {n4.meta['solve_time_s']:.2f} s, "
           f"{n4.meta['unknowns']} unknowns, dT = {n4.meta['pre']:.2f} s")
     assert n4.meta['unknowns'] == n4.t.size * (3 * 30 + 3)
-    assert r[-1] < 1e-10
-    assert newton_meta['iterations'] <= 6
-    # the last two steps square the residual up to a constant (measured 0.11, 0.20)
-    for a, b in zip(r[-3:-1], r[-2:]):
-        assert b <= 10.0 * a * a
+    assert r[-1] < 1e-10 and newton_meta['error_estimate'] <= 1e-9
+    assert newton_meta['iterations'] <= 6 and newton_meta['factorisations'] <= 2
+    # after the second factor the chord steps contract fast (measured 2e-3 .. 1e-2
+    # per step in the residual): that is why the factor is kept (Newton order: below)
+    chord = newton_meta['chord']
+    assert chord[-1] and chord[-2]
+    for a, b in zip(r[-4:-2], r[-3:-1]):
+        assert b <= 0.05 * a
     # servo and joint constraints at the nodes (position level is imposed there)
     node_servo = np.abs(n4.z[0::2] - n4.z_d[0::2]).max()
     print(f'servo error at nodes {node_servo:.1e} rad, at midpoints '
@@ -278,6 +281,7 @@ def test_newton_quadratic_from_rigid_motion_and_servo_at_nodes(n4):
     print(f'plain Newton limit vs solve(): |dq| {diff[:, :inv.n].max():.1e}, '
           f'|dv| {diff[:, inv.n:nq].max():.1e}, |dw, dmu| {diff[:, nq:].max():.1e}')
     assert diff[:, :nq].max() < 1e-8
+    assert diff[:, :inv.n].max() < 1e-9 * (1.0 + np.abs(X).max())
     for a, b in zip(err, err[1:]):
         assert b <= 10.0 * a * a
     order = np.log(err[3] / err[2]) / np.log(err[2] / err[1])

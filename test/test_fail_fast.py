@@ -116,18 +116,23 @@ def test_singular_two_link_request_ends_early_with_the_singularity():
 def test_default_solve_converges_as_before():
     res = solve(Problem(model=AncfManipulator(elements=4), z_d=Z_D))
     newton = res.meta['newton']
-    assert newton['iterations'] == 3 and newton['reason'] == 'converged'
+    # 2 factorisations and 6 steps (4 of them chord steps) to the error-based stop;
+    # the residual-only stop took 3 steps, each with a new factor
+    assert newton['factorisations'] == 2 and newton['iterations'] == 6
+    assert newton['reason'] == 'converged' and newton['error_estimate'] <= 1e-9
     assert newton['correction'][0] < EARLY_STOP_CORRECTION
     assert res.meta['attempts'] == ['rigid: converged']
 
 
 def test_hard_feasible_request_still_converges_after_a_long_damped_phase():
     """90 deg in 0.4 s: 13 damped steps, the Newton correction growing to 1e5 times
-    its first size, then quadratic convergence in 22 iterations (as before). Its
-    first correction is moderate, so the early tests do not apply."""
+    its first size, then quadratic convergence in 23 iterations (22 with the
+    residual-only stop, one more step for the error estimate). Its first correction
+    is moderate, so the early tests do not apply."""
     z_d = RestToRest.from_degrees(0.0, 90.0, 0.4)
     res = solve(Problem(model=AncfManipulator(elements=4), z_d=z_d))
     newton = res.meta['newton']
-    assert newton['iterations'] == 22 and newton['reason'] == 'converged'
+    assert newton['iterations'] == 23 and newton['reason'] == 'converged'
+    assert newton['error_estimate'] <= 1e-9
     assert newton['correction'][0] < EARLY_STOP_CORRECTION
     assert sum(1 for a in newton['damping'] if a <= 0.25) >= 8

@@ -86,7 +86,7 @@ def test_full_solve_same_as_superlu(case, monkeypatch):
     cond = case.startswith('two_arm')
     problem = make()
     problem.estimate_condition = cond
-    monkeypatch.setattr(newton_module, 'DEFAULT_LINEAR_SOLVER', 'auto')
+    monkeypatch.setattr(newton_module, 'DEFAULT_LINEAR_SOLVER', 'structured')
     res = solve(problem)
     monkeypatch.setattr(newton_module, 'DEFAULT_LINEAR_SOLVER', 'superlu')
     ref = solve(problem)
@@ -115,12 +115,12 @@ def test_jacobian_outside_the_layout_falls_back_to_superlu():
     X0 = inv.rigid_guess(grid.t).ravel()
     X, rep, lu, _ = newton(disc.residual, lambda X: (disc.jacobian(X) + extra).tocsc(), X0,
                            weights=step_weights(inv, grid), structure=disc.block_structure(),
-                           linear_solver='auto')
+                           linear_solver='structured')
     assert rep.linear_solver.startswith('superlu (fallback: ')
     assert 'outside the block layout' in rep.linear_solver
     X_ref, rep_ref, _, _ = newton(disc.residual, disc.jacobian, X0,
                                   weights=step_weights(inv, grid),
-                                  structure=disc.block_structure(), linear_solver='auto')
+                                  structure=disc.block_structure(), linear_solver='structured')
     assert rep_ref.linear_solver == 'structured'
     assert rep.iterations == rep_ref.iterations
     np.testing.assert_allclose(X, X_ref, rtol=0, atol=1e-9 * np.abs(X_ref).max())

@@ -2,11 +2,25 @@
 
 Rows are equilibrated once (each row of the initial Jacobian scaled to unit max
 norm) so that residuals of different units are comparable; the merit function is
-the 2-norm of the scaled residual and convergence means it is below ``tol``.
-Steps are damped by halving until the simplified Newton correction shrinks
-(the natural monotonicity test); step norms relative to 1 + |X0| are recorded.
-While full steps contract by at least CHORD_CONTRACTION the LU factor is kept
-(simplified Newton); when a kept factor stops contracting it is refreshed.
+the 2-norm of the scaled residual. Steps are damped by halving until the
+simplified Newton correction shrinks (the natural monotonicity test); step norms
+relative to 1 + |X0| are recorded.
+
+Convergence is residual- and error-based: the scaled residual below ``tol`` and the
+simplified Newton correction -- the error estimate of the last iterate, max over
+q, v relative to 1 + |x| -- at most ``xtol``; that correction is then added
+(Deuflhard's NLEQ-ERR). A Newton step that does not halve the estimate marks the
+round-off floor and ends the iteration there (``NewtonReport.error_estimate``
+says how far it got). The residual test alone stopped where u_ffw still
+depended on the iteration path (README "Newton").
+
+Factor reuse (simplified Newton, chord steps): the LU is kept while full steps
+contract by at least CHORD_CONTRACTION, or, up to CHORD_MAX_CONTRACTION, while the
+error estimate needs at most CHORD_MAX_STEPS more chord steps at the measured
+contraction (counted, not timed: the path must not depend on the machine's load). A chord step is
+the simplified correction already computed for the monotonicity test, so it costs
+no solve of its own; one that fails the monotonicity test is not taken and the
+factor is refreshed at the last iterate.
 (A watchdog that took one untested full step was tried and dropped: on the
 10-element ANCF arm it led Newton to a spurious discrete solution.)
 
@@ -60,17 +74,29 @@ class NewtonReport:
     reason: str = ''
     #: the linear solver used: 'structured', 'superlu' or 'superlu (fallback: why)'
     linear_solver: str = 'superlu'
+    #: max over q, v of |simplified Newton correction| / (1 + |x|) at the last iterate
+    error_estimate: float | None = None
+    #: per accepted step: True where it reused an older factor (chord step)
+    chord: list = field(default_factory=list)
 
     def as_dict(self) -> dict:
         return {'iterations': self.iterations, 'factorisations': self.factorisations,
                 'residual': self.residual, 'step': self.step,
                 'damping': self.damping, 'time_s': self.time_s,
                 'factor_time_s': self.factor_time_s, 'correction': self.correction,
-                'reason': self.reason, 'linear_solver': self.linear_solver}
+                'reason': self.reason, 'linear_solver': self.linear_solver,
+                'error_estimate': self.error_estimate, 'chord': self.chord}
 
 
 #: keep the LU factor for the next step while a full step contracts at least this much
 CHORD_CONTRACTION = 0.1
+#: error-based stop: Newton ends when the scaled residual is below tol and the
+#: simplified Newton correction is below XTOL (max over q, v relative to 1 + |x|)
+XTOL = 1e-9
+#: up to this contraction the factor is also kept while the chord steps still needed
+#: to reach XTOL are at most CHORD_MAX_STEPS (``_chord_is_cheaper``)
+CHORD_MAX_CONTRACTION = 0.5
+CHORD_MAX_STEPS = 6
 #: smallest damping factor tried (Deuflhard's lambda_min)
 DAMPING_MIN = 1e-4
 #: the early divergence tests (damping collapse, stall) apply when the first Newton
@@ -84,11 +110,14 @@ EARLY_STOP_CORRECTION = 1.0
 #: correction shrinking
 STALL_WINDOW = 5
 STALL_DAMPING = 0.25
-#: linear solver when ``newton`` gets none: 'superlu' (the reference path, default:
-#: the structured factor wins 1.1-2x per refactorisation but ties on whole solves,
-#: README "Linear algebra"); 'auto' = the structured factor (``structured.py``) when a
-#: block structure is given, SuperLU otherwise
-DEFAULT_LINEAR_SOLVER = 'superlu'
+#: linear solver when ``newton`` gets none: 'auto' (the default) = the structured
+#: factor (``structured.py``) when a block structure with at least AUTO_MIN_NX unknowns
+#: per point is given, SuperLU otherwise; 'structured' whenever a block structure is
+#: given; 'superlu' = the reference path. On the ANCF arm the structured factor is
+#: 1.2-1.7x faster per whole solve (README "Linear algebra"); on the two-link arm
+#: (7 unknowns per point) its per-node Python work makes it 2-3x slower than SuperLU.
+DEFAULT_LINEAR_SOLVER = 'auto'
+AUTO_MIN_NX = 24
 LINEAR_SOLVERS = ('auto', 'structured', 'superlu')
 
 
@@ -103,16 +132,21 @@ def _factor(J):
 
 
 def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='BVP',
-           weights=None, structure=None, linear_solver=None):
+           weights=None, structure=None, linear_solver=None, xtol=XTOL, error_of=None):
     """Solve residual(X) = 0 from X0. Returns (X, NewtonReport, last LU factor, row scale).
 
     ``structure``: the ``structured.BlockStructure`` of the Jacobian
-    (``Discretisation.block_structure()``); with it ``linear_solver`` 'auto' (the
-    default, DEFAULT_LINEAR_SOLVER) or 'structured' factors with the
-    almost-block-diagonal solver, 'superlu' with SuperLU. Where the structured factor
+    (``Discretisation.block_structure()``); with it ``linear_solver`` 'structured'
+    factors with the almost-block-diagonal solver, 'auto' (the default,
+    DEFAULT_LINEAR_SOLVER) does so from AUTO_MIN_NX unknowns per point on, and
+    'superlu' factors with SuperLU. Where the structured factor
     cannot be used (a Jacobian outside the layout, growth above
     structured.GROWTH_LIMIT) Newton falls back to SuperLU and says why in
     ``NewtonReport.linear_solver``.
+
+    ``xtol``: the error-based stop (module docstring). ``error_of(X, dX)`` measures a
+    correction dX at X (default: max over the weighted unknowns of |dX| / (1 + |X|));
+    ``solve`` measures it on what the result is for (``solve.newton_error``).
 
     ``progress(iteration, residual_norm)`` is called after every iteration.
     Raises ConvergenceError (with the history) when it does not converge in
@@ -135,6 +169,12 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
     xscale = (1.0 + np.abs(X)) / (1.0 if weights is None else weights)
     # unknowns that count in the step norm (weights 1e-300 switch the others off)
     n_weighted = X.size if weights is None else max(int(np.sum(np.asarray(weights) > 1e-100)), 1)
+    if error_of is None:
+        emask = np.flatnonzero(np.ones(X.size, dtype=bool) if weights is None
+                               else np.asarray(weights) > 1e-100)
+
+        def error_of(X, dX):
+            return float(np.max(np.abs(dX[emask]) / (1.0 + np.abs(X[emask]))))
     levels = []          # Newton correction norm at the start of every accepted iteration
     first = None         # RMS size of the first correction (EARLY_STOP_CORRECTION)
     fnorm = np.linalg.norm(D * F)
@@ -144,10 +184,12 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
         raise ValueError(f'linear_solver must be one of {LINEAR_SOLVERS}, got {solver!r}')
     if solver == 'structured' and structure is None:
         raise ValueError("linear_solver='structured' needs the block structure")
-    structured = solver != 'superlu' and structure is not None
+    structured = structure is not None and (
+        solver == 'structured' or (solver == 'auto' and structure.nx >= AUTO_MIN_NX))
     rep.linear_solver = 'structured' if structured else 'superlu'
     lu = None
     fresh = True        # factorise a new Jacobian before the next step
+    dbar = None         # simplified Newton correction at X with the current factor
     it = 0
     while it < max_iter:
         if fresh:
@@ -165,7 +207,11 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
                 lu = _factor((Dm @ J).tocsc())
             rep.factor_time_s += time.perf_counter() - tf0
             rep.factorisations += 1
-        dX = lu.solve(-(D * F))
+            dX = lu.solve(-(D * F))
+        else:
+            # chord step: the simplified correction of the last trial is J_old^-1 F(X)
+            dX = dbar
+        newton_step = fresh
         if not np.all(np.isfinite(dX)):
             raise SingularInverseError(f'{name}: the Newton step is not finite (singular Jacobian)')
         step_norm = float(np.max(np.abs(dX) / (1.0 + np.abs(X0))))
@@ -216,8 +262,8 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
                               f'down to {DAMPING_MIN:g}', X)
                 break         # take the smallest step and go on
             alpha *= 0.5
-        if not fresh and (theta > CHORD_CONTRACTION and f_try >= tol):
-            fresh = True          # the old factor no longer contracts: refactorise
+        if not fresh and not (theta <= 0.75 or f_try < tol):
+            fresh = True          # the old factor does not contract: refactorise at X
             continue
         it += 1
         levels.append(dnorm)
@@ -226,13 +272,39 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
         rep.residual.append(float(fnorm))
         rep.step.append(step_norm)
         rep.damping.append(alpha)
+        rep.chord.append(not newton_step)
         rep.iterations = it
         if progress is not None:
             progress(it, fnorm)
-        if not np.isfinite(fnorm) or fnorm < tol:
+        if not np.isfinite(fnorm):
             break
-        # Keep the factor (chord step) while full steps contract fast.
-        fresh = not (alpha == 1.0 and theta <= CHORD_CONTRACTION)
+        # Error-based stop (Deuflhard's NLEQ-ERR): the simplified correction dbar
+        # estimates the error left in X; at or below xtol it is added (it is already
+        # computed), leaving an error of ~theta xtol. The residual test alone stops
+        # where u_ffw still depends on the iteration path. A Newton step (new factor)
+        # that does not halve the estimate marks the round-off floor: stop there.
+        err = error_of(X, dbar) if np.isfinite(theta) else np.inf
+        if fnorm < tol:
+            floor = (newton_step and rep.error_estimate is not None
+                     and err > 0.5 * rep.error_estimate)
+            rep.error_estimate = err
+            if err <= xtol:
+                X_fin = X + dbar
+                F_fin = residual(X_fin)
+                f_fin = np.linalg.norm(D * F_fin)
+                if f_fin < tol:
+                    X, F, fnorm = X_fin, F_fin, f_fin
+                    rep.residual.append(float(fnorm))
+                break
+            if floor:
+                break
+        # Keep the factor (chord step) while full steps contract fast, or while few
+        # chord steps still reach xtol at the contraction of the error estimate
+        # itself (on the ANCF arm the unresolved stiff modes make v, and so theta,
+        # converge more slowly than u_ffw and q).
+        fresh = not (alpha == 1.0 and (
+            theta <= CHORD_CONTRACTION
+            or _chord_is_cheaper(err / max(error_of(X - dX, dX), 1e-300), err, xtol)))
     rep.time_s = time.perf_counter() - t_start
     if not (np.isfinite(fnorm) and fnorm < tol):
         rep.reason = 'iterations'
@@ -244,6 +316,19 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
         raise exc
     rep.reason = 'converged'
     return X, rep, lu, D
+
+
+def _chord_is_cheaper(theta, err, xtol) -> bool:
+    """Whether the chord steps still needed from the error estimate err down to xtol
+    at contraction theta number at most CHORD_MAX_STEPS (about the cost of a new
+    Jacobian and factor on the ANCF arm: there a factor costs 5-10 chord steps).
+    By counts, not timings, so that the iteration path and u_ffw do not depend on
+    the load of the machine."""
+    if not err > xtol:
+        return True
+    if not theta <= CHORD_MAX_CONTRACTION:
+        return False
+    return bool(np.log(xtol / err) / np.log(theta) <= CHORD_MAX_STEPS)
 
 
 def _history(residual) -> str:

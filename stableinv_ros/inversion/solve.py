@@ -227,6 +227,7 @@ def _solve(problem: Problem) -> Result:
                                max_iter=problem.max_iter, progress=progress,
                                name=f'stable inversion of {problem.model.name}',
                                weights=step_weights(inv, grid),
+                               error_of=newton_error(inv, grid),
                                structure=disc.block_structure())
     except ConvergenceError as exc:
         # Best diagnostic: does the last iterate run into the singular inverse?
@@ -289,6 +290,27 @@ def step_weights(inv: InverseModel, grid: SimpsonGrid) -> np.ndarray:
     w = np.full((grid.npts, inv.nx), 1e-300)
     w[:, :2 * inv.n] = 1.0
     return w.ravel()
+
+
+def newton_error(inv: InverseModel, grid: SimpsonGrid):
+    """Newton's error measure of a correction dX at X: the larger of the change of
+    u_ffw (max, relative to max |u_ffw|) and of q (max, relative to 1 + |q|).
+
+    What the result is for: u_ffw and the output h(q). u_ffw is a derivative of
+    Gamma(q) (or the effort itself), so it is ~1/h more sensitive than q; the
+    velocities carry the unresolved stiff modes of the ANCF arm, whose corrections
+    level off at ~1e-8 while u_ffw is settled (README "Newton").
+    """
+    n, nx, npts = inv.n, inv.nx, grid.npts
+
+    def error_of(X, dX):
+        P0, dP = X.reshape(npts, nx), dX.reshape(npts, nx)
+        u0 = _input_from_solution(inv, grid, P0)[0]
+        u1 = _input_from_solution(inv, grid, P0 + dP)[0]
+        eu = np.abs(u1 - u0).max() / max(np.abs(u0).max(), 1e-12)
+        eq = np.max(np.abs(dP[:, :n]) / (1.0 + np.abs(P0[:, :n])))
+        return float(max(eu, eq))
+    return error_of
 
 
 def factor_nnz(lu) -> int:

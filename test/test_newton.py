@@ -1,0 +1,65 @@
+"""Newton's error-based stop and factor reuse (``inversion/newton.py``).
+
+References: the exact root of a small nonlinear system; and on the ANCF arm, the
+same solve with every step a full Newton step (a fresh factor each time).
+"""
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from stableinv_ros.inversion import newton as newton_module
+from stableinv_ros.inversion.newton import newton
+from stableinv_ros.inversion.solve import Problem, solve
+from stableinv_ros.models.ancf.manipulator import AncfManipulator
+from stableinv_ros.trajectories import RestToRest
+
+
+def cubic_system(n=40, seed=1):
+    """F(x) = A x + x^3 - b with the root x* known by construction."""
+    rng = np.random.default_rng(seed)
+    A = sp.diags([np.full(n - 1, -1.0), np.full(n, 4.0), np.full(n - 1, -1.0)], [-1, 0, 1],
+                 format='csc')
+    x_star = rng.uniform(-2.0, 2.0, n)
+    b = A @ x_star + x_star ** 3
+    return (lambda x: A @ x + x ** 3 - b), (lambda x: (A + sp.diags(3.0 * x ** 2)).tocsc()), x_star
+
+
+@pytest.mark.parametrize('tol', [1e-3, 1e-10])
+def test_error_based_stop_reaches_xtol_whatever_the_residual_tolerance(tol):
+    F, J, x_star = cubic_system()
+    X, rep, _, _ = newton(F, J, np.zeros_like(x_star), tol=tol, xtol=1e-10)
+    err = np.max(np.abs(X - x_star) / (1.0 + np.abs(X)))
+    print(f'\ntol {tol:g}: {rep.iterations} steps, {rep.factorisations} factors, chord '
+          f'{rep.chord}, estimate {rep.error_estimate:.1e}, true error {err:.1e}')
+    assert rep.reason == 'converged'
+    assert rep.error_estimate <= 1e-10
+    assert err <= 1e-10            # the estimate was added: the error left is far below
+    assert len(rep.chord) == rep.iterations and not rep.chord[0]
+
+
+def test_a_loose_xtol_leaves_the_error_the_estimate_promised():
+    F, J, x_star = cubic_system(seed=2)
+    X, rep, _, _ = newton(F, J, np.zeros_like(x_star), tol=1e-3, xtol=1e-4)
+    err = np.max(np.abs(X - x_star) / (1.0 + np.abs(X)))
+    assert rep.error_estimate <= 1e-4
+    assert err <= rep.error_estimate
+
+
+def test_chord_steps_give_the_same_u_ffw_as_full_newton(monkeypatch):
+    """ANCF N = 4 (32 085 unknowns): the default (2 factors, chord steps) against a
+    fresh factor on every step. The residual-only stop left them 1e-9 apart at
+    N = 10 (README "Newton"); the error-based stop ends both at the discrete solution."""
+    problem = Problem(model=AncfManipulator(elements=4),
+                      z_d=RestToRest.from_degrees(0.0, 30.0, 1.0), pre=0.36, post=0.36)
+    res = solve(problem)
+    monkeypatch.setattr(newton_module, 'CHORD_CONTRACTION', 0.0)
+    monkeypatch.setattr(newton_module, 'CHORD_MAX_STEPS', 0)
+    full = solve(problem)
+    m, mf = res.meta['newton'], full.meta['newton']
+    rel = np.abs(res.u - full.u).max() / np.abs(full.u).max()
+    print(f"\ndefault: {m['iterations']} steps, {m['factorisations']} factors; full Newton: "
+          f"{mf['iterations']} steps, {mf['factorisations']} factors; u_ffw {rel:.1e} apart")
+    assert not any(mf['chord']) and mf['factorisations'] == mf['iterations']
+    assert any(m['chord']) and m['factorisations'] < mf['factorisations']
+    assert m['error_estimate'] <= 1e-9 and mf['error_estimate'] <= 1e-9
+    assert rel < 1e-9
