@@ -1,12 +1,15 @@
 """Benchmark of the stable inversion of the ANCF arm (paper Sec. 4): time and memory.
 
     .venv/bin/python benchmarks/invert_ancf.py [--repeat 1] [--quick] [--big]
+        [--before OLD_TREE]
 
 Every table measures both linear solvers in the same run: the structured
-almost-block-diagonal factor (``inversion/structured.py``, ``linear_solver='auto'``)
-and the reference path, SuperLU in natural order (the default,
-``newton.DEFAULT_LINEAR_SOLVER = 'superlu'``); ratios are SuperLU / structured, and
-u_ffw of the two is compared.
+almost-block-diagonal factor (``inversion/structured.py``, ``linear_solver='auto'``,
+the default) and the reference path, SuperLU in natural order; ratios are SuperLU /
+structured, and u_ffw of the two is compared. With ``--before`` (a worktree of an
+older commit, e.g. ``git worktree add /tmp/old 7e47681``) section 1 also runs that
+tree's default path in the same run and prints old / new and how far its u_ffw is
+from the new one.
 
 Every case runs in a fresh subprocess, so its peak resident memory (ru_maxrss) is its
 own; the import-only baseline of such a subprocess is printed for comparison.
@@ -44,7 +47,7 @@ def run_case(elements: int, dT: float, trace: bool, solver: str = 'auto',
     import time
     import tracemalloc
 
-    sys.path.insert(0, str(ROOT))
+    sys.path.insert(0, os.environ.get('STABLEINV_TREE', str(ROOT)))
     import numpy as np
 
     from stableinv_ros.inversion import newton as newton_module
@@ -53,7 +56,8 @@ def run_case(elements: int, dT: float, trace: bool, solver: str = 'auto',
     from stableinv_ros.models.ancf.manipulator import AncfManipulator
     from stableinv_ros.trajectories import RestToRest
 
-    newton_module.DEFAULT_LINEAR_SOLVER = solver
+    if solver != 'default':
+        newton_module.DEFAULT_LINEAR_SOLVER = solver
     clock = {'residual': 0.0, 'jacobian': 0.0, 'residual_calls': 0, 'jacobian_calls': 0}
     if profile:
         def timed(name, f):
@@ -103,17 +107,18 @@ def baseline() -> dict:
 
 
 # -- the driver -----------------------------------------------------------------------
-def child(args: list) -> dict:
+def child(args: list, tree: Path = ROOT) -> dict:
     out = subprocess.run([sys.executable, __file__, '--child', json.dumps(args)],
                          capture_output=True, text=True, cwd=ROOT,
-                         env={**os.environ, 'PYTHONPATH': str(ROOT)})
+                         env={**os.environ, 'PYTHONPATH': str(tree),
+                              'STABLEINV_TREE': str(tree)})
     if out.returncode != 0:
         raise RuntimeError(f'case {args} failed:\n{out.stderr[-2000:]}')
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def best(args: list, repeat: int) -> dict:
-    runs = [child(args) for _ in range(repeat)]
+def best(args: list, repeat: int, tree: Path = ROOT) -> dict:
+    runs = [child(args, tree) for _ in range(repeat)]
     r = min(runs, key=lambda c: c['wall_s'])
     r['rss_peak_mib'] = max(c['rss_peak_mib'] for c in runs)
     return r
@@ -143,6 +148,8 @@ def note_attempts(r):
 
 def fit_exponent(x, y) -> float:
     import numpy as np
+    if len(x) < 2:
+        return float('nan')
     return float(np.polyfit(np.log(x), np.log(y), 1)[0])
 
 
@@ -151,6 +158,9 @@ def main(argv=None) -> int:
     ap.add_argument('--repeat', type=int, default=1, help='subprocess runs per case (best)')
     ap.add_argument('--quick', action='store_true', help='fewer cases (a smoke run)')
     ap.add_argument('--big', action='store_true', help='also N = 40 in the mesh study')
+    ap.add_argument('--before', type=Path,
+                    help='tree with the old code (a git worktree): section 1 also runs its '
+                         'default path, and prints old / new')
     ap.add_argument('--child', help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.child is not None:
@@ -183,6 +193,14 @@ def main(argv=None) -> int:
         if (r['iterations'], r['factorisations']) != (q['iterations'], q['factorisations']):
             print(f"    note: SuperLU path took {q['iterations']} it, {q['factorisations']} fact")
         note_attempts(r)
+        if a.before is not None:
+            import numpy as np
+            b = best([N, -1.0, False, 'default'], a.repeat, a.before.resolve())
+            ub, ur = np.array(b.pop('u')), np.array(child([N, -1.0, False, 'auto'])['u'])
+            print(f"    old path ({a.before}, its default solver {b['linear_solver']}): "
+                  f"{b['iterations']} it, {b['factorisations']} fact, wall {b['wall_s']:.3f} s; "
+                  f"old / new {b['wall_s'] / r['wall_s']:.2f}; u_ffw old vs new "
+                  f"{np.abs(ub - ur).max() / np.abs(ur).max():.1e} (max, relative)")
 
     print('\n2. horizon: N = 4, pre = post = dT (times per factorisation: one LU)')
     print(f"{'dT s':>5} {'points':>7} {'unknowns':>9} {'it':>3} {'fact':>4} {'S wall s':>8} "
