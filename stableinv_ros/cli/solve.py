@@ -39,6 +39,9 @@ def summary(res) -> dict:
         'step_s': m['step'], 'unknowns': m['unknowns'],
         'newton_iterations': m['newton']['iterations'],
         'newton_residuals': m['newton']['residual'],
+        'newton_factorisations': m['newton']['factorisations'],
+        # Newton's estimate of the error left in u_ffw and q (relative; README "Newton")
+        'newton_error_estimate': m['newton'].get('error_estimate'),
         'solve_time_s': m['solve_time_s'],
         'slowest_hyperbolic_rate': zd['slowest_hyperbolic_rate'],
         # the slowest hyperbolic pair sets the horizon (two-link: the only pair)
@@ -75,8 +78,11 @@ def run(args) -> int:
         print(f"  zero dynamics: {s['n_unstable']} unstable, {s['n_stable']} stable, "
               f"{s['n_centre']} centre eigenvalues; slowest hyperbolic lambda_u = "
               f"{s['lambda_u']:.4f} 1/s, lambda_s = {s['lambda_s']:.4f} 1/s")
-        print(f"  Newton: {s['newton_iterations']} iterations, residuals "
+        err = s['newton_error_estimate']
+        print(f"  Newton: {s['newton_iterations']} iterations "
+              f"({s['newton_factorisations']} factorisations), residuals "
               + ' '.join(f'{r:.1e}' for r in s['newton_residuals'])
+              + ('' if err is None else f"; error estimate {err:.1e}")
               + f"; {s['solve_time_s']:.3f} s")
         cond = s['condition_estimate']
         print(f"  max|u_ffw| = {s['max_abs_u']:.5g}; servo error at midpoints "

@@ -9,7 +9,7 @@ Service ``~/compute`` (std_srvs/Trigger): solves with the current parameters. Th
 solve runs in its own executor thread, so parameter services keep answering; a
 request during a solve is answered at once with ``busy``. The response carries
 success or the exact reason of a failure, plus a one-line summary (Newton
-iterations, final residual, solve time, pre/post-actuation dT). Identical
+iterations, final residual, error estimate, solve time, pre/post-actuation dT). Identical
 requests (same parameter values) are answered from a cache in memory and on disk.
 
 Topic in: ``~/desired_output`` (trajectory_msgs/JointTrajectory, one joint: the

@@ -99,8 +99,10 @@ def summary_line(result: Result, cached: bool = False) -> str:
     res = newton.get('residual') or [float('nan')]
     model = meta.get('model')
     name = model.get('name') if isinstance(model, dict) else str(model)
+    err = newton.get('error_estimate')
     text = (f'{name}: {newton.get("iterations", "?")} Newton iterations, residual '
-            f'{res[-1]:.2e}, solve {meta.get("solve_time_s", float("nan")):.3f} s, '
+            f'{res[-1]:.2e}' + (f', error estimate {err:.1e}' if err is not None else '')
+            + f', solve {meta.get("solve_time_s", float("nan")):.3f} s, '
             f'dT = {meta.get("pre", float("nan")):.3f} s pre + '
             f'{meta.get("post", float("nan")):.3f} s post, {len(result.t)} samples')
     return text + (' (from cache)' if cached else '')
