@@ -31,7 +31,6 @@ from pathlib import Path
 from typing import Union
 
 import numpy as np
-from scipy.interpolate import BSpline, PPoly, make_interp_spline
 
 from .errors import ParameterError
 
@@ -348,6 +347,8 @@ def _check_smooth(t, z, spline):
         return
     tt = t[:-1, None] + np.diff(t)[:, None] * _PROBES          # (K-1, 7)
     s7 = spline(tt)
+    from scipy.interpolate import make_interp_spline   # here: its import costs ~0.3 s
+
     gap = np.abs(s7 - make_interp_spline(t, z, k=3, bc_type='clamped')(tt)).max(axis=1)
     over = np.maximum(s7.max(axis=1) - z.max(), z.min() - s7.min(axis=1))
     for what, excess in (('the degree-7 spline and a cubic spline through the same samples '
@@ -394,13 +395,15 @@ class SampledTrajectory(_SingleOutput):
 
     t: np.ndarray
     z: np.ndarray
-    spline: BSpline = field(init=False, repr=False)
+    spline: 'scipy.interpolate.BSpline' = field(init=False, repr=False)
 
     def __post_init__(self):
         t = np.asarray(self.t, dtype=float)
         z = np.asarray(self.z, dtype=float)
         _check_samples(t, z)
         _check_at_rest(t, z)
+        from scipy.interpolate import make_interp_spline   # only sampled motions need it
+
         spline = make_interp_spline(t, z, k=_DEGREE, bc_type=(_AT_REST, _AT_REST))
         _check_smooth(t, z, spline)
         for name, value in (('t', t), ('z', z), ('spline', spline)):
@@ -468,6 +471,8 @@ class SampledTrajectory(_SingleOutput):
 
     def peak_velocity(self) -> np.ndarray:
         """max |z_d'| (at a root of z_d'' inside [t0, tf]; z_d' = 0 at the ends), (1,)."""
+        from scipy.interpolate import PPoly
+
         roots = PPoly.from_spline(self.spline.derivative(2)).roots(extrapolate=False)
         roots = roots[np.isfinite(roots)]    # a piece with z_d'' = 0 gives nan
         v = self.spline(np.concatenate([roots, self.t]), nu=1)

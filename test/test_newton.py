@@ -63,3 +63,24 @@ def test_chord_steps_give_the_same_u_ffw_as_full_newton(monkeypatch):
     assert any(m['chord']) and m['factorisations'] < mf['factorisations']
     assert m['error_estimate'] <= 1e-9 and mf['error_estimate'] <= 1e-9
     assert rel < 1e-9
+
+
+# -- the spline that turns Gamma(q) into u_ffw -------------------------------------------
+@pytest.mark.parametrize('kind', ['uniform', 'random', 'short'])
+def test_knot_derivatives_are_scipys_not_a_knot_cubic_spline(kind):
+    from scipy.interpolate import CubicSpline
+
+    from stableinv_ros.inversion.spline import knot_derivatives
+    rng = np.random.default_rng(4)
+    t = {'uniform': np.linspace(-0.36, 1.36, 345),
+         'random': np.sort(rng.uniform(0.0, 1.0, 60)), 'short': np.linspace(0.0, 1.0, 4)}[kind]
+    y = np.column_stack([np.sin(3.0 * t), t ** 3]) + 1e-3 * rng.normal(size=(t.size, 2))
+    d1, d2 = knot_derivatives(t, y)
+    ref = CubicSpline(t, y, axis=0)
+    for got, nu in ((d1, 1), (d2, 2)):
+        want = ref(t, nu)
+        assert np.abs(got - want).max() <= 1e-12 * np.abs(want).max()
+    d1v, d2v = knot_derivatives(t, y[:, 0])          # a vector gives the same column
+    assert np.array_equal(d1v, d1[:, 0]) and np.array_equal(d2v, d2[:, 0])
+    with pytest.raises(ValueError, match='increase'):
+        knot_derivatives(t[::-1], y)

@@ -36,6 +36,7 @@ from ..errors import (ActuatorLimitError, ConvergenceError, DivergenceError, Par
 from ..models.base import MultibodyModel
 from ..results import Result
 from .boundary import build_boundary_conditions
+from .spline import knot_derivatives
 from .checks import (check_rate_bound, check_regular, check_smooth,  # noqa: F401
                      explain_divergence)
 from .collocation import Discretisation, SimpsonGrid
@@ -66,19 +67,15 @@ def _input_from_solution(inv: InverseModel, grid: SimpsonGrid, P: np.ndarray):
     """u on all grid points, and its time derivative.
 
     Torque input: u = tau. Velocity input: u = d/dt Gamma(q(t)), differentiated
-    along all grid points with a cubic spline (the velocities v may carry a
-    Hermite-Simpson zig-zag that Gamma(q) does not see).
+    along all grid points with the not-a-knot cubic spline (``spline.py``; the
+    velocities v may carry a Hermite-Simpson zig-zag that Gamma(q) does not see).
     """
-    from scipy.interpolate import CubicSpline
-
     n, nc = inv.n, inv.nc
     if inv.model.input_kind == 'torque':
         u = P[:, 3 * n + nc:]
-        du = CubicSpline(grid.t, u, axis=0)(grid.t, 1)
-        return u, du
+        return u, knot_derivatives(grid.t, u)[0]
     gamma = inv.model.actuated_coordinate(P[:, :n])[0]
-    spline = CubicSpline(grid.t, np.unwrap(gamma, axis=0), axis=0)
-    return spline(grid.t, 1), spline(grid.t, 2)
+    return knot_derivatives(grid.t, np.unwrap(gamma, axis=0))
 
 
 def prepare(problem: Problem):
