@@ -302,9 +302,16 @@ def newton_error(inv: InverseModel, grid: SimpsonGrid):
 
     def error_of(X, dX):
         P0, dP = X.reshape(npts, nx), dX.reshape(npts, nx)
-        u0 = _input_from_solution(inv, grid, P0)[0]
-        u1 = _input_from_solution(inv, grid, P0 + dP)[0]
-        eu = np.abs(u1 - u0).max() / max(np.abs(u0).max(), 1e-12)
+        if inv.model.input_kind == 'torque':
+            u0, du = P0[:, 3 * n + inv.nc:], dP[:, 3 * n + inv.nc:]
+        else:
+            # the spline's derivative is linear in its values: one spline of the
+            # change of Gamma gives the change of u_ffw
+            g0 = np.unwrap(inv.model.actuated_coordinate(P0[:, :n])[0], axis=0)
+            g1 = np.unwrap(inv.model.actuated_coordinate(P0[:, :n] + dP[:, :n])[0], axis=0)
+            u0 = knot_derivatives(grid.t, g0)[0]
+            du = knot_derivatives(grid.t, g1 - g0)[0]
+        eu = np.abs(du).max() / max(np.abs(u0).max(), 1e-12)
         eq = np.max(np.abs(dP[:, :n]) / (1.0 + np.abs(P0[:, :n])))
         return float(max(eu, eq))
     return error_of
