@@ -7,7 +7,7 @@ boundary conditions: the default solve (chord steps, error-based stop) against t
 same solve with a fresh factor on every step (full Newton, run to the error-based stop
 or its round-off floor). Prints steps / factorisations of each and max |du_ffw| /
 max |u_ffw|, and the error estimate full Newton ended at (its round-off floor where it
-is above newton.XTOL). With --before, the same for an older tree's default path (e.g.
+is above xtol = 10 tol). With --before, the same for an older tree's default path (e.g.
 the residual-only stop: ``git worktree add /tmp/old 7e47681``). Each tree runs in its
 own subprocess. Figures only, no asserts.
 """

@@ -84,3 +84,18 @@ def test_knot_derivatives_are_scipys_not_a_knot_cubic_spline(kind):
     assert np.array_equal(d1v, d1[:, 0]) and np.array_equal(d2v, d2[:, 0])
     with pytest.raises(ValueError, match='increase'):
         knot_derivatives(t[::-1], y)
+
+
+def test_a_looser_tol_still_gives_a_faster_looser_solve():
+    """xtol follows tol (10 tol): tol = 1e-6 stops earlier, within its own estimate."""
+    z_d = RestToRest.from_degrees(0.0, 30.0, 1.0)
+    tight = solve(Problem(model=AncfManipulator(elements=2), z_d=z_d))
+    loose = solve(Problem(model=AncfManipulator(elements=2), z_d=z_d, tol=1e-6))
+    mt, ml = tight.meta['newton'], loose.meta['newton']
+    rel = np.abs(loose.u - tight.u).max() / np.abs(tight.u).max()
+    print(f"\ntol 1e-10: {mt['iterations']} steps, estimate {mt['error_estimate']:.1e}; "
+          f"tol 1e-6: {ml['iterations']} steps, estimate {ml['error_estimate']:.1e}; "
+          f"u_ffw {rel:.1e} apart")
+    assert ml['iterations'] < mt['iterations']
+    assert mt['error_estimate'] <= 1e-9 and ml['error_estimate'] <= 1e-5
+    assert rel <= 1e-5

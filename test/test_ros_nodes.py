@@ -190,7 +190,7 @@ def test_compute_publishes_a_latched_feedforward_and_caches_it(ros_context, spin
     assert r.success, r.message
     assert 'Newton iterations' in r.message and 'residual' in r.message and 'dT' in r.message
     est = float(r.message.split('error estimate ')[1].split(',')[0])
-    assert 0.0 <= est <= 1e-9          # newton.XTOL: u_ffw settled (README "Newton")
+    assert 0.0 <= est <= 1e-9          # xtol = 10 tol: u_ffw settled (README "Newton")
     assert '(from cache)' not in r.message
     # a subscriber that comes later still gets it (TRANSIENT_LOCAL)
     got = []

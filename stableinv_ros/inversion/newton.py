@@ -7,9 +7,10 @@ simplified Newton correction shrinks (the natural monotonicity test); step norms
 relative to 1 + |X0| are recorded.
 
 Convergence is residual- and error-based: the scaled residual below ``tol`` and the
-simplified Newton correction -- the error estimate of the last iterate, max over
-q, v relative to 1 + |x| -- at most ``xtol``; that correction is then added
-(Deuflhard's NLEQ-ERR). A Newton step that does not halve the estimate marks the
+simplified Newton correction -- the error estimate of the last iterate, measured by
+``error_of`` (default: max over the weighted unknowns relative to 1 + |x|) -- at
+most ``xtol`` (default XTOL_PER_TOL * tol: 1e-9 for the default tol); that correction
+is then added (Deuflhard's NLEQ-ERR). A Newton step that does not halve the estimate marks the
 round-off floor and ends the iteration there (``NewtonReport.error_estimate``
 says how far it got). The residual test alone stopped where u_ffw still
 depended on the iteration path (README "Newton").
@@ -91,10 +92,11 @@ class NewtonReport:
 #: keep the LU factor for the next step while a full step contracts at least this much
 CHORD_CONTRACTION = 0.1
 #: error-based stop: Newton ends when the scaled residual is below tol and the
-#: simplified Newton correction is below XTOL (max over q, v relative to 1 + |x|)
-XTOL = 1e-9
+#: simplified Newton correction is below xtol = XTOL_PER_TOL * tol (1e-9 for the
+#: default tol = 1e-10), so a looser tol still buys a faster, looser solve
+XTOL_PER_TOL = 10.0
 #: up to this contraction the factor is also kept while the chord steps still needed
-#: to reach XTOL are at most CHORD_MAX_STEPS (``_chord_is_cheaper``)
+#: to reach xtol are at most CHORD_MAX_STEPS (``_chord_is_cheaper``)
 CHORD_MAX_CONTRACTION = 0.5
 CHORD_MAX_STEPS = 6
 #: smallest damping factor tried (Deuflhard's lambda_min)
@@ -132,7 +134,7 @@ def _factor(J):
 
 
 def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='BVP',
-           weights=None, structure=None, linear_solver=None, xtol=XTOL, error_of=None):
+           weights=None, structure=None, linear_solver=None, xtol=None, error_of=None):
     """Solve residual(X) = 0 from X0. Returns (X, NewtonReport, last LU factor, row scale).
 
     ``structure``: the ``structured.BlockStructure`` of the Jacobian
@@ -144,7 +146,8 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
     structured.GROWTH_LIMIT) Newton falls back to SuperLU and says why in
     ``NewtonReport.linear_solver``.
 
-    ``xtol``: the error-based stop (module docstring). ``error_of(X, dX)`` measures a
+    ``xtol``: the error-based stop (module docstring; default XTOL_PER_TOL * tol).
+    ``error_of(X, dX)`` measures a
     correction dX at X (default: max over the weighted unknowns of |dX| / (1 + |X|));
     ``solve`` measures it on what the result is for (``solve.newton_error``).
 
@@ -155,6 +158,8 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
     SingularInverseError when the Jacobian is singular.
     """
     t_start = time.perf_counter()
+    if xtol is None:
+        xtol = XTOL_PER_TOL * tol
     rep = NewtonReport()
     X = np.array(X0, dtype=float)
     F = residual(X)
