@@ -16,6 +16,7 @@ from stableinv_ros.inversion import newton as newton_module
 from stableinv_ros.inversion import structured
 from stableinv_ros.inversion.collocation import Discretisation
 from stableinv_ros.inversion.newton import newton
+from stableinv_ros.errors import SingularInverseError
 from stableinv_ros.inversion.solve import Problem, prepare, solve, step_weights
 from stableinv_ros.models.ancf.manipulator import AncfManipulator
 from stableinv_ros.models.two_arm import TwoArm
@@ -216,6 +217,39 @@ def test_staircase_is_stable_where_unpivoted_elimination_is_not():
     z = np.concatenate([ta.ravel(), ca.ravel(), ba.ravel()])
     np.testing.assert_allclose(z, np.linalg.solve(Adense.T, c), rtol=1e-10,
                                atol=1e-12 * np.abs(z).max())
+
+
+@pytest.mark.parametrize('split', [None, 0, 7, 20, 40])
+def test_two_sided_staircase_is_gepp_from_both_ends(split):
+    """The sweeps from T0 and from Tf meet at node ``split`` (None: K // 2, in two
+    threads; 40 = K: one sweep): each is GEPP in its column order, so all give the
+    dense solution, and its transpose, to round-off on the dichotomic ABD matrix."""
+    K, d = 40, 3
+    m = 2 * d
+    top, local, cond, bot, Adense = dichotomic_abd(K=K, d=d)
+    rng = np.random.default_rng(8)
+    x_true = rng.normal(size=Adense.shape[0])
+    b = Adense @ x_true
+    abd = structured.Staircase(top, local, cond, bot, split=split)
+    assert abd.split == (K // 2 if split is None else split)
+    Y = abd.solve(b[:d, None], np.zeros((K + 1, 0, 1)), b[d:d + K * m].reshape(K, m, 1),
+                  b[-d:, None])
+    err = np.linalg.norm(Y.ravel() - x_true) / np.linalg.norm(x_true)
+    assert err < 1e-12 and abd.umax / abd.amax < 100
+    c = rng.normal(size=Adense.shape[0])
+    ta, _, ca, ba = abd.solve_t(c.reshape(K + 1, m, 1))
+    z = np.concatenate([ta.ravel(), ca.ravel(), ba.ravel()])
+    np.testing.assert_allclose(z, np.linalg.solve(Adense.T, c), rtol=1e-10,
+                               atol=1e-12 * np.abs(z).max())
+
+
+def test_a_zero_pivot_in_the_backward_sweep_names_its_node():
+    K, d = 40, 3
+    top, local, cond, bot, _ = dichotomic_abd(K=K, d=d)
+    cond = cond.copy()
+    cond[30] = 0.0            # interval 30 decouples: y_31 ... y_K lose their rows
+    with pytest.raises(SingularInverseError, match=r'node 3[01] of 40'):
+        structured.Staircase(top, local, cond, bot)
 
 
 def test_alternate_column_row_elimination_matches_dense():

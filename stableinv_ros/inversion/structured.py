@@ -35,6 +35,13 @@ structure instead of a general sparse LU, in three steps:
    growth factor is computed for every factorisation (``growth``); above
    GROWTH_LIMIT (Wright's exponential-growth examples) the factor is refused with
    StructureError and Newton falls back to SuperLU.
+   From TWO_SIDED_MIN nodes on the staircase is eliminated from both ends at once:
+   a forward sweep from the T0 rows and a backward sweep from the Tf rows, in two
+   threads, meet at node K // 2 in a square m x m system. That is GEPP of the same
+   matrix in another column order (y_0 .., y_K .., then the middle node), with the
+   same bound; each node is one getrf of [window | coupling rows on the next node],
+   which releases the GIL (scipy's dtrsm and dgemm do not). 1.2-1.4x faster per
+   factorisation on 2 cores (N = 4, 10, 20), the same on a busy machine.
 
 ``ELIMINATION = 'alternate'`` replaces step 3 by alternate column and row
 elimination (``ReducedStaircase``, COLROW-style: the point rows of each node are
@@ -60,8 +67,10 @@ test/test_structured_solver.py checks both give the same Newton steps to round-o
 """
 from __future__ import annotations
 
+import threading
+
 import numpy as np
-from scipy.linalg.blas import dgemm, dtrsm
+from scipy.linalg.blas import dtrsm
 from scipy.linalg.lapack import dgetrf, dlaswp
 
 from ..errors import SingularInverseError
@@ -75,6 +84,9 @@ GROWTH_LIMIT = 1e10
 #: rows of each node, then row pivoting across the blocks; ``ReducedStaircase``) or
 #: 'row' (row pivoting over all columns of each node; ``Staircase``)
 ELIMINATION = 'row'
+#: from this many nodes on, ``Staircase`` eliminates from both ends at once (two
+#: threads: getrf releases the GIL) and meets at node K // 2
+TWO_SIDED_MIN = 16
 #: layouts whose destination maps are kept (``BlockStructure.destinations``)
 DEST_CACHE_SIZE = 4
 _DEST_CACHE: dict = {}
@@ -477,6 +489,112 @@ def _staircase_shape(top, local, cond, bot):
                              f'm={m}, K={K}')
     return K, m, k0, l, r, kf
 
+class _Sweep:
+    """GEPP of one side of an ABD matrix: its nodes in elimination order.
+
+    Node j of the sweep has the window rows [g_j (k carried rows); ``local[j]`` (l);
+    ``piv[j]`` (r coupling rows, their columns on this node)] on this node's m
+    columns, and the coupling rows' other half ``other[j]`` (r, m) on the next node
+    of the sweep. One LAPACK getrf of the (k + m) x 2m matrix [window | coupling rows
+    on the next node] eliminates the node's m columns with partial pivoting over
+    the whole window and, in the same call, forms U12 = L11^-1 P R and the Schur
+    complement of the k rows not chosen as pivots; getrf goes on to factor that
+    Schur complement (k x m), which is multiplied back (P_S S = L_S U_S: the rows
+    carried to the next node, in getrf's final row order, with l21 in that order).
+    getrf releases the GIL, so the two sweeps of ``Staircase`` run in parallel.
+    """
+
+    def __init__(self, first, local, piv, other):
+        n = local.shape[0]
+        k, m = first.shape
+        l, r = local.shape[1], piv.shape[1]
+        self.k, self.m, self.l, self.r = k, m, l, r
+        self.stages = []
+        umax = 0.0
+        S = first
+        M = k + l + r
+        diag = np.arange(M - m)
+        for j in range(n):
+            A = np.empty((M, 2 * m), order='F')
+            A[:k, :m] = S
+            A[k:k + l, :m] = local[j]
+            A[k + l:, :m] = piv[j]
+            A[:k + l, m:] = 0.0
+            A[k + l:, m:] = other[j]
+            lu, ipiv, info = dgetrf(A, overwrite_a=1)
+            if info > 0 and info <= m:
+                raise _ZeroPivot(j)
+            pr = _perm_from_ipiv(ipiv, M)
+            lu11 = np.asfortranarray(lu[:m, :m])
+            l21 = np.ascontiguousarray(lu[m:, :m])
+            U12 = np.asfortranarray(lu[:m, m:])
+            LS = np.tril(lu[m:, m:M], -1)
+            LS[diag, diag] = 1.0
+            S = LS @ np.triu(lu[m:, m:])
+            # U11, U12 (and the multipliers, <= 1) and the carried rows
+            umax = max(umax, float(np.abs(lu[:m]).max()), float(np.abs(S).max(initial=0.0)))
+            self.stages.append((lu11, l21, pr, U12))
+        self.carried = S
+        self.umax = umax
+        self.nnz = int(sum(a.size + b.size + c.size for a, b, _, c in self.stages))
+
+    def forward(self, first, local, piv):
+        """z_j (the L-solved pivot rows) and the carried right-hand side g."""
+        m = self.m
+        g, zs = first, []
+        for j, (lu11, l21, pr, _) in enumerate(self.stages):
+            w = np.concatenate([g, local[j], piv[j]])[pr]
+            z = dtrsm(1.0, lu11, w[:m], lower=1, diag=1)
+            g = w[m:] - l21 @ z
+            zs.append(z)
+        return zs, g
+
+    def back(self, zs, y_end, Y, order):
+        """Back substitution from the node after the sweep (y_end) into Y[order[j]]."""
+        y = y_end
+        for j in range(len(self.stages) - 1, -1, -1):
+            lu11, _, _, U12 = self.stages[j]
+            y = dtrsm(1.0, lu11, zs[j] - U12 @ y, lower=0)
+            Y[order[j]] = y
+
+    def back_t(self, acc, order, nxt):
+        """Transpose of ``back``: z_j adjoints from acc (updated in place); nxt[j] is
+        the index in acc of the node each U12 refers to."""
+        zs_a = [None] * len(self.stages)
+        for j in range(len(self.stages)):
+            lu11, _, _, U12 = self.stages[j]
+            zs_a[j] = dtrsm(1.0, lu11, acc[order[j]], lower=0, trans_a=1)
+            acc[nxt[j]] -= U12.T @ zs_a[j]
+        return zs_a
+
+    def forward_t(self, zs_a, g_a):
+        """Transpose of ``forward``: (first_a, local_a, piv_a) from the z and g adjoints."""
+        m, k, l = self.m, self.k, self.l
+        nrhs = g_a.shape[1]
+        n = len(self.stages)
+        local_a = np.zeros((n, l, nrhs))
+        piv_a = np.zeros((n, self.r, nrhs))
+        for j in range(n - 1, -1, -1):
+            lu11, l21, pr, _ = self.stages[j]
+            w_a = np.zeros((k + l + self.r, nrhs))
+            w_a[m:] = g_a
+            w_a[:m] = dtrsm(1.0, lu11, zs_a[j] - l21.T @ g_a, lower=1, diag=1, trans_a=1)
+            wa = np.empty_like(w_a)
+            wa[pr] = w_a
+            g_a = wa[:k]
+            local_a[j] = wa[k:k + l]
+            piv_a[j] = wa[k + l:]
+        return g_a, local_a, piv_a
+
+
+class _ZeroPivot(Exception):
+    """A zero pivot at node j of a sweep (re-raised as SingularInverseError)."""
+
+    def __init__(self, j):
+        super().__init__(j)
+        self.j = j
+
+
 class Staircase:
     """Gaussian elimination with row pivoting in column windows of an ABD matrix.
 
@@ -484,109 +602,116 @@ class Staircase:
     on y_0; per node s the ``local`` rows (K+1, l, m) on y_s, and for s < K the
     coupling rows ``cond[s]`` (r, 2m) on [y_s, y_{s+1}]; ``bot`` (kf, m) on y_K
     after the local rows of node K. Square when l + r = m and k0 + l + kf = m.
-    At node s the window holds the k0 rows carried from node s-1, the local rows of
-    s and the coupling rows of s (or ``bot``); LU with partial pivoting of its m
-    columns of y_s (LAPACK getrf), and the k0 rows that are not pivots carry their
-    Schur complement on y_{s+1} to the next node. Every row outside the window is
-    zero in these columns, so this is GEPP of the whole matrix, with fill only
-    inside the windows (de Boor & Weiss's SOLVEBLOK order).
+
+    Two sweeps meet at the node ``split`` (default K // 2 from TWO_SIDED_MIN nodes
+    on, else K): the forward sweep eliminates y_0 .. y_{split-1}, starting from
+    ``top``; the backward sweep y_K .. y_{split+1}, starting from ``bot``; the k0
+    and kf rows they carry and the local rows of node split form a square m x m
+    system (getrf). At each node the window holds the rows carried from the node
+    before, the local rows and the coupling rows that reach the next node of the
+    sweep; LU with partial pivoting of its m columns, the rows that are not pivots
+    carry their Schur complement on. Every row outside a window is zero in its
+    columns, so this *is* Gaussian elimination with partial pivoting of the whole
+    matrix, in the column order y_0 .. y_{split-1}, y_K .. y_{split+1}, y_split, with
+    fill only inside the windows (de Boor & Weiss's SOLVEBLOK order, run from both
+    ends). The backward sweep runs in a second thread (getrf releases the GIL).
     """
 
-    def __init__(self, top, local, cond, bot):
+    def __init__(self, top, local, cond, bot, split=None):
         K, m, k0, l, r, kf = _staircase_shape(top, local, cond, bot)
         self.K, self.m, self.k0, self.l, self.r, self.kf = K, m, k0, l, r, kf
-        self.stages = []
-        S = top
-        umax = 0.0
+        if split is None:
+            split = K // 2 if K >= TWO_SIDED_MIN else K
+        if not 0 <= split <= K:
+            raise ValueError(f'split {split} outside 0..{K}')
+        self.split = s0 = split
         if not cond.flags.c_contiguous:
             cond = np.ascontiguousarray(cond)
         self.amax = max(float(np.abs(a).max(initial=0.0)) for a in (top, local, bot))
-        for s in range(K + 1):
-            last = s == K
-            M = k0 + l + (kf if last else r)
-            Wn = np.empty((M, m), order='F')
-            Wn[:k0] = S
-            Wn[k0:k0 + l] = local[s]
-            Wn[k0 + l:] = bot if last else cond[s, :, :m]
-            lu, ipiv, info = dgetrf(Wn, overwrite_a=1)
-            if info > 0:
-                raise SingularInverseError(
-                    'the discrete inverse-model Jacobian is singular (zero pivot at node '
-                    f'{s} of {K}); check the boundary-condition selection')
-            pr = _perm_from_ipiv(ipiv, M)
-            lu11 = np.asfortranarray(lu[:m])
-            l21 = np.asfortranarray(lu[m:])
-            U12 = None
-            umax = max(umax, float(np.abs(lu11).max()))
-            if not last:
-                # right block: only the coupling rows (the last r of the window) are
-                # non-zero; scatter them to their pivoted positions
-                ipr = np.empty(M, dtype=np.int64)
-                ipr[pr] = np.arange(M)
-                dst = ipr[M - r:]
-                Rtop = np.zeros((m, m), order='F')
-                Rbot = np.zeros((M - m, m), order='F')
-                up = dst < m
-                Rtop[dst[up]] = cond[s, :, m:][up]
-                Rbot[dst[~up] - m] = cond[s, :, m:][~up]
-                U12 = dtrsm(1.0, lu11, Rtop, lower=1, diag=1, overwrite_b=1)
-                S = dgemm(-1.0, l21, U12, beta=1.0, c=Rbot, overwrite_c=1) if M > m else Rbot
-                umax = max(umax, float(np.abs(U12).max(initial=0.0)),
-                           float(np.abs(S).max(initial=0.0)))
-            self.stages.append((lu11, l21, pr, U12))
-        self.umax = umax
-        self.nnz = int(sum(a.size + b.size + (0 if c is None else c.size)
-                           for a, b, _, c in self.stages))
+        back_nodes = np.arange(K, s0, -1)                       # K .. split+1
+        result, error = {}, []
+
+        def backward():
+            try:
+                with single_blas_thread():
+                    result['B'] = _Sweep(bot, local[back_nodes], cond[back_nodes - 1, :, m:],
+                                         cond[back_nodes - 1, :, :m])
+            except Exception as exc:  # noqa: BLE001 - re-raised in the caller's thread
+                error.append(exc)
+
+        worker = None
+        if back_nodes.size >= TWO_SIDED_MIN // 2:
+            worker = threading.Thread(target=backward, name='staircase-backward')
+            worker.start()
+        try:
+            self.F = _Sweep(top, local[:s0], cond[:s0, :, :m], cond[:s0, :, m:])
+        except _ZeroPivot as exc:
+            raise _singular(exc.j, K) from None
+        finally:
+            if worker is not None:
+                worker.join()
+        if worker is None:
+            backward()
+        if error:
+            exc = error[0]
+            if isinstance(exc, _ZeroPivot):
+                raise _singular(int(back_nodes[exc.j]), K) from None
+            raise exc
+        self.B = result['B']
+        W = np.empty((m, m), order='F')
+        W[:k0] = self.F.carried
+        W[k0:k0 + l] = local[s0]
+        W[k0 + l:] = self.B.carried
+        lu, ipiv, info = dgetrf(W, overwrite_a=1)
+        if info > 0:
+            raise _singular(s0, K)
+        self.mid = (lu, _perm_from_ipiv(ipiv, m))
+        self.umax = max(self.F.umax, self.B.umax, float(np.abs(lu).max()))
+        self.nnz = int(self.F.nnz + self.B.nnz + lu.size)
 
     def solve(self, top, local, cond, bot):
         """Y (K+1, m, nrhs) from the right-hand sides of the row groups (same split)."""
-        K, m = self.K, self.m
-        g = top
-        zs = []
-        for s, (lu, l21, pr, U12) in enumerate(self.stages):
-            w = np.concatenate([g, local[s], cond[s] if s < K else bot])[pr]
-            z = dtrsm(1.0, lu, w[:m], lower=1, diag=1)
-            if s < K:
-                g = w[m:] - l21 @ z
-            zs.append(z)
+        K, m, s0 = self.K, self.m, self.split
+        back_nodes = np.arange(K, s0, -1)
+        zf, gf = self.F.forward(top, local[:s0], cond[:s0])
+        zb, gb = self.B.forward(bot, local[back_nodes], cond[back_nodes - 1])
+        lu, pr = self.mid
+        w = np.concatenate([gf, local[s0], gb])[pr]
         Y = np.empty((K + 1, m, top.shape[1]))
-        Y[K] = dtrsm(1.0, self.stages[K][0], zs[K], lower=0)
-        for s in range(K - 1, -1, -1):
-            lu, _, _, U12 = self.stages[s]
-            Y[s] = dtrsm(1.0, lu, zs[s] - U12 @ Y[s + 1], lower=0)
+        Y[s0] = dtrsm(1.0, lu, dtrsm(1.0, lu, w, lower=1, diag=1), lower=0)
+        self.F.back(zf, Y[s0], Y, np.arange(s0))
+        self.B.back(zb, Y[s0], Y, back_nodes)
         return Y
 
     def solve_t(self, Ya):
         """Transpose solve: (top, local, cond, bot) parts of A^-T applied to Ya (K+1, m, r)."""
-        K, m, k0, l = self.K, self.m, self.k0, self.l
+        K, m, k0, l, s0 = self.K, self.m, self.k0, self.l, self.split
         nrhs = Ya.shape[2]
+        back_nodes = np.arange(K, s0, -1)
         acc = np.array(Ya, dtype=float)
-        zs_a = [None] * (K + 1)
-        for s in range(K):
-            lu, _, _, U12 = self.stages[s]
-            zs_a[s] = dtrsm(1.0, lu, acc[s], lower=0, trans_a=1)
-            acc[s + 1] -= U12.T @ zs_a[s]
-        zs_a[K] = dtrsm(1.0, self.stages[K][0], acc[K], lower=0, trans_a=1)
-        cond_a = np.zeros((K, self.r, nrhs))
+        # back substitutions transposed (each feeds the node it came from, ending at split)
+        zb_a = self.B.back_t(acc, back_nodes, back_nodes - 1)
+        zf_a = self.F.back_t(acc, np.arange(s0), np.arange(1, s0 + 1))
+        # the middle system transposed
+        lu, pr = self.mid
+        z_a = dtrsm(1.0, lu, acc[s0], lower=0, trans_a=1)
+        w_a = dtrsm(1.0, lu, z_a, lower=1, diag=1, trans_a=1)
+        wa = np.empty_like(w_a)
+        wa[pr] = w_a
         local_a = np.zeros((K + 1, l, nrhs))
-        g_a = bot_a = None
-        for s in range(K, -1, -1):
-            lu, l21, pr, _ = self.stages[s]
-            w_a = np.zeros((m + l21.shape[0], nrhs))
-            z_a = zs_a[s]
-            if s < K:
-                w_a[m:] = g_a
-                z_a = z_a - l21.T @ g_a
-            w_a[:m] = dtrsm(1.0, lu, z_a, lower=1, diag=1, trans_a=1)
-            wa = np.empty_like(w_a)
-            wa[pr] = w_a
-            g_a = wa[:k0]
-            local_a[s] = wa[k0:k0 + l]
-            if s < K:
-                cond_a[s] = wa[k0 + l:]
-            else:
-                bot_a = wa[k0 + l:]
-        return g_a, local_a, cond_a, bot_a
+        cond_a = np.zeros((K, self.r, nrhs))
+        local_a[s0] = wa[k0:k0 + l]
+        top_a, la, ca = self.F.forward_t(zf_a, wa[:k0])
+        local_a[:s0], cond_a[:s0] = la, ca
+        bot_a, lb, cb = self.B.forward_t(zb_a, wa[k0 + l:])
+        local_a[back_nodes], cond_a[back_nodes - 1] = lb, cb
+        return top_a, local_a, cond_a, bot_a
+
+
+def _singular(s, K):
+    return SingularInverseError(
+        'the discrete inverse-model Jacobian is singular (zero pivot at node '
+        f'{s} of {K}); check the boundary-condition selection')
 
 
 class ReducedStaircase:
