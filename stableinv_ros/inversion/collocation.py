@@ -229,7 +229,10 @@ class Discretisation:
         vals = []
         for name, pts, (ii, jj) in self._blocks:
             block = getattr(pj, name)
-            vals.append(block[pts][:, ii, jj].ravel())
+            # one gather of the pattern entries (block[pts] first would copy the
+            # whole dense (points, n, n) block: 12 MB a block at N = 10)
+            sel = slice(None) if pts.size == block.shape[0] else pts[:, None]
+            vals.append(block[sel, ii, jj].ravel())
         J0, Jf = self.bc.jacobian(P[0], P[-1])
         data = np.concatenate(vals + [self._const_vals, J0.ravel(), Jf.ravel()])
         return sp.csc_matrix((data[self._perm], self._indices, self._indptr),

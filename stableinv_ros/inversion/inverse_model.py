@@ -113,10 +113,17 @@ class InverseModel:
         q, v, w, lam, tau = self.split(X)
         model = self.model
         K, n = q.shape
-        M = model.mass_matrix(q)
         fq, fv = model.forces_jacobian(q, v, t)
-        dyn_q = (model.mass_matrix_dq(q, w) - fq
-                 - model.constraint_reaction_dq(q, lam) - model.input_matrix_dq(q, tau))
+        # the terms a model declares zero are not formed (each is a dense (K, n, n))
+        dyn_q = -fq
+        if model.constant_mass:
+            M = np.broadcast_to(model.mass_matrix(q[:1])[0], (K, n, n))
+        else:
+            M = model.mass_matrix(q)
+            dyn_q += model.mass_matrix_dq(q, w)
+        if type(model).constraint_reaction_dq is not MultibodyModel.constraint_reaction_dq:
+            dyn_q -= model.constraint_reaction_dq(q, lam)
+        dyn_q -= model.input_matrix_dq(q, tau)
         dyn_mu = -self.reaction_matrix(q)
         if self.level == 'position':
             alg_q = np.concatenate([model.constraint_jacobian(q), model.output_jacobian(q)], axis=1)
