@@ -514,8 +514,11 @@ class _Sweep:
         S = first
         M = k + l + r
         diag = np.arange(M - m)
+        # one work array for the whole sweep: getrf overwrites it, the factor keeps
+        # copies (fresh arrays per node cost page faults: the first factorisation of a
+        # process took 2.5x the next ones)
+        A = np.empty((M, 2 * m), order='F')
         for j in range(n):
-            A = np.empty((M, 2 * m), order='F')
             A[:k, :m] = S
             A[k:k + l, :m] = local[j]
             A[k + l:, :m] = piv[j]
