@@ -187,13 +187,18 @@ def marching_solve(top, cond, bot, b, K, m, d):
     return np.concatenate(ys)
 
 
+def dichotomic_system(seed, K=40, d=3):
+    """``dichotomic_abd`` with a known solution: (parts..., dense A, x_true, b, rng)."""
+    top, local, cond, bot, Adense = dichotomic_abd(K=K, d=d)
+    rng = np.random.default_rng(seed)
+    x_true = rng.normal(size=Adense.shape[0])
+    return top, local, cond, bot, Adense, x_true, Adense @ x_true, rng
+
+
 def test_staircase_is_stable_where_unpivoted_elimination_is_not():
     K, d = 40, 3
     m = 2 * d
-    top, local, cond, bot, Adense = dichotomic_abd(K=K, d=d)
-    rng = np.random.default_rng(5)
-    x_true = rng.normal(size=Adense.shape[0])
-    b = Adense @ x_true
+    top, local, cond, bot, Adense, x_true, b, rng = dichotomic_system(5, K, d)
     abd = structured.Staircase(top, local, cond, bot)
     rhs_cond = b[d:d + K * m].reshape(K, m, 1)
     Y = abd.solve(b[:d, None], np.zeros((K + 1, 0, 1)), rhs_cond, b[-d:, None])
@@ -226,10 +231,7 @@ def test_two_sided_staircase_is_gepp_from_both_ends(split):
     dense solution, and its transpose, to round-off on the dichotomic ABD matrix."""
     K, d = 40, 3
     m = 2 * d
-    top, local, cond, bot, Adense = dichotomic_abd(K=K, d=d)
-    rng = np.random.default_rng(8)
-    x_true = rng.normal(size=Adense.shape[0])
-    b = Adense @ x_true
+    top, local, cond, bot, Adense, x_true, b, rng = dichotomic_system(8, K, d)
     abd = structured.Staircase(top, local, cond, bot, split=split)
     assert abd.split == (K // 2 if split is None else split)
     Y = abd.solve(b[:d, None], np.zeros((K + 1, 0, 1)), b[d:d + K * m].reshape(K, m, 1),
