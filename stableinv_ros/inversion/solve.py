@@ -37,6 +37,7 @@ from ..models.base import MultibodyModel
 from ..results import Result
 from .boundary import build_boundary_conditions
 from .spline import knot_derivatives
+from .structured import no_huge_pages
 from .checks import (check_rate_bound, check_regular, check_smooth,  # noqa: F401
                      explain_divergence)
 from .collocation import Discretisation, SimpsonGrid
@@ -220,12 +221,13 @@ def _solve(problem: Problem) -> Result:
         report('newton', min(1.0, it / max(problem.max_iter, 1)))
 
     try:
-        X, rep, lu, D = newton(disc.residual, disc.jacobian, X0, tol=problem.tol,
-                               max_iter=problem.max_iter, progress=progress,
-                               name=f'stable inversion of {problem.model.name}',
-                               weights=step_weights(inv, grid),
-                               error_of=newton_error(inv, grid),
-                               structure=disc.block_structure())
+        with no_huge_pages():   # structured.no_huge_pages: first-touch cost, not TLB
+            X, rep, lu, D = newton(disc.residual, disc.jacobian, X0, tol=problem.tol,
+                                   max_iter=problem.max_iter, progress=progress,
+                                   name=f'stable inversion of {problem.model.name}',
+                                   weights=step_weights(inv, grid),
+                                   error_of=newton_error(inv, grid),
+                                   structure=disc.block_structure())
     except ConvergenceError as exc:
         # Best diagnostic: does the last iterate run into the singular inverse?
         if exc.last is not None and np.all(np.isfinite(exc.last)):

@@ -133,6 +133,31 @@ class single_blas_thread:
         return False
 
 
+class no_huge_pages:
+    """Context: numpy does not ask for transparent huge pages for the arrays made inside.
+
+    Where the kernel defragments on a huge-page fault (THP ``defrag = madvise``, a common
+    default), the first factorisation of a process waited in direct compaction: ANCF
+    N = 10, first factor 0.58-0.82 s against 0.44-0.46 s without (the later ones equal,
+    0.29-0.44 s either way: streamed once, the blocks gain nothing from huge pages).
+    A process-wide numpy flag, restored on exit; where numpy lacks it this does nothing.
+    """
+
+    def __enter__(self):
+        try:
+            from numpy._core.multiarray import _set_madvise_hugepage
+        except ImportError:
+            _set_madvise_hugepage = None
+        self._set = _set_madvise_hugepage
+        self._prev = self._set(False) if self._set is not None else None
+        return self
+
+    def __exit__(self, *exc):
+        if self._set is not None:
+            self._set(self._prev)
+        return False
+
+
 class StructureError(ValueError):
     """The matrix does not have the layout the structured solver needs."""
 
@@ -826,6 +851,11 @@ def _perm_from_ipiv(ipiv, M):
 
 def factor(J, D, st: BlockStructure) -> StructuredLU:
     """Structured factor of diag(D) J (J sparse in the ``st`` layout)."""
+    with no_huge_pages():
+        return _factor(J, D, st)
+
+
+def _factor(J, D, st):
     if J.format != 'csc':
         J = J.tocsc()
     dest = st.destinations(J.indices, J.indptr)
