@@ -38,10 +38,12 @@ that answers each ``/clock`` tick with one command (player_node with
 use_sim_time at rate = 1/``step``) is met exactly however busy the machine is.
 When a stream begins, the plant first holds time until the commands answering
 the ticks it published while running free have all arrived (20 ms of silence),
-so that every later command is the answer to the latest tick. A step that comes
-more than min(one step, 1 ms) late (a lockstep wait, a thread that woke late)
-restarts the pacing from now instead of catching up in a burst of ticks; with
-stamped commands (sent ahead) a step up to LATE_LIMIT_STAMPED late is caught up.
+so that every later command is the answer to the latest tick; pacing goes on from
+the end of that hold. In a stream (lockstep, or stamped commands sent ahead) a step
+up to LATE_LIMIT_STAMPED late (a lockstep wait, a thread that woke late) is caught
+up: the next steps follow at once until sim time is back on the wall clock. Later
+than that, and outside a stream later than min(one step, 1 ms), the pacing
+restarts from now.
 
 Idle: at rest under a zero command and with no lockstep stream, nothing changes;
 the plant does not integrate and ticks only every ``publish_period`` (a command
@@ -92,8 +94,9 @@ from ._rt import PRIORITY_HELP, realtime_node, set_fifo, set_ordinary
 
 ENTER_SILENCE = 0.02  # [s] wall time without commands that ends the entry hold
 LATE_LIMIT = 1e-3     # [s] wall time: later than this (or a step) restarts the pacing
-#: with stamped commands (sent ahead) a late step is caught up: no tick is answered one
-#: by one, so a short burst of steps is harmless; only a longer stall restarts the pacing
+#: in a stream (lockstep or stamped commands) a late step is caught up: sim time is what
+#: the commands follow, so a short burst of steps is harmless; only a longer stall
+#: restarts the pacing
 LATE_LIMIT_STAMPED = 0.05
 COMMAND_DEPTH = 100   # reliable KEEP_LAST queue of the command subscription
 STOP_SLICE = 0.1      # [s] longest wait for a command between two looks at the stop flag
@@ -324,6 +327,7 @@ class PlantNode(Node):
                     continue
             elif rtf > 0 and due - now > 0:
                 self._sleep_until(due)
+            held = False
             if lockstep and self._streaming:
                 if self._entering:
                     # The first commands of a stream answer ticks published while the plant
@@ -333,6 +337,7 @@ class PlantNode(Node):
                     # the end of this step's sleep: that made the first period 30 ms at
                     # 100 Hz instead of ~20).
                     self._entering = False
+                    held = True       # the hold is not lateness: pace on from its end
                     while True:
                         left = self._last_cmd_wall + ENTER_SILENCE - time.monotonic()
                         if left <= 0:
@@ -365,12 +370,16 @@ class PlantNode(Node):
                 # (measured: > 8 s).
                 self._cmd_exec.spin_once(timeout_sec=0.0)
                 time.sleep(0)
-            elif now - due > (LATE_LIMIT_STAMPED if self._latest_stamp > -np.inf
-                              else min(span / rtf, LATE_LIMIT)):
-                # Late (a wait for the command, a thread that woke late): this step
-                # happens now and the next one a step from now. Catching up instead
-                # would publish the next ticks early or in a burst, and the player
-                # answers each tick, so every tick off its period is a command off it.
+            elif held or now - due > (LATE_LIMIT_STAMPED if self._latest_stamp > -np.inf
+                                      or (lockstep and self._streaming)
+                                      else min(span / rtf, LATE_LIMIT)):
+                # Late by more than the limit (or after the entry hold): this step
+                # happens now and the next one a step from now. In a stream (lockstep or
+                # stamped commands) a step up to LATE_LIMIT_STAMPED late is caught up
+                # instead: sim time is what the commands follow, each tick is still
+                # answered by its own command, and a lockstep that never caught up
+                # drifted behind the wall clock for good (RTF mean 0.92-0.975). Outside
+                # a stream a tick is a wall-clock tick: there a late one restarts.
                 anchor_wall, anchor_sim = now, self._sim.t + span
             self._cmd_event.clear()
             try:
