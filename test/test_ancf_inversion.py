@@ -442,3 +442,15 @@ def test_zero_dynamics_of_20_elements_resolved_and_40_refused_clearly():
     assert zd.slowest_hyperbolic_rate == pytest.approx(29.871, abs=1e-3)
     with pytest.raises(SingularInverseError, match='not resolved in double precision'):
         zero_dynamics(InverseModel(make_model({'elements': 40}), z_d), 0.0)
+
+
+def test_cli_says_when_newton_stops_at_the_round_off_floor(tmp_path, capsys):
+    """The eigenspace conditions on ANCF N = 2 (condition ~1e16): the error estimate
+    levels off above xtol, and the summary says u_ffw is settled only to about that."""
+    rc = cli_main(['solve', 'ancf', '--elements', '2', '--bc', 'original',
+                   '--out', str(tmp_path / 'r.npz')])
+    assert rc == 0
+    line = next(ln for ln in capsys.readouterr().out.splitlines() if 'Newton:' in ln)
+    est = float(line.split('error estimate ')[1].split()[0])
+    assert 1e-9 < est < 1e-5
+    assert 'round-off floor' in line

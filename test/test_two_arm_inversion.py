@@ -237,6 +237,19 @@ def test_cli_solve_writes_the_contract(tmp_path, capsys):
     assert np.all(np.isfinite(r.u))
 
 
+def test_cli_solve_prints_newtons_error_estimate(tmp_path, capsys):
+    rc = cli_main(['solve', 'two-arm', '--out', str(tmp_path / 'r.npz')])
+    assert rc == 0
+    line = next(ln for ln in capsys.readouterr().out.splitlines() if 'Newton:' in ln)
+    est = float(line.split('error estimate ')[1].split(';')[0].split()[0])
+    assert est <= 1e-9 and 'round-off floor' not in line      # settled below xtol
+    rc = cli_main(['solve', 'two-arm', '--out', str(tmp_path / 'r.npz'), '--json'])
+    summary = json.loads(capsys.readouterr().out)
+    assert summary['newton_error_estimate'] == pytest.approx(est, rel=0.05)
+    assert summary['newton_xtol'] == pytest.approx(1e-9)
+    assert summary['newton_factorisations'] >= 1
+
+
 def test_cli_plots(tmp_path):
     rc = cli_main(['solve', 'two-arm', '--out', str(tmp_path / 'r.npz'), '--plot',
                    str(tmp_path / 'p')])

@@ -42,6 +42,7 @@ def summary(res) -> dict:
         'newton_factorisations': m['newton']['factorisations'],
         # Newton's estimate of the error left in u_ffw and q (relative; README "Newton")
         'newton_error_estimate': m['newton'].get('error_estimate'),
+        'newton_xtol': m['newton'].get('xtol'),
         'solve_time_s': m['solve_time_s'],
         'slowest_hyperbolic_rate': zd['slowest_hyperbolic_rate'],
         # the slowest hyperbolic pair sets the horizon (two-link: the only pair)
@@ -78,11 +79,14 @@ def run(args) -> int:
         print(f"  zero dynamics: {s['n_unstable']} unstable, {s['n_stable']} stable, "
               f"{s['n_centre']} centre eigenvalues; slowest hyperbolic lambda_u = "
               f"{s['lambda_u']:.4f} 1/s, lambda_s = {s['lambda_s']:.4f} 1/s")
-        err = s['newton_error_estimate']
+        err, xtol = s['newton_error_estimate'], s['newton_xtol']
+        floor = err is not None and xtol is not None and err > xtol
         print(f"  Newton: {s['newton_iterations']} iterations "
               f"({s['newton_factorisations']} factorisations), residuals "
               + ' '.join(f'{r:.1e}' for r in s['newton_residuals'])
               + ('' if err is None else f"; error estimate {err:.1e}")
+              + (f" (above xtol {xtol:.0e}: the round-off floor of this system, u_ffw is "
+                 "settled only to about that)" if floor else '')
               + f"; {s['solve_time_s']:.3f} s")
         cond = s['condition_estimate']
         print(f"  max|u_ffw| = {s['max_abs_u']:.5g}; servo error at midpoints "

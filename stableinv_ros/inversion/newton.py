@@ -79,6 +79,8 @@ class NewtonReport:
     error_estimate: float | None = None
     #: per accepted step: True where it reused an older factor (chord step)
     chord: list = field(default_factory=list)
+    #: the error-based tolerance used; an error_estimate above it is the round-off floor
+    xtol: float | None = None
 
     def as_dict(self) -> dict:
         return {'iterations': self.iterations, 'factorisations': self.factorisations,
@@ -86,7 +88,8 @@ class NewtonReport:
                 'damping': self.damping, 'time_s': self.time_s,
                 'factor_time_s': self.factor_time_s, 'correction': self.correction,
                 'reason': self.reason, 'linear_solver': self.linear_solver,
-                'error_estimate': self.error_estimate, 'chord': self.chord}
+                'error_estimate': self.error_estimate, 'chord': self.chord,
+                'xtol': self.xtol}
 
 
 #: keep the LU factor for the next step while a full step contracts at least this much
@@ -160,7 +163,7 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
     t_start = time.perf_counter()
     if xtol is None:
         xtol = XTOL_PER_TOL * tol
-    rep = NewtonReport()
+    rep = NewtonReport(xtol=float(xtol))
     X = np.array(X0, dtype=float)
     F = residual(X)
     if not np.all(np.isfinite(F)):
