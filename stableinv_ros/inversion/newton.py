@@ -75,7 +75,8 @@ class NewtonReport:
     reason: str = ''
     #: the linear solver used: 'structured', 'superlu' or 'superlu (fallback: why)'
     linear_solver: str = 'superlu'
-    #: max over q, v of |simplified Newton correction| / (1 + |x|) at the last iterate
+    #: ``error_of`` of the simplified Newton correction at the last iterate (solve: the
+    #: relative change of u_ffw and q); None when the residual never fell below tol
     error_estimate: float | None = None
     #: per accepted step: True where it reused an older factor (chord step)
     chord: list = field(default_factory=list)

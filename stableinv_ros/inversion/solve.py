@@ -221,7 +221,9 @@ def _solve(problem: Problem) -> Result:
         report('newton', min(1.0, it / max(problem.max_iter, 1)))
 
     try:
-        with no_huge_pages():   # structured.no_huge_pages: first-touch cost, not TLB
+        # numpy without transparent huge pages here: their first touch (direct
+        # compaction) cost more than they gain (structured.no_huge_pages)
+        with no_huge_pages():
             X, rep, lu, D = newton(disc.residual, disc.jacobian, X0, tol=problem.tol,
                                    max_iter=problem.max_iter, progress=progress,
                                    name=f'stable inversion of {problem.model.name}',
