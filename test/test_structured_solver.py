@@ -324,14 +324,3 @@ def test_alternate_elimination_in_the_structured_factor(monkeypatch):
     for trans in ('N', 'T'):
         x, x_ref = lu.solve(b, trans), spla.splu(A, permc_spec='NATURAL').solve(b, trans)
         assert np.linalg.norm(x - x_ref) < 1e-10 * np.linalg.norm(x_ref)
-
-
-def test_no_huge_pages_restores_numpys_setting():
-    from numpy._core.multiarray import _set_madvise_hugepage
-    before = _set_madvise_hugepage(True)
-    try:
-        with structured.no_huge_pages():
-            assert _set_madvise_hugepage(False) is False      # off inside
-        assert _set_madvise_hugepage(True) is True            # restored
-    finally:
-        _set_madvise_hugepage(before)

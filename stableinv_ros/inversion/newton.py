@@ -203,6 +203,9 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
     while it < max_iter:
         if fresh:
             if lu is not None:
+                # the old factor goes before the new one is built: one factor's
+                # memory less at the peak (0.15 GB at N = 10), faulted in once less
+                lu = None
                 J = jacobian(X)
             tf0 = time.perf_counter()
             if structured:

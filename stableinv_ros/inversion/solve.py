@@ -37,7 +37,7 @@ from ..models.base import MultibodyModel
 from ..results import Result
 from .boundary import build_boundary_conditions
 from .spline import knot_derivatives
-from .structured import no_huge_pages
+from .allocation import keep_freed_memory, no_huge_pages
 from .checks import (check_rate_bound, check_regular, check_smooth,  # noqa: F401
                      explain_divergence)
 from .collocation import Discretisation, SimpsonGrid
@@ -221,9 +221,9 @@ def _solve(problem: Problem) -> Result:
         report('newton', min(1.0, it / max(problem.max_iter, 1)))
 
     try:
-        # numpy without transparent huge pages here: their first touch (direct
-        # compaction) cost more than they gain (structured.no_huge_pages)
-        with no_huge_pages():
+        # freed blocks reused, not faulted in again at every factorisation; no
+        # transparent huge pages (their direct compaction cost more than they gain)
+        with no_huge_pages(), keep_freed_memory():
             X, rep, lu, D = newton(disc.residual, disc.jacobian, X0, tol=problem.tol,
                                    max_iter=problem.max_iter, progress=progress,
                                    name=f'stable inversion of {problem.model.name}',

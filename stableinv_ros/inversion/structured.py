@@ -74,6 +74,7 @@ from scipy.linalg.blas import dtrsm
 from scipy.linalg.lapack import dgetrf, dlaswp
 
 from ..errors import SingularInverseError
+from .allocation import no_huge_pages
 
 #: growth factor (largest |entry| of the factors over the largest of the row-scaled
 #: Jacobian) above which the structured factor is refused and Newton falls back to SuperLU
@@ -130,31 +131,6 @@ class single_blas_thread:
     def __exit__(self, *exc):
         for fn, prev in self._prev:
             fn(prev)
-        return False
-
-
-class no_huge_pages:
-    """Context: numpy does not ask for transparent huge pages for the arrays made inside.
-
-    Where the kernel defragments on a huge-page fault (THP ``defrag = madvise``, a common
-    default), the first factorisation of a process waited in direct compaction: ANCF
-    N = 10, first factor 0.58-0.82 s against 0.44-0.46 s without (the later ones equal,
-    0.29-0.44 s either way: streamed once, the blocks gain nothing from huge pages).
-    A process-wide numpy flag, restored on exit; where numpy lacks it this does nothing.
-    """
-
-    def __enter__(self):
-        try:
-            from numpy._core.multiarray import _set_madvise_hugepage
-        except ImportError:
-            _set_madvise_hugepage = None
-        self._set = _set_madvise_hugepage
-        self._prev = self._set(False) if self._set is not None else None
-        return self
-
-    def __exit__(self, *exc):
-        if self._set is not None:
-            self._set(self._prev)
         return False
 
 

@@ -1,0 +1,113 @@
+"""How a solve gets its memory: two process-wide allocator settings, each a context
+manager that is restored on exit (README "Memory").
+
+A Newton solve of the ANCF arm allocates and frees the same large arrays at every
+factorisation (N = 10: the scattered Jacobian, ~40 MB of condensing blocks, the
+factor). By default glibc serves every block above 128 KiB with a fresh mmap and
+returns it with munmap on free, and numpy asks for transparent huge pages on blocks
+of 4 MiB and more, so each factorisation faults the same memory in again, page by
+page (on this machine, a virtual machine, a page fault is expensive).
+
+* ``keep_freed_memory``: glibc keeps the freed blocks in its heap while the solve
+  runs and hands them to the next allocation, already mapped; at the end the free
+  memory goes back to the kernel (``malloc_trim``). ANCF N = 10: 1.6-2.0 s ->
+  1.3-1.5 s per solve (benchmarks/invert_ancf.py).
+* ``no_huge_pages``: numpy does not madvise huge pages; with THP ``defrag = madvise``
+  (a common default) the first factorisation of a process waited in direct
+  compaction (N = 10, first factor 0.58-0.82 s against 0.44-0.46 s without).
+
+Neither changes a number the solver computes. Where the C library is not glibc, or
+numpy lacks its flag, the context does nothing.
+"""
+from __future__ import annotations
+
+import ctypes
+import threading
+
+#: glibc mallopt parameters (malloc.h)
+_M_TRIM_THRESHOLD = -1
+_M_MMAP_THRESHOLD = -3
+#: glibc's initial M_TRIM_THRESHOLD and M_MMAP_THRESHOLD (128 KiB), restored on exit
+GLIBC_DEFAULT_THRESHOLD = 128 * 1024
+#: inside ``keep_freed_memory``: blocks up to this size come from the heap, and up to
+#: this much free memory stays at its top
+HEAP_THRESHOLD = 1 << 30
+
+
+def _glibc():
+    """(mallopt, malloc_trim) of the process's C library, or None where it is not glibc."""
+    try:
+        libc = ctypes.CDLL(None)
+        mallopt, trim = libc.mallopt, libc.malloc_trim
+    except (OSError, AttributeError):
+        return None
+    mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
+    trim.argtypes, trim.restype = [ctypes.c_size_t], ctypes.c_int
+    return mallopt, trim
+
+
+class keep_freed_memory:
+    """Context: freed blocks stay in glibc's heap for reuse while the solve runs.
+
+    Process-wide and reentrant (nested solves, solves in several threads: the
+    outermost exit restores). On exit M_MMAP_THRESHOLD and M_TRIM_THRESHOLD go back
+    to glibc's initial 128 KiB (glibc has no getter; an explicit value also ends its
+    dynamic threshold, which only ever raises it from there) and ``malloc_trim(0)``
+    returns the free memory, so the process does not keep its peak.
+    """
+
+    _lib = False            # not looked up yet
+    _depth = 0
+    _lock = threading.Lock()
+
+    @classmethod
+    def _glibc(cls):
+        if cls._lib is False:
+            cls._lib = _glibc()
+        return cls._lib
+
+    def __enter__(self):
+        lib = self._glibc()
+        with self._lock:
+            if lib is not None and keep_freed_memory._depth == 0:
+                mallopt, _ = lib
+                mallopt(_M_MMAP_THRESHOLD, HEAP_THRESHOLD)
+                mallopt(_M_TRIM_THRESHOLD, HEAP_THRESHOLD)
+            keep_freed_memory._depth += 1
+        return self
+
+    def __exit__(self, *exc):
+        lib = self._glibc()
+        with self._lock:
+            keep_freed_memory._depth -= 1
+            if lib is not None and keep_freed_memory._depth == 0:
+                mallopt, trim = lib
+                mallopt(_M_MMAP_THRESHOLD, GLIBC_DEFAULT_THRESHOLD)
+                mallopt(_M_TRIM_THRESHOLD, GLIBC_DEFAULT_THRESHOLD)
+                trim(0)
+        return False
+
+
+class no_huge_pages:
+    """Context: numpy does not ask for transparent huge pages for the arrays made inside.
+
+    Where the kernel defragments on a huge-page fault (THP ``defrag = madvise``, a common
+    default), the first factorisation of a process waited in direct compaction: ANCF
+    N = 10, first factor 0.58-0.82 s against 0.44-0.46 s without (the later ones equal,
+    0.29-0.44 s either way: streamed once, the blocks gain nothing from huge pages).
+    A process-wide numpy flag, restored on exit; where numpy lacks it this does nothing.
+    """
+
+    def __enter__(self):
+        try:
+            from numpy._core.multiarray import _set_madvise_hugepage
+        except ImportError:
+            _set_madvise_hugepage = None
+        self._set = _set_madvise_hugepage
+        self._prev = self._set(False) if self._set is not None else None
+        return self
+
+    def __exit__(self, *exc):
+        if self._set is not None:
+            self._set(self._prev)
+        return False
