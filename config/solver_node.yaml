@@ -40,3 +40,4 @@ solver_node:
     u_max: 0.0              # actuator limit on |u_ffw| [rad/s or N m]; 0 = none
     cache_dir: ''           # '' = ~/.cache/stableinv_ros
     use_cache: true
+    keep_memory: true       # a solve's freed memory stays mapped for the next request

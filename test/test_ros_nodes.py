@@ -210,6 +210,24 @@ def test_compute_publishes_a_latched_feedforward_and_caches_it(ros_context, spin
     fresh.destroy_node()
 
 
+def test_solver_keeps_freed_memory_for_its_life_unless_told_not_to(ros_context, tmp_path):
+    """keep_memory (default true) holds inversion.allocation.keep_freed_memory from the
+    node's start to destroy_node: between its solves freed blocks stay in the heap."""
+    from stableinv_ros.inversion.allocation import keep_freed_memory
+    depth = keep_freed_memory._depth
+    keeping = _solver(ros_context, tmp_path)
+    assert keep_freed_memory._depth == depth + 1
+    ok, text = keeping.compute()
+    assert ok, text
+    assert keep_freed_memory._depth == depth + 1          # the solve's own context nests
+    not_keeping = _solver(ros_context, tmp_path, keep_memory=False)
+    assert keep_freed_memory._depth == depth + 1
+    assert not_keeping.get_parameter('keep_memory').value is False
+    not_keeping.destroy_node()
+    keeping.destroy_node()
+    assert keep_freed_memory._depth == depth
+
+
 def test_second_request_during_a_solve_is_busy_and_parameters_still_answer(
         ros_context, spinner, tmp_path):
     import rclpy

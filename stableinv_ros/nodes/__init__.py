@@ -6,7 +6,7 @@ node           interface
 solver_node    srv ``~/compute`` (std_srvs/Trigger); pub ``~/feedforward``
                (trajectory_msgs/JointTrajectory, latched), ``/diagnostics``;
                parameters: the problem table of ``stableinv_ros.params`` + cache_dir,
-               use_cache
+               use_cache, keep_memory
 plant_node     sub ``/velocity_controller/commands`` (ANCF) or
                ``/effort_controller/commands`` (two-link), std_msgs/Float64MultiArray;
                pub ``/clock``, ``/joint_states``, ``~/output`` (sensor_msgs/JointState,

@@ -2,8 +2,9 @@
 
 Parameters: every problem parameter of ``stableinv_ros.params`` (model, elements,
 z_start_deg, z_end_deg, duration, bc, pre, post, step, tol, max_iter, u_max, ...)
-with its range in the descriptor, plus ``cache_dir`` ('' = ``~/.cache/stableinv_ros``) and
-``use_cache``. Out-of-range or wrong-type sets are refused with the reason.
+with its range in the descriptor, plus ``cache_dir`` ('' = ``~/.cache/stableinv_ros``),
+``use_cache`` and ``keep_memory`` (read-only: the memory a solve frees stays mapped for
+the next request). Out-of-range or wrong-type sets are refused with the reason.
 
 Service ``~/compute`` (std_srvs/Trigger): solves with the current parameters. The
 solve runs in its own executor thread, so parameter services keep answering; a
@@ -43,6 +44,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from .. import params as P
 from ..errors import ParameterError, StableInvError
+from ..inversion.allocation import keep_freed_memory
 from ..params import Param
 from ..recording.cache import ResultCache, summary_line
 from ..recording.convert import result_to_trajectory
@@ -57,6 +59,10 @@ NODE_PARAMS = (
           group='solver'),
     Param('use_cache', bool, True, help='answer identical requests from the cache',
           group='solver'),
+    Param('keep_memory', bool, True,
+          help='keep the memory a solve frees for the next solve (no page faults on '
+               'it: later solves ~20 % faster; the process keeps its peak, 0.47 GB '
+               'after a 10-element solve against 0.17 GB)', group='solver'),
 )
 
 
@@ -64,7 +70,7 @@ class SolverNode(Node):
     def __init__(self, **kwargs):
         super().__init__('solver_node', **kwargs)
         self._table = declare(self, [P.get(n) for n in PROBLEM] + list(NODE_PARAMS),
-                             read_only=('cache_dir',))
+                             read_only=('cache_dir', 'keep_memory'))
         self._busy = threading.Lock()
         self._group = ReentrantCallbackGroup()
         self._pub = self.create_publisher(JointTrajectory, '~/feedforward', LATCHED)
@@ -77,6 +83,10 @@ class SolverNode(Node):
         self._cache = ResultCache(self.get_parameter('cache_dir').value or None)
         self.last_result = None
         self.solves = 0
+        # held for the node's life: a solve's freed blocks stay mapped for the next
+        # request (inversion/allocation.py; each solve alone returns them at its end)
+        self._memory = (keep_freed_memory().__enter__()
+                        if self.get_parameter('keep_memory').value else None)
         self._diagnose(DiagnosticStatus.OK, 'idle', 'waiting for ~/compute')
 
     def problem_values(self) -> dict:
@@ -167,6 +177,12 @@ class SolverNode(Node):
             return False, reason
         finally:
             self._busy.release()
+
+    def destroy_node(self):
+        if self._memory is not None:
+            self._memory.__exit__(None, None, None)
+            self._memory = None
+        return super().destroy_node()
 
     def _on_compute(self, request, response):
         response.success, response.message = self.compute()
