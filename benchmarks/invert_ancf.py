@@ -16,7 +16,8 @@ own; the import-only baseline of such a subprocess is printed for comparison.
 
 1. Default settings (bc='approx', automatic dT, h = 0.01 s, 0 -> 30 deg in 1 s) for
    N = 4 and N = 10: wall time of ``solve`` (initial guess included), Newton
-   iterations and factorisations, unknowns, LU fill, ru_maxrss; tracemalloc peak
+   iterations and factorisations, unknowns, LU fill, ru_maxrss; the later solves of
+   the same process with the memory kept (the solver node's requests); tracemalloc peak
    (Python-level allocations, numpy arrays included; SuperLU's own memory is not
    seen by tracemalloc) in a second subprocess, because tracing slows the run.
 2. Horizon: N = 4, dT = pre = post = 0.25, 0.5, 1, 2 s: time per grid point.
@@ -38,11 +39,13 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+#: section 1: solves timed after the first in the same process (the solver node's case)
+LATER = 2
 
 
 # -- one case, in the child process ----------------------------------------------------
 def run_case(elements: int, dT: float, trace: bool, solver: str = 'auto',
-             profile: bool = False) -> dict:
+             profile: bool = False, later: int = 0) -> dict:
     import resource
     import time
     import tracemalloc
@@ -83,8 +86,23 @@ def run_case(elements: int, dT: float, trace: bool, solver: str = 'auto',
     peak = tracemalloc.get_traced_memory()[1] if trace else None
     if trace:
         tracemalloc.stop()
+    later_s = []
+    if later:
+        # the solver node's later requests: it holds keep_freed_memory for its life
+        # (a tree without inversion/allocation.py just solves again)
+        try:
+            from stableinv_ros.inversion.allocation import keep_freed_memory
+        except ImportError:
+            from contextlib import nullcontext as keep_freed_memory
+        with keep_freed_memory():
+            for _ in range(later + 1):       # the first one maps the memory it keeps
+                t = time.perf_counter()
+                solve(problem)
+                later_s.append(time.perf_counter() - t)
+        later_s = later_s[1:]
     m, nw = res.meta, res.meta['newton']
-    return {'elements': elements, 'pre': m['pre'], 'points': int(res.t.size),
+    return {'later_s': later_s,
+            'elements': elements, 'pre': m['pre'], 'points': int(res.t.size),
             'unknowns': m['unknowns'], 'lu_nnz': m['lu_nnz'], 'wall_s': wall,
             'setup_s': m.get('setup_time_s'), 'newton_s': nw['time_s'],
             'factor_s': nw['factor_time_s'], 'iterations': nw['iterations'],
@@ -124,11 +142,11 @@ def best(args: list, repeat: int, tree: Path = ROOT) -> dict:
     return r
 
 
-def pair(args: list, repeat: int):
+def pair(args: list, repeat: int, extra: tuple = ()):
     """The same case with the structured solver and with SuperLU: (structured, superlu, du)."""
     import numpy as np
-    a = best(args + ['auto'], repeat)
-    b = best(args + ['superlu'], repeat)
+    a = best(args + ['auto', *extra], repeat)
+    b = best(args + ['superlu', *extra], repeat)
     ua, ub = np.array(a.pop('u')), np.array(b.pop('u'))
     du = float(np.linalg.norm(ua - ub) / np.linalg.norm(ub))
     if a['linear_solver'] != 'structured':
@@ -182,7 +200,7 @@ def main(argv=None) -> int:
           f"{'du_ffw':>8} {'S nnz':>9} {'LU nnz':>9} {'S rss':>6} {'LU rss':>6} {'target':>12}")
     targets = {4: 0.15, 10: 0.5}
     for N in ((4,) if a.quick else (4, 10)):
-        r, q, du = pair([N, -1.0, False], a.repeat)
+        r, q, du = pair([N, -1.0, False], a.repeat, (False, LATER))
         tgt = targets[N]
         print(f"{N:>3} {r['pre']:>5.2f} {r['unknowns']:>9} {r['iterations']:>3} "
               f"{r['factorisations']:>4} {r['wall_s']:>8.3f} {q['wall_s']:>9.3f} "
@@ -190,16 +208,22 @@ def main(argv=None) -> int:
               f"{one_lu(q) / one_lu(r):>6.1f} {du:>8.1e} {r['lu_nnz']:>9} {q['lu_nnz']:>9} "
               f"{r['rss_peak_mib']:>6.0f} {q['rss_peak_mib']:>6.0f} "
               f"{'<= %.2f s: ' % tgt + ('met' if r['wall_s'] <= tgt else 'NOT met'):>12}")
+        print(f"    later solves in the same process, memory kept (as the solver node): "
+              f"structured {min(r['later_s']):.3f} s, SuperLU {min(q['later_s']):.3f} s "
+              f"(best of {LATER} x {a.repeat})")
         if (r['iterations'], r['factorisations']) != (q['iterations'], q['factorisations']):
             print(f"    note: SuperLU path took {q['iterations']} it, {q['factorisations']} fact")
         note_attempts(r)
         if a.before is not None:
             import numpy as np
-            b = best([N, -1.0, False, 'default'], a.repeat, a.before.resolve())
+            b = best([N, -1.0, False, 'default', False, LATER], a.repeat, a.before.resolve())
             ub, ur = np.array(b.pop('u')), np.array(child([N, -1.0, False, 'auto'])['u'])
             print(f"    old path ({a.before}, its default solver {b['linear_solver']}): "
                   f"{b['iterations']} it, {b['factorisations']} fact, wall {b['wall_s']:.3f} s; "
-                  f"old / new {b['wall_s'] / r['wall_s']:.2f}; u_ffw old vs new "
+                  f"old / new {b['wall_s'] / r['wall_s']:.2f}; later solves "
+                  f"{min(b['later_s']):.3f} s, old / new "
+                  f"{min(b['later_s']) / min(r['later_s']):.2f}; "
+                  f"u_ffw old vs new "
                   f"{np.abs(ub - ur).max() / np.abs(ur).max():.1e} (max, relative)")
 
     print('\n2. horizon: N = 4, pre = post = dT (times per factorisation: one LU)')
