@@ -89,9 +89,9 @@ def run_case(elements: int, dT: float, trace: bool, solver: str = 'auto',
     later_s = []
     if later:
         # the solver node's later requests: it holds keep_freed_memory for its life
-        # (a tree without inversion/allocation.py just solves again)
+        # (a tree without inversion/runtime.py just solves again)
         try:
-            from stableinv_ros.inversion.allocation import keep_freed_memory
+            from stableinv_ros.inversion.runtime import keep_freed_memory
         except ImportError:
             from contextlib import nullcontext as keep_freed_memory
         with keep_freed_memory():

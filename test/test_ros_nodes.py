@@ -211,9 +211,9 @@ def test_compute_publishes_a_latched_feedforward_and_caches_it(ros_context, spin
 
 
 def test_solver_keeps_freed_memory_for_its_life_unless_told_not_to(ros_context, tmp_path):
-    """keep_memory (default true) holds inversion.allocation.keep_freed_memory from the
+    """keep_memory (default true) holds inversion.runtime.keep_freed_memory from the
     node's start to destroy_node: between its solves freed blocks stay in the heap."""
-    from stableinv_ros.inversion.allocation import keep_freed_memory
+    from stableinv_ros.inversion.runtime import keep_freed_memory
     depth = keep_freed_memory._depth
     keeping = _solver(ros_context, tmp_path)
     assert keep_freed_memory._depth == depth + 1

@@ -37,7 +37,7 @@ from ..models.base import MultibodyModel
 from ..results import Result
 from .boundary import build_boundary_conditions
 from .spline import knot_derivatives
-from .allocation import keep_freed_memory, no_huge_pages
+from .runtime import keep_freed_memory, no_huge_pages, single_blas_thread
 from .checks import (check_rate_bound, check_regular, check_smooth,  # noqa: F401
                      explain_divergence)
 from .collocation import Discretisation, SimpsonGrid
@@ -190,6 +190,7 @@ def solve(problem: Problem) -> Result:
                            + '\n  '.join(errors))
 
 
+@single_blas_thread()     # small dense blocks: OpenBLAS threads only cost (runtime.py)
 def _solve(problem: Problem) -> Result:
     """One attempt with the initial guess the problem names."""
     t_start = time.perf_counter()

@@ -74,7 +74,7 @@ from scipy.linalg.blas import dtrsm
 from scipy.linalg.lapack import dgetrf, dlaswp, dtrtrs
 
 from ..errors import SingularInverseError
-from .allocation import no_huge_pages
+from .runtime import no_huge_pages, single_blas_thread
 
 #: growth factor (largest |entry| of the factors over the largest of the row-scaled
 #: Jacobian) above which the structured factor is refused and Newton falls back to SuperLU
@@ -91,47 +91,6 @@ TWO_SIDED_MIN = 16
 #: layouts whose destination maps are kept (``BlockStructure.destinations``)
 DEST_CACHE_SIZE = 4
 _DEST_CACHE: dict = {}
-
-
-class single_blas_thread:
-    """Context: OpenBLAS single-threaded for the calling thread (``openblas_set_num_threads_local``).
-
-    The blocks here are small (nx <= a few hundred) and the staircase is a chain of
-    K short LAPACK calls: threads buy nothing, and with every core busy (ROS nodes
-    beside the solver) OpenBLAS's thread hand-offs made one factorisation 5x slower.
-    Every OpenBLAS copy loaded in the process (numpy's and scipy's) is set; where
-    none is found this does nothing.
-    """
-
-    _setters = None
-
-    @classmethod
-    def _find(cls):
-        if cls._setters is None:
-            import ctypes
-            setters = []
-            try:
-                with open('/proc/self/maps') as f:
-                    paths = sorted({line.split()[-1] for line in f
-                                    if 'openblas' in line and '.so' in line.split()[-1]})
-                for path in paths:
-                    fn = getattr(ctypes.CDLL(path), 'openblas_set_num_threads_local', None)
-                    if fn is not None:
-                        fn.argtypes, fn.restype = [ctypes.c_int], ctypes.c_int
-                        setters.append(fn)
-            except OSError:
-                setters = []
-            cls._setters = setters
-        return cls._setters
-
-    def __enter__(self):
-        self._prev = [(fn, fn(1)) for fn in self._find()]
-        return self
-
-    def __exit__(self, *exc):
-        for fn, prev in self._prev:
-            fn(prev)
-        return False
 
 
 class StructureError(ValueError):

@@ -44,7 +44,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from .. import params as P
 from ..errors import ParameterError, StableInvError
-from ..inversion.allocation import keep_freed_memory
+from ..inversion.runtime import keep_freed_memory
 from ..params import Param
 from ..recording.cache import ResultCache, summary_line
 from ..recording.convert import result_to_trajectory
@@ -84,7 +84,7 @@ class SolverNode(Node):
         self.last_result = None
         self.solves = 0
         # held for the node's life: a solve's freed blocks stay mapped for the next
-        # request (inversion/allocation.py; each solve alone returns them at its end)
+        # request (inversion/runtime.py; each solve alone returns them at its end)
         self._memory = (keep_freed_memory().__enter__()
                         if self.get_parameter('keep_memory').value else None)
         self._diagnose(DiagnosticStatus.OK, 'idle', 'waiting for ~/compute')

@@ -1,8 +1,10 @@
-"""The allocator settings of a solve (``inversion/allocation.py``): what they switch,
+"""The process settings a solve runs under (``inversion/runtime.py``): what they switch,
 that they are restored, and that they change no number.
 
 glibc's mallinfo2 counts the blocks served by mmap (``hblks``): a large block comes
 from a fresh mapping by default and from the heap inside ``keep_freed_memory``.
+OpenBLAS's ``openblas_set_num_threads_local`` returns the count it replaces, which
+shows the count in force.
 """
 from __future__ import annotations
 
@@ -11,7 +13,7 @@ import ctypes
 import numpy as np
 import pytest
 
-from stableinv_ros.inversion import allocation
+from stableinv_ros.inversion import runtime
 from stableinv_ros.inversion.solve import Problem, solve
 from stableinv_ros.models.ancf.manipulator import AncfManipulator
 from stableinv_ros.trajectories import RestToRest
@@ -45,18 +47,18 @@ def _mapped_blocks_while_holding(nbytes: int) -> int:
 def test_keep_freed_memory_serves_large_blocks_from_the_heap_and_restores():
     big = 8 << 20        # 8 MiB: above glibc's 128 KiB and its 32 MiB dynamic ceiling
     assert _mapped_blocks_while_holding(64 << 20) == 1       # default: a fresh mapping
-    with allocation.keep_freed_memory():
+    with runtime.keep_freed_memory():
         assert _mapped_blocks_while_holding(big) == 0        # from the heap
-        with allocation.keep_freed_memory():                 # nested: still on
+        with runtime.keep_freed_memory():                 # nested: still on
             assert _mapped_blocks_while_holding(big) == 0
         assert _mapped_blocks_while_holding(big) == 0        # the inner exit keeps it
     assert _mapped_blocks_while_holding(big) == 1            # restored
-    assert allocation.keep_freed_memory._depth == 0
+    assert runtime.keep_freed_memory._depth == 0
 
 
 def test_keep_freed_memory_returns_the_free_memory_on_exit():
     info = _mallinfo2()
-    with allocation.keep_freed_memory():
+    with runtime.keep_freed_memory():
         blocks = [np.ones((32 << 20) // 8) for _ in range(4)]   # 128 MiB in the heap
         del blocks
         assert info().fordblks >= 100 << 20                  # kept free for reuse
@@ -67,15 +69,36 @@ def test_no_huge_pages_restores_numpys_setting():
     from numpy._core.multiarray import _set_madvise_hugepage
     before = _set_madvise_hugepage(True)
     try:
-        with allocation.no_huge_pages():
+        with runtime.no_huge_pages():
             assert _set_madvise_hugepage(False) is False      # off inside
         assert _set_madvise_hugepage(True) is True            # restored
     finally:
         _set_madvise_hugepage(before)
 
 
-def test_the_allocator_settings_change_no_number(monkeypatch):
-    """The same solve with both contexts switched off gives bitwise the same u_ffw."""
+def test_single_blas_thread_as_context_and_decorator_sets_one_thread_and_restores():
+    setters = runtime.single_blas_thread._find()
+    if not setters:
+        pytest.skip('no OpenBLAS with openblas_set_num_threads_local in this process')
+    count = setters[0]                       # count(k) sets k, returns the count before
+    before = count(2)
+    try:
+        @runtime.single_blas_thread()
+        def in_force():
+            return count(1)                  # 1 is in force here: setting it changes nothing
+
+        assert in_force() == 1
+        assert count(2) == 2                 # restored after the decorated call
+        with runtime.single_blas_thread():
+            assert in_force() == 1           # nested, a fresh instance per call
+            assert count(1) == 1
+        assert count(2) == 2                 # restored after the context
+    finally:
+        count(before)
+
+
+def test_the_runtime_settings_change_no_number(monkeypatch):
+    """The same solve with the three settings switched off gives bitwise the same u_ffw."""
     from stableinv_ros.inversion import solve as solve_module
 
     problem = lambda: Problem(AncfManipulator(elements=2), RestToRest.from_degrees(0, 30, 1.0))
@@ -89,6 +112,7 @@ def test_the_allocator_settings_change_no_number(monkeypatch):
             return False
     monkeypatch.setattr(solve_module, 'keep_freed_memory', off)
     monkeypatch.setattr(solve_module, 'no_huge_pages', off)
+    monkeypatch.setattr(solve_module, '_solve', solve_module._solve.__wrapped__)
     without = solve(problem())
     assert np.array_equal(with_settings.u, without.u)
     assert with_settings.meta['newton']['iterations'] == without.meta['newton']['iterations']

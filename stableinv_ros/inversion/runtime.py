@@ -1,5 +1,7 @@
-"""How a solve gets its memory: two process-wide allocator settings, each a context
-manager that is restored on exit (README "Memory").
+"""The process settings a solve runs under: memory and BLAS threads (README "Memory").
+
+Each is a context manager that is restored on exit; none changes a number the solver
+computes.
 
 A Newton solve of the ANCF arm allocates and frees the same large arrays at every
 factorisation (N = 10: the scattered Jacobian, ~40 MB of condensing blocks, the
@@ -10,17 +12,21 @@ page (on this machine, a virtual machine, a page fault is expensive).
 
 * ``keep_freed_memory``: glibc keeps the freed blocks in its heap while the solve
   runs and hands them to the next allocation, already mapped; at the end the free
-  memory goes back to the kernel (``malloc_trim``). ANCF N = 10: 1.6-2.0 s ->
-  1.3-1.5 s per solve (benchmarks/invert_ancf.py).
+  memory goes back to the kernel (``malloc_trim``).
 * ``no_huge_pages``: numpy does not madvise huge pages; with THP ``defrag = madvise``
   (a common default) the first factorisation of a process waited in direct
   compaction (N = 10, first factor 0.58-0.82 s against 0.44-0.46 s without).
+* ``single_blas_thread``: OpenBLAS runs single-threaded in the calling thread. The
+  dense blocks of a solve are small; OpenBLAS's thread hand-offs made a
+  factorisation 5x slower on busy cores, and the 124 x 124 zero-dynamics eig of
+  N = 10 took 0.1-0.2 s instead of 0.01 s in every other solve.
 
-Neither changes a number the solver computes. Where the C library is not glibc, or
-numpy lacks its flag, the context does nothing.
+Where the C library is not glibc, numpy lacks its flag or no OpenBLAS is loaded, the
+context does nothing.
 """
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import threading
 
@@ -110,4 +116,51 @@ class no_huge_pages:
     def __exit__(self, *exc):
         if self._set is not None:
             self._set(self._prev)
+        return False
+
+
+class single_blas_thread(contextlib.ContextDecorator):
+    """Context (and decorator): OpenBLAS single-threaded for the calling thread
+    (``openblas_set_num_threads_local``), the previous count restored on exit.
+
+    The blocks of a solve are small (nx <= a few hundred) and the staircase is a chain
+    of K short LAPACK calls: threads buy nothing. With every core busy (ROS nodes
+    beside the solver) OpenBLAS's thread hand-offs made one factorisation 5x slower;
+    with the second core idle, the N = 10 zero-dynamics eig (124 x 124) took 0.1-0.2 s
+    instead of 0.01 s in every other solve (the hand-off waits for the idle core).
+    Every OpenBLAS copy loaded in the process (numpy's and scipy's) is set; where
+    none is found this does nothing.
+    """
+
+    _setters = None
+
+    def _recreate_cm(self):
+        return type(self)()     # as a decorator: a fresh instance per call (reentrant)
+
+    @classmethod
+    def _find(cls):
+        if cls._setters is None:
+            import ctypes
+            setters = []
+            try:
+                with open('/proc/self/maps') as f:
+                    paths = sorted({line.split()[-1] for line in f
+                                    if 'openblas' in line and '.so' in line.split()[-1]})
+                for path in paths:
+                    fn = getattr(ctypes.CDLL(path), 'openblas_set_num_threads_local', None)
+                    if fn is not None:
+                        fn.argtypes, fn.restype = [ctypes.c_int], ctypes.c_int
+                        setters.append(fn)
+            except OSError:
+                setters = []
+            cls._setters = setters
+        return cls._setters
+
+    def __enter__(self):
+        self._prev = [(fn, fn(1)) for fn in self._find()]
+        return self
+
+    def __exit__(self, *exc):
+        for fn, prev in self._prev:
+            fn(prev)
         return False
