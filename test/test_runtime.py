@@ -2,7 +2,8 @@
 that they are restored, and that they change no number.
 
 glibc's mallinfo2 counts the blocks served by mmap (``hblks``): a large block comes
-from a fresh mapping by default and from the heap inside ``keep_freed_memory``.
+from a fresh mapping by default and from the heap inside ``keep_freed_memory``
+(checked in a fresh interpreter, whose heap holds no free chunks yet).
 OpenBLAS's ``openblas_set_num_threads_local`` returns the count it replaces, which
 shows the count in force.
 """
@@ -19,24 +20,27 @@ from stableinv_ros.models.ancf.manipulator import AncfManipulator
 from stableinv_ros.trajectories import RestToRest
 
 
-class _Mallinfo2(ctypes.Structure):
+# Run in a fresh interpreter: the heap of the test process holds free chunks from
+# earlier tests, and glibc serves a large block from a fitting free chunk whatever the
+# mmap threshold says.
+_ALLOCATOR_CHECK = r"""
+import ctypes, json
+import numpy as np
+from stableinv_ros.inversion import runtime
+
+
+class Mallinfo2(ctypes.Structure):
     _fields_ = [(name, ctypes.c_size_t) for name in
                 ('arena', 'ordblks', 'smblks', 'hblks', 'hblkhd', 'usmblks', 'fsmblks',
                  'uordblks', 'fordblks', 'keepcost')]
 
 
-def _mallinfo2():
-    try:
-        fn = ctypes.CDLL(None).mallinfo2
-    except AttributeError:
-        pytest.skip('not glibc >= 2.33 (no mallinfo2)')
-    fn.restype = _Mallinfo2
-    return fn
+info = ctypes.CDLL(None).mallinfo2
+info.restype = Mallinfo2
 
 
-def _mapped_blocks_while_holding(nbytes: int) -> int:
-    """How many more mmap-served blocks there are while an nbytes array is alive."""
-    info = _mallinfo2()
+def mapped(nbytes):
+    # how many more mmap-served blocks there are while an nbytes array is alive
     before = info().hblks
     a = np.ones(nbytes // 8)
     during = info().hblks
@@ -44,25 +48,55 @@ def _mapped_blocks_while_holding(nbytes: int) -> int:
     return int(during - before)
 
 
-def test_keep_freed_memory_serves_large_blocks_from_the_heap_and_restores():
-    big = 8 << 20        # 8 MiB: above glibc's 128 KiB and its 32 MiB dynamic ceiling
-    assert _mapped_blocks_while_holding(64 << 20) == 1       # default: a fresh mapping
-    with runtime.keep_freed_memory():
-        assert _mapped_blocks_while_holding(big) == 0        # from the heap
-        with runtime.keep_freed_memory():                 # nested: still on
-            assert _mapped_blocks_while_holding(big) == 0
-        assert _mapped_blocks_while_holding(big) == 0        # the inner exit keeps it
-    assert _mapped_blocks_while_holding(big) == 1            # restored
-    assert runtime.keep_freed_memory._depth == 0
+def rss():
+    return int(open('/proc/self/statm').read().split()[1]) * 4096
 
 
-def test_keep_freed_memory_returns_the_free_memory_on_exit():
-    info = _mallinfo2()
+big = 8 << 20        # 8 MiB: above glibc's 128 KiB threshold
+out = {'default': mapped(big)}
+with runtime.keep_freed_memory():
+    out['inside'] = mapped(big)
     with runtime.keep_freed_memory():
-        blocks = [np.ones((32 << 20) // 8) for _ in range(4)]   # 128 MiB in the heap
-        del blocks
-        assert info().fordblks >= 100 << 20                  # kept free for reuse
-    assert info().fordblks < 100 << 20                       # trimmed at the exit
+        out['nested'] = mapped(big)
+    out['after_inner_exit'] = mapped(big)
+    blocks = [np.ones((32 << 20) // 8) for _ in range(4)]     # 128 MiB, touched
+    del blocks
+    out['rss_kept'] = rss()
+out['rss_after'] = rss()
+out['restored'] = mapped(big)
+out['depth'] = runtime.keep_freed_memory._depth
+print(json.dumps(out))
+"""
+
+
+@pytest.fixture(scope='module')
+def allocator_check():
+    import json
+    import subprocess
+    import sys
+
+    try:
+        ctypes.CDLL(None).mallinfo2
+    except AttributeError:
+        pytest.skip('not glibc >= 2.33 (no mallinfo2)')
+    run = subprocess.run([sys.executable, '-c', _ALLOCATOR_CHECK], capture_output=True,
+                         text=True, timeout=120)
+    assert run.returncode == 0, run.stderr[-2000:]
+    return json.loads(run.stdout.strip().splitlines()[-1])
+
+
+def test_keep_freed_memory_serves_large_blocks_from_the_heap_and_restores(allocator_check):
+    c = allocator_check
+    assert c['default'] == 1                      # glibc's default: a fresh mapping
+    assert c['inside'] == 0                       # from the heap
+    assert c['nested'] == 0 and c['after_inner_exit'] == 0   # the inner exit keeps it
+    assert c['restored'] == 1                     # the outermost exit restores
+    assert c['depth'] == 0
+
+
+def test_keep_freed_memory_returns_the_free_memory_on_exit(allocator_check):
+    kept, after = allocator_check['rss_kept'], allocator_check['rss_after']
+    assert kept - after >= 100 << 20              # the freed 128 MiB go back at the exit
 
 
 def test_no_huge_pages_restores_numpys_setting():
