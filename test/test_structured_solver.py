@@ -324,3 +324,22 @@ def test_alternate_elimination_in_the_structured_factor(monkeypatch):
     for trans in ('N', 'T'):
         x, x_ref = lu.solve(b, trans), spla.splu(A, permc_spec='NATURAL').solve(b, trans)
         assert np.linalg.norm(x - x_ref) < 1e-10 * np.linalg.norm(x_ref)
+
+
+def test_condition_estimate_is_a_close_lower_bound_of_the_exact_condition_number():
+    """meta['condition_estimate'] against the 1-norm condition number of the row-scaled
+    Jacobian from its dense inverse (two-link arm, 2807 unknowns)."""
+    from stableinv_ros.inversion.solve import condition_estimate
+    problem = CASES['two_arm-original']()
+    inv, _, grid, bc, _ = prepare(problem)
+    disc = Discretisation(inv, grid, bc)
+    res = solve(problem)
+    X = np.concatenate([res.q, res.v, res.extras['w'], res.extras['lam'],
+                        res.extras['effort']], axis=1).ravel()
+    J = disc.jacobian(X)
+    D = 1.0 / abs(J).max(axis=1).toarray().ravel()
+    A = (sp.diags(D) @ J).toarray()
+    exact = np.abs(A).sum(axis=0).max() * np.abs(np.linalg.inv(A)).sum(axis=0).max()
+    est = condition_estimate(spla.splu(sp.csc_matrix(A), permc_spec='NATURAL'), D, disc, X)
+    print(f"\ncondition estimate {est:.3e}, exact {exact:.3e}")
+    assert exact / 3.0 <= est <= exact * (1.0 + 1e-8)

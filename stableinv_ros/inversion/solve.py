@@ -330,13 +330,17 @@ def factor_nnz(lu) -> int:
 
 
 def condition_estimate(lu, D, disc, X) -> float:
-    """1-norm condition estimate of the row-scaled Jacobian (Hager/Higham, via the LU)."""
+    """1-norm condition estimate of the row-scaled Jacobian J at X: ||J||_1 exactly (the
+    largest column sum; J is at hand) times Hager's estimate of ||J^-1||_1 through the
+    LU (Higham's onenormest with one column, t = 1, as LAPACK's xGECON: 4 solves where
+    t = 2 took 8 for the same estimate on the ANCF arm; a lower bound, in tests within
+    a factor of 3 of the exact value)."""
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
     J = (sp.diags(D) @ disc.jacobian(X)).tocsc()
     inv = spla.LinearOperator(J.shape, matvec=lu.solve, rmatvec=lambda b: lu.solve(b, 'T'),
                               dtype=float)
-    return float(spla.onenormest(J) * spla.onenormest(inv))
+    return float(abs(J).sum(axis=0).max() * spla.onenormest(inv, t=1))
 
 
