@@ -140,7 +140,6 @@ class single_blas_thread(contextlib.ContextDecorator):
     @classmethod
     def _find(cls):
         if cls._setters is None:
-            import ctypes
             setters = []
             try:
                 with open('/proc/self/maps') as f:

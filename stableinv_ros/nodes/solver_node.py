@@ -61,7 +61,7 @@ NODE_PARAMS = (
           group='solver'),
     Param('keep_memory', bool, True,
           help='keep the memory a solve frees for the next solve (no page faults on '
-               'it: later solves ~20 % faster; the process keeps its peak, 0.47 GB '
+               'it: later solves ~10 % faster; the process keeps its peak, 0.47 GB '
                'after a 10-element solve against 0.17 GB)', group='solver'),
 )
 
