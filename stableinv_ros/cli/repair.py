@@ -11,8 +11,6 @@ file ends with a clear message and exit code 6.
 """
 from __future__ import annotations
 
-from ..recording.repair import repair
-
 
 def register(sub):
     p = sub.add_parser('repair', help='make a cut-short MCAP recording complete again',
@@ -24,6 +22,7 @@ def register(sub):
 
 
 def run(args) -> int:
+    from ..recording.repair import repair   # here: the other commands start without mcap
     res = repair(args.file, args.out)
     sc = res.scan
     if not res.truncated:

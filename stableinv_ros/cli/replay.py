@@ -11,7 +11,6 @@ from __future__ import annotations
 import sys
 
 from ..errors import ParameterError
-from ..recording.reader import read_recording
 
 
 def register(sub):
@@ -29,8 +28,9 @@ def register(sub):
 def run(args) -> int:
     if not (args.rate > 0 and args.rate < 1e6):
         raise ParameterError(f'--rate must be > 0, got {args.rate!r}')
-    rec = read_recording(args.file)
+    from ..recording.reader import read_recording   # here: the other commands start without mcap
     from ..recording.replay import replay
+    rec = read_recording(args.file)
     n = replay(rec, rate=args.rate, topics=args.topics, loop=args.loop, wait=args.wait)
     print(f'replayed {n} messages from {args.file}'
           + (' (truncated file)' if rec.truncated else ''), file=sys.stderr)

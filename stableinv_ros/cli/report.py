@@ -15,7 +15,6 @@ from __future__ import annotations
 import json
 
 from ..errors import IncompleteRunError
-from ..recording.analysis import format_report, metrics, report_dict, run_data
 
 
 def register(sub):
@@ -28,6 +27,8 @@ def register(sub):
 
 
 def run(args) -> int:
+    # here: the other commands start without mcap
+    from ..recording.analysis import format_report, metrics, report_dict, run_data
     run_ = run_data(args.file)
     rep = metrics(run_)
     if args.json:
