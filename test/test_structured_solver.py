@@ -73,6 +73,39 @@ def test_structured_factor_solves_like_superlu(case):
     assert np.linalg.norm(x1 - lu.solve(b)[:, 0]) <= 1e-10 * np.linalg.norm(x1)
 
 
+def test_condensing_in_two_halves_is_the_same_factor(monkeypatch):
+    """From CONDENSE_SPLIT_MIN entries on the condensing runs in two halves in two
+    threads: interval by interval the same arithmetic, so the same solves bitwise."""
+    disc, J, D = scaled_system(CASES['ancf4-approx']())
+    st = disc.block_structure()
+    b = np.random.default_rng(3).normal(size=(disc.size, 2))
+    monkeypatch.setattr(structured, 'CONDENSE_SPLIT_MIN', 1)
+    split = structured.factor(J, D, st)
+    monkeypatch.setattr(structured, 'CONDENSE_SPLIT_MIN', 10 ** 12)
+    whole = structured.factor(J, D, st)
+    for trans in ('N', 'T'):
+        assert np.array_equal(split.solve(b, trans), whole.solve(b, trans))
+    assert split.growth == whole.growth and split.nnz == whole.nnz
+
+
+def test_undetermined_midpoint_reactions_name_their_interval_in_either_half(monkeypatch):
+    """A midpoint whose reactions no row determines: the condensing GEPP meets a zero
+    pivot and the error names the interval, also in the second half's thread."""
+    disc, J, D = scaled_system(CASES['ancf2-approx']())
+    st = disc.block_structure()
+    J = J.tocsc()
+    off, total = st._layout()
+    monkeypatch.setattr(structured, 'CONDENSE_SPLIT_MIN', 1)
+    for k in (3, st.K - 5):                      # one interval in each half
+        buf = np.zeros(total + 1 + int(st.destinations(J.indices, J.indptr).max()))
+        buf[st.destinations(J.indices, J.indptr)] = J.data * D[J.indices]
+        mid = buf[off['mid']:off['mid'] + st.K * (st.n + st.p) * st.nx].reshape(
+            st.K, st.n + st.p, st.nx)
+        mid[k, :, 3 * st.n:] = 0.0               # the reactions' columns of its rows
+        with pytest.raises(SingularInverseError, match=f'midpoint of interval {k} '):
+            structured.StructuredLU(st, buf[:total])
+
+
 #: u_ffw agreement of the two solvers. The eigenspace ('original') conditions on the
 #: ANCF arm give a row-scaled Jacobian with a condition estimate ~9e15 (both factors
 #: agree on it): its discrete solution is determined only to ~1e-8 relative, and two

@@ -5,7 +5,9 @@ boundary rows is almost block diagonal, the classical structure of collocation B
 codes (COLSYS/COLNEW, bvp4c). This module factors it with a method made for that
 structure instead of a general sparse LU, in three steps:
 
-1. **Condensing, substitution** (all intervals at once, O(K n^2)): the midpoint
+1. **Condensing, substitution** (all intervals at once, O(K n^2); steps 1 and 2 run
+   in two halves of the intervals in two threads from CONDENSE_SPLIT_MIN entries on,
+   the same arithmetic per interval): the midpoint
    unknowns q_m, v_m, w_m of interval i appear with a single entry in the Hermite-q,
    Hermite-v and Simpson-v rows of that interval; these rows are the pivots for
    them and the other rows of the interval (midpoint point rows, Simpson-q rows)
@@ -88,6 +90,10 @@ ELIMINATION = 'row'
 #: from this many nodes on, ``Staircase`` eliminates from both ends at once (two
 #: threads: getrf releases the GIL) and meets at node K // 2
 TWO_SIDED_MIN = 16
+#: from this many midpoint-row entries K (n + p) nx on (ANCF N >= 6), the condensing
+#: runs in two halves in two threads: per factorisation N = 8 189 -> 167 ms, N = 10
+#: 241 -> 226 ms; at N = 4 (0.5e6 entries) the threads cost what they save
+CONDENSE_SPLIT_MIN = 800_000
 #: layouts whose destination maps are kept (``BlockStructure.destinations``)
 DEST_CACHE_SIZE = 4
 _DEST_CACHE: dict = {}
@@ -222,6 +228,31 @@ class BlockStructure:
         return dest
 
 
+def _in_threads(tasks):
+    """Run the callables: the first in this thread, the others in threads of their
+    own (OpenBLAS single-threaded in each); the first exception is raised here."""
+    errors = []
+
+    def run(task):
+        try:
+            with single_blas_thread():
+                task()
+        except Exception as exc:  # noqa: BLE001 - re-raised in the caller's thread
+            errors.append(exc)
+
+    workers = [threading.Thread(target=run, args=(t,), name='structured-condense')
+               for t in tasks[1:]]
+    for w in workers:
+        w.start()
+    try:
+        run(tasks[0])
+    finally:
+        for w in workers:
+            w.join()
+    if errors:
+        raise errors[0]
+
+
 def _swap_rows(X, idx, a, b):
     """Swap rows a (int) and b (K,) of the stacked arrays X (K, R, ...)."""
     tmp = X[idx, a].copy()
@@ -247,6 +278,45 @@ class StructuredLU:
         midn = view('midn', (K, npp, 2, nx))
         cn = view('cn', (K, 4, n, 2, 3))       # [interval, block, k, side, section]
         cm = view('cm', (K, 4, n, 3))          # [interval, block, k, section]
+        # -- 1.-2. condensing, interval by interval (independent): from CONDENSE_SPLIT_MIN
+        # entries on in two halves, in two threads (numpy releases the GIL in them)
+        self.piv = np.empty((K, 3, n))
+        self.cn = np.empty_like(cn)
+        self.m_sq = np.empty((K, n))
+        self.L1 = np.empty((K, 3, npp, n))
+        self.perm2 = np.empty((K, npp), dtype=np.intp)
+        self.Lmu = np.empty((K, npp, p))
+        self.Umu = np.empty((K, p, p))
+        self.Upn = np.empty((K, p, 2 * nx))
+        if st._cond is None or st._cond.shape != (K, 2 * n, 2, nx):
+            st._cond = np.empty((K, 2 * n, 2, nx))
+        cond = st._cond                                              # fully overwritten
+        halves = ([slice(0, K // 2), slice(K // 2, K)]
+                  if K >= 2 and K * npp * nx >= CONDENSE_SPLIT_MIN else [slice(0, K)])
+        _in_threads([lambda sl=sl: self._condense(sl, cm[sl], cn[sl], mid[sl], midn[sl],
+                                                  cond[sl]) for sl in halves])
+        L = self.L1
+        cond = cond.reshape(K, 2 * n, 2 * nx)
+        # -- 3. staircase: GEPP with the row window of each node
+        self.abd = (ReducedStaircase if ELIMINATION == 'alternate' else Staircase)(
+            top, node, cond, bot)
+        # growth factor: largest entry of the factors over the largest of the matrix
+        amax = max(amax, 1e-300)
+        self.growth = self.abd.umax / amax
+        self.local_growth = max(float(np.abs(L).max(initial=0.0)) / amax, 1.0)
+        if not np.isfinite(self.growth) or self.growth > GROWTH_LIMIT:
+            raise StructureError(f'growth factor {self.growth:.1e} of the staircase '
+                                 f'elimination exceeds {GROWTH_LIMIT:.0e}')
+        self.nnz = int(self.abd.nnz + L.size + self.Lmu.size + self.Umu.size
+                       + self.Upn.size)
+        self.shape = (st.size, st.size)
+
+    def _condense(self, sl, cm, cn, mid, midn, cond):
+        """Steps 1 and 2 of the module docstring for the intervals ``sl``: the row blocks
+        cm, cn, mid, midn and cond are theirs (sliced along the first axis); the
+        multipliers go into this factor's arrays at ``sl``, the condensed rows into cond."""
+        n, p, nx = self.st.n, self.st.p, self.st.nx
+        npp, K = n + p, cm.shape[0]
         # -- 1. substitution of q_m (Hermite q), v_m (Hermite v), w_m (Simpson v)
         need_zero = [(1, 1), (1, 2), (3, 0), (3, 2), (2, 0), (2, 1), (0, 0), (0, 2)]
         for blk, sec in need_zero:
@@ -257,16 +327,16 @@ class StructuredLU:
         for piv in (piv_q, piv_v, piv_w):
             if np.any(np.abs(piv) < 1e-300):
                 raise StructureError('zero pivot in a collocation row')
-        self.piv = np.stack([piv_q, piv_v, piv_w], axis=1)          # (K, 3, n)
-        self.cn = cn.copy()
-        self.m_sq = cm[:, 0, :, 1] / piv_v                           # (K, n)
+        self.piv[sl] = np.stack([piv_q, piv_v, piv_w], axis=1)      # (K, 3, n)
+        self.cn[sl] = cn
+        m_sq = self.m_sq[sl]
+        m_sq[...] = cm[:, 0, :, 1] / piv_v                           # (K, n)
         # Simpson-q rows without v_m: node coefficients (K, n, side, section)
-        sq = cn[:, 0] - self.m_sq[:, :, None, None] * cn[:, 3]
-        L = np.empty((K, 3, npp, n))                                 # multipliers
+        sq = cn[:, 0] - m_sq[:, :, None, None] * cn[:, 3]
+        L = self.L1[sl]                                              # multipliers
         L[:, 0] = mid[:, :, :n] / piv_q[:, None, :]
         L[:, 1] = mid[:, :, n:2 * n] / piv_v[:, None, :]
         L[:, 2] = mid[:, :, 2 * n:3 * n] / piv_w[:, None, :]
-        self.L1 = L
         # clear q_m, v_m, w_m from the midpoint rows: their node coefficients (K, npp,
         # side, nx) take -L times the pivot rows' (Hermite q, Hermite v, Simpson v)
         # pivot-row node coefficients per eliminated unknown: Hq, Hv, Sv
@@ -280,32 +350,30 @@ class StructuredLU:
         # -- 2. batched GEPP on the mu_m columns of the midpoint rows: P Wm = Lm Um
         Wm = mid[:, :, 3 * n:].copy()                                # (K, npp, p)
         idx = np.arange(K)
-        perm = np.tile(np.arange(npp), (K, 1))
+        perm = self.perm2[sl]
+        perm[...] = np.arange(npp)
         for j in range(p):
             r = j + np.argmax(np.abs(Wm[:, j:, j]), axis=1)
             for X in (Wm, perm):
                 _swap_rows(X, idx, j, r)
             pv = Wm[idx, j, j]
             if np.any(pv == 0.0):
-                i0 = int(np.argmax(pv == 0.0))
+                i0 = int(np.argmax(pv == 0.0)) + sl.start
                 raise SingularInverseError(
                     'the discrete inverse-model Jacobian is singular (the reactions at the '
                     f'midpoint of interval {i0} are not determined); check the '
                     'boundary-condition selection')
             Wm[:, j + 1:, j] /= pv[:, None]                          # multipliers
             Wm[:, j + 1:, j + 1:] -= Wm[:, j + 1:, j, None] * Wm[:, j, None, j + 1:]
-        Lmu = np.tril(Wm, -1)                                        # (K, npp, p)
-        self.perm2, self.Lmu = perm, Lmu
-        self.Umu = np.triu(Wm[:, :p, :p])                            # (K, p, p)
+        Lmu = self.Lmu[sl]
+        Lmu[...] = np.tril(Wm, -1)                                   # (K, npp, p)
+        self.Umu[sl] = np.triu(Wm[:, :p, :p])                        # (K, p, p)
         # apply P and Lm^-1 to the node columns of the midpoint rows
-        Upn = W[idx[:, None], perm[:, :p]]                           # (K, p, 2nx)
+        Upn = self.Upn[sl]
+        Upn[...] = W[idx[:, None], perm[:, :p]]                      # (K, p, 2nx)
         for j in range(1, p):
             Upn[:, j] -= np.einsum('ki,kic->kc', Lmu[:, j, :j], Upn[:, :j])
-        self.Upn = Upn
         # condensed interval rows [A_i, B_i] (K, 2n, 2nx): midpoint rows, Simpson q rows
-        if st._cond is None or st._cond.shape != (K, 2 * n, 2, nx):
-            st._cond = np.empty((K, 2 * n, 2, nx))
-        cond = st._cond                                              # fully overwritten
         rest = cond[:, :n].reshape(K, n, 2 * nx)
         rest[...] = W[idx[:, None], perm[:, p:]]
         rest -= np.matmul(Lmu[:, p:], Upn)
@@ -313,20 +381,6 @@ class StructuredLU:
         kk = np.arange(n)
         for sec in range(3):
             cond[:, n + kk, :, sec * n + kk] = np.moveaxis(sq[:, :, :, sec], 1, 0)
-        cond = cond.reshape(K, 2 * n, 2 * nx)
-        # -- 3. staircase: GEPP with the row window of each node
-        self.abd = (ReducedStaircase if ELIMINATION == 'alternate' else Staircase)(
-            top, node, cond, bot)
-        # growth factor: largest entry of the factors over the largest of the matrix
-        amax = max(amax, 1e-300)
-        self.growth = self.abd.umax / amax
-        self.local_growth = max(float(np.abs(L).max(initial=0.0)) / amax, 1.0)
-        if not np.isfinite(self.growth) or self.growth > GROWTH_LIMIT:
-            raise StructureError(f'growth factor {self.growth:.1e} of the staircase '
-                                 f'elimination exceeds {GROWTH_LIMIT:.0e}')
-        self.nnz = int(self.abd.nnz + L.size + Lmu.size + self.Umu.size + self.Upn.size)
-        del W, rest
-        self.shape = (st.size, st.size)
 
     # -- solves -------------------------------------------------------------------
     def solve(self, b, trans='N'):
