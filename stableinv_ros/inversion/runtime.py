@@ -43,9 +43,9 @@ HEAP_THRESHOLD = 1 << 30
 def _glibc():
     """(mallopt, malloc_trim) of the process's C library, or None where it is not glibc."""
     try:
-        libc = ctypes.CDLL(None)
+        libc = ctypes.CDLL(None)        # TypeError on Windows, no mallopt on macOS/musl
         mallopt, trim = libc.mallopt, libc.malloc_trim
-    except (OSError, AttributeError):
+    except (OSError, AttributeError, TypeError):
         return None
     mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
     trim.argtypes, trim.restype = [ctypes.c_size_t], ctypes.c_int
