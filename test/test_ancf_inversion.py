@@ -436,10 +436,21 @@ def test_zero_dynamics_of_20_elements_resolved_and_40_refused_clearly():
     from stableinv_ros.inversion.zero_dynamics import zero_dynamics
     from stableinv_ros.models.factory import make_model
     from stableinv_ros.trajectories import RestToRest
+    from stableinv_ros.inversion.zero_dynamics import linearise, mechanical_zero_dynamics
     z_d = RestToRest.from_degrees(0, 30, 1)
-    zd = zero_dynamics(InverseModel(make_model({'elements': 20}), z_d), 0.0)
+    inv = InverseModel(make_model({'elements': 20}), z_d)
+    zd = zero_dynamics(inv, 0.0)
     assert zd.relative_degree == 4 and zd.stable.sum() == zd.unstable.sum() == 38
-    assert zd.slowest_hyperbolic_rate == pytest.approx(29.871, abs=1e-3)
+    # Reference: the half-size eigenproblem of the undamped zero dynamics eta'' = S eta,
+    # lambda = +-sqrt(mu(S)): 29.8645. At N = 20 the rate is determined to ~3e-4 only
+    # (the full-size balanced eig gives 29.871 with 2 OpenBLAS threads, 29.884 with
+    # the 1 zero_dynamics now uses).
+    A_z, _ = mechanical_zero_dynamics(linearise(inv, 0.0))
+    k = A_z.shape[0] // 2
+    lam = np.sqrt(np.linalg.eigvals(A_z[k:, :k]).astype(complex))
+    ref = np.abs(lam.real[np.abs(lam.real) > 1e-3 * np.abs(lam)]).min()
+    assert ref == pytest.approx(29.8645, abs=1e-3)
+    assert zd.slowest_hyperbolic_rate == pytest.approx(ref, rel=1e-3)
     with pytest.raises(SingularInverseError, match='not resolved in double precision'):
         zero_dynamics(InverseModel(make_model({'elements': 40}), z_d), 0.0)
 

@@ -131,6 +131,38 @@ def test_single_blas_thread_as_context_and_decorator_sets_one_thread_and_restore
         count(before)
 
 
+def test_single_blas_thread_is_restored_by_the_last_exit_whichever_thread_it_is():
+    """The wheels' openblas_set_num_threads_local is process-wide: a worker that
+    enters after the caller and exits after it must not leave the count at 1."""
+    import threading
+    setters = runtime.single_blas_thread._find()
+    if not setters:
+        pytest.skip('no OpenBLAS with openblas_set_num_threads_local in this process')
+    count = setters[0]
+    before = count(2)
+    entered, release, inside = threading.Event(), threading.Event(), []
+
+    def worker():
+        with runtime.single_blas_thread():
+            entered.set()
+            release.wait(10.0)
+            inside.append(count(1))
+    try:
+        ctx = runtime.single_blas_thread()
+        ctx.__enter__()
+        t = threading.Thread(target=worker)
+        t.start()
+        assert entered.wait(10.0)
+        ctx.__exit__(None, None, None)       # the caller leaves first ...
+        release.set()
+        t.join(10.0)
+        assert inside == [1]                 # ... the worker still ran single-threaded
+        assert count(2) == 2                 # and the last exit restored the 2
+        assert runtime.single_blas_thread._depth == 0
+    finally:
+        count(before)
+
+
 def test_the_runtime_settings_change_no_number(monkeypatch):
     """The same solve with the three settings switched off gives bitwise the same u_ffw."""
     from stableinv_ros.inversion import solve as solve_module

@@ -16,10 +16,11 @@ page (on this machine, a virtual machine, a page fault is expensive).
 * ``no_huge_pages``: numpy does not madvise huge pages; with THP ``defrag = madvise``
   (a common default) the first factorisation of a process waited in direct
   compaction (N = 10, first factor 0.58-0.82 s against 0.44-0.46 s without).
-* ``single_blas_thread``: OpenBLAS runs single-threaded in the calling thread. The
-  dense blocks of a solve are small; OpenBLAS's thread hand-offs made a
-  factorisation 5x slower on busy cores, and the 124 x 124 zero-dynamics eig of
-  N = 10 took 0.1-0.2 s instead of 0.01 s in every other solve.
+* ``single_blas_thread``: OpenBLAS runs single-threaded while a solve runs (process-
+  wide: so are the wheels' OpenBLAS thread counts). The dense blocks of a solve are
+  small; OpenBLAS's thread hand-offs made a factorisation 5x slower on busy cores,
+  and the 124 x 124 zero-dynamics eig of N = 10 took 0.1-0.2 s instead of 0.01 s in
+  every other solve.
 
 Where the C library is not glibc, numpy lacks its flag or no OpenBLAS is loaded, the
 context does nothing.
@@ -120,26 +121,36 @@ class no_huge_pages:
 
 
 class single_blas_thread(contextlib.ContextDecorator):
-    """Context (and decorator): OpenBLAS single-threaded for the calling thread
-    (``openblas_set_num_threads_local``), the previous count restored on exit.
+    """Context (and decorator): OpenBLAS single-threaded while any solve runs, the
+    previous thread counts restored when the last one ends.
 
     The blocks of a solve are small (nx <= a few hundred) and the staircase is a chain
     of K short LAPACK calls: threads buy nothing. With every core busy (ROS nodes
     beside the solver) OpenBLAS's thread hand-offs made one factorisation 5x slower;
     with the second core idle, the N = 10 zero-dynamics eig (124 x 124) took 0.1-0.2 s
     instead of 0.01 s in every other solve (the hand-off waits for the idle core).
-    Every OpenBLAS copy loaded in the process (numpy's and scipy's) is set; where
-    none is found this does nothing.
+
+    ``openblas_set_num_threads_local`` is process-wide in the OpenBLAS builds of the
+    numpy and scipy wheels (a count set in one thread is the count in all), so the
+    context is too: reentrant across threads, like ``keep_freed_memory``; the
+    outermost exit restores (otherwise a worker that exits last would restore the 1
+    its sibling set). Every OpenBLAS copy loaded in the process (numpy's and scipy's)
+    is set; where none is found this does nothing.
     """
 
     _setters = None
+    _depth = 0
+    _saved: list = []
+    _lock = threading.Lock()
 
     def _recreate_cm(self):
-        return type(self)()     # as a decorator: a fresh instance per call (reentrant)
+        return type(self)()     # as a decorator: a fresh instance per call
 
     @classmethod
     def _find(cls):
         if cls._setters is None:
+            import numpy  # noqa: F401 - both OpenBLAS copies loaded before the scan
+            import scipy.linalg  # noqa: F401
             setters = []
             try:
                 with open('/proc/self/maps') as f:
@@ -156,10 +167,21 @@ class single_blas_thread(contextlib.ContextDecorator):
         return cls._setters
 
     def __enter__(self):
-        self._prev = [(fn, fn(1)) for fn in self._find()]
+        setters = self._find()
+        cls = single_blas_thread
+        with cls._lock:
+            prev = [(fn, fn(1)) for fn in setters]
+            if cls._depth == 0:
+                cls._saved = prev
+            cls._depth += 1
         return self
 
     def __exit__(self, *exc):
-        for fn, prev in self._prev:
-            fn(prev)
+        cls = single_blas_thread
+        with cls._lock:
+            cls._depth -= 1
+            if cls._depth == 0:
+                for fn, prev in cls._saved:
+                    fn(prev)
+                cls._saved = []
         return False

@@ -228,29 +228,37 @@ class BlockStructure:
         return dest
 
 
-def _in_threads(tasks):
-    """Run the callables: the first in this thread, the others in threads of their
-    own (OpenBLAS single-threaded in each); the first exception is raised here."""
-    errors = []
+def _in_threads(tasks, parallel=True):
+    """Results of the callables ``tasks``: the first runs in this thread and, with
+    ``parallel``, each other one in a thread of its own (else after it, in order, until
+    one fails); OpenBLAS single-threaded in each. The exception of the first task (in
+    task order) that failed is raised here."""
+    results, errors = [None] * len(tasks), [None] * len(tasks)
 
-    def run(task):
+    def run(i):
         try:
             with single_blas_thread():
-                task()
+                results[i] = tasks[i]()
         except Exception as exc:  # noqa: BLE001 - re-raised in the caller's thread
-            errors.append(exc)
+            errors[i] = exc
 
-    workers = [threading.Thread(target=run, args=(t,), name='structured-condense')
-               for t in tasks[1:]]
+    workers = ([threading.Thread(target=run, args=(i,), name='structured-worker')
+                for i in range(1, len(tasks))] if parallel else [])
     for w in workers:
         w.start()
     try:
-        run(tasks[0])
+        run(0)
+        for i in range(1, len(tasks) if not parallel else 1):
+            if errors[i - 1] is not None:
+                break
+            run(i)
     finally:
         for w in workers:
             w.join()
-    if errors:
-        raise errors[0]
+    for exc in errors:
+        if exc is not None:
+            raise exc
+    return results
 
 
 def _swap_rows(X, idx, a, b):
@@ -649,35 +657,22 @@ class Staircase:
             cond = np.ascontiguousarray(cond)
         self.amax = max(float(np.abs(a).max(initial=0.0)) for a in (top, local, bot))
         back_nodes = np.arange(K, s0, -1)                       # K .. split+1
-        result, error = {}, []
+
+        def forward():
+            try:
+                return _Sweep(top, local[:s0], cond[:s0, :, :m], cond[:s0, :, m:])
+            except _ZeroPivot as exc:
+                raise _singular(exc.j, K) from None
 
         def backward():
             try:
-                with single_blas_thread():
-                    result['B'] = _Sweep(bot, local[back_nodes], cond[back_nodes - 1, :, m:],
-                                         cond[back_nodes - 1, :, :m])
-            except Exception as exc:  # noqa: BLE001 - re-raised in the caller's thread
-                error.append(exc)
-
-        worker = None
-        if back_nodes.size >= TWO_SIDED_MIN // 2:
-            worker = threading.Thread(target=backward, name='staircase-backward')
-            worker.start()
-        try:
-            self.F = _Sweep(top, local[:s0], cond[:s0, :, :m], cond[:s0, :, m:])
-        except _ZeroPivot as exc:
-            raise _singular(exc.j, K) from None
-        finally:
-            if worker is not None:
-                worker.join()
-        if worker is None:
-            backward()
-        if error:
-            exc = error[0]
-            if isinstance(exc, _ZeroPivot):
+                return _Sweep(bot, local[back_nodes], cond[back_nodes - 1, :, m:],
+                              cond[back_nodes - 1, :, :m])
+            except _ZeroPivot as exc:
                 raise _singular(int(back_nodes[exc.j]), K) from None
-            raise exc
-        self.B = result['B']
+
+        self.F, self.B = _in_threads([forward, backward],
+                                     parallel=back_nodes.size >= TWO_SIDED_MIN // 2)
         W = np.empty((m, m), order='F')
         W[:k0] = self.F.carried
         W[k0:k0 + l] = local[s0]

@@ -34,6 +34,7 @@ import scipy.linalg as sla
 
 from ..errors import SingularInverseError
 from .inverse_model import InverseModel
+from .runtime import single_blas_thread
 
 
 @dataclass
@@ -235,6 +236,9 @@ CENTRE_BAND = 1e3
 CENTRE_RELATIVE = 1e-5
 
 
+# single-threaded BLAS, as inside solve: at N = 20 the slowest hyperbolic rate moves by
+# 0.013 (4e-4 relative) between 1 and 2 OpenBLAS threads; the same answer for every caller
+@single_blas_thread()
 def zero_dynamics(inv: InverseModel, z_eq, hyperbolic_tol: float = 1e-6) -> ZeroDynamics:
     """Zero-dynamics eigenvalues/eigenvectors at rest with output z_eq (see module doc).
 
