@@ -53,7 +53,41 @@ def _glibc():
     return mallopt, trim
 
 
-class keep_freed_memory:
+class _ProcessSetting:
+    """A process-wide setting held while any solve runs, in any thread: reentrant
+    under a lock. Every enter calls ``_apply(first)`` (first: no solve holds it yet),
+    and what the first one returns is handed to ``_restore`` at the last exit."""
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        cls._depth, cls._saved, cls._lock = 0, None, threading.Lock()
+
+    def _apply(self, first: bool):
+        raise NotImplementedError
+
+    def _restore(self, saved) -> None:
+        raise NotImplementedError
+
+    def __enter__(self):
+        cls = type(self)
+        with cls._lock:
+            saved = self._apply(cls._depth == 0)
+            if cls._depth == 0:
+                cls._saved = saved
+            cls._depth += 1
+        return self
+
+    def __exit__(self, *exc):
+        cls = type(self)
+        with cls._lock:
+            cls._depth -= 1
+            if cls._depth == 0:
+                self._restore(cls._saved)
+                cls._saved = None
+        return False
+
+
+class keep_freed_memory(_ProcessSetting):
     """Context: freed blocks stay in glibc's heap for reuse while the solve runs.
 
     Process-wide and reentrant (nested solves, solves in several threads: the
@@ -64,8 +98,6 @@ class keep_freed_memory:
     """
 
     _lib = False            # not looked up yet
-    _depth = 0
-    _lock = threading.Lock()
 
     @classmethod
     def _glibc(cls):
@@ -73,26 +105,20 @@ class keep_freed_memory:
             cls._lib = _glibc()
         return cls._lib
 
-    def __enter__(self):
+    def _apply(self, first):
         lib = self._glibc()
-        with self._lock:
-            if lib is not None and keep_freed_memory._depth == 0:
-                mallopt, _ = lib
-                mallopt(_M_MMAP_THRESHOLD, HEAP_THRESHOLD)
-                mallopt(_M_TRIM_THRESHOLD, HEAP_THRESHOLD)
-            keep_freed_memory._depth += 1
-        return self
+        if first and lib is not None:
+            mallopt, _ = lib
+            mallopt(_M_MMAP_THRESHOLD, HEAP_THRESHOLD)
+            mallopt(_M_TRIM_THRESHOLD, HEAP_THRESHOLD)
 
-    def __exit__(self, *exc):
+    def _restore(self, saved):
         lib = self._glibc()
-        with self._lock:
-            keep_freed_memory._depth -= 1
-            if lib is not None and keep_freed_memory._depth == 0:
-                mallopt, trim = lib
-                mallopt(_M_MMAP_THRESHOLD, GLIBC_DEFAULT_THRESHOLD)
-                mallopt(_M_TRIM_THRESHOLD, GLIBC_DEFAULT_THRESHOLD)
-                trim(0)
-        return False
+        if lib is not None:
+            mallopt, trim = lib
+            mallopt(_M_MMAP_THRESHOLD, GLIBC_DEFAULT_THRESHOLD)
+            mallopt(_M_TRIM_THRESHOLD, GLIBC_DEFAULT_THRESHOLD)
+            trim(0)
 
 
 class no_huge_pages:
@@ -120,7 +146,7 @@ class no_huge_pages:
         return False
 
 
-class single_blas_thread(contextlib.ContextDecorator):
+class single_blas_thread(_ProcessSetting, contextlib.ContextDecorator):
     """Context (and decorator): OpenBLAS single-threaded while any solve runs, the
     previous thread counts restored when the last one ends.
 
@@ -139,9 +165,6 @@ class single_blas_thread(contextlib.ContextDecorator):
     """
 
     _setters = None
-    _depth = 0
-    _saved: list = []
-    _lock = threading.Lock()
 
     def _recreate_cm(self):
         return type(self)()     # as a decorator: a fresh instance per call
@@ -166,22 +189,11 @@ class single_blas_thread(contextlib.ContextDecorator):
             cls._setters = setters
         return cls._setters
 
-    def __enter__(self):
-        setters = self._find()
-        cls = single_blas_thread
-        with cls._lock:
-            prev = [(fn, fn(1)) for fn in setters]
-            if cls._depth == 0:
-                cls._saved = prev
-            cls._depth += 1
-        return self
+    def _apply(self, first):
+        # every enter sets 1 (in a build where the count is per thread, that is this
+        # thread's); the first enter's previous counts are restored at the last exit
+        return [(fn, fn(1)) for fn in self._find()]
 
-    def __exit__(self, *exc):
-        cls = single_blas_thread
-        with cls._lock:
-            cls._depth -= 1
-            if cls._depth == 0:
-                for fn, prev in cls._saved:
-                    fn(prev)
-                cls._saved = []
-        return False
+    def _restore(self, saved):
+        for fn, prev in saved:
+            fn(prev)

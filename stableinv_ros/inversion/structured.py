@@ -248,10 +248,11 @@ def _in_threads(tasks, parallel=True):
         w.start()
     try:
         run(0)
-        for i in range(1, len(tasks) if not parallel else 1):
-            if errors[i - 1] is not None:
-                break
-            run(i)
+        if not parallel:
+            for i in range(1, len(tasks)):
+                if errors[i - 1] is not None:
+                    break
+                run(i)
     finally:
         for w in workers:
             w.join()
