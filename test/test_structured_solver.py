@@ -109,8 +109,11 @@ def test_undetermined_midpoint_reactions_name_their_interval_in_either_half(monk
 #: u_ffw agreement of the two solvers. The eigenspace ('original') conditions on the
 #: ANCF arm give a row-scaled Jacobian with a condition estimate ~9e15 (both factors
 #: agree on it): its discrete solution is determined only to ~1e-8 relative, and two
-#: backward-stable LU orderings differ by that much (also with tol = 1e-12).
+#: backward-stable LU orderings differ by that much (also with tol = 1e-12). There the
+#: last Newton corrections (1e-8 .. 4e-8) are that round-off, so whether one more chord
+#: step is taken is a coin flip of the last bits: the iteration counts may differ by 1.
 U_TOL = {'ancf2-original': 1e-7}
+ITERATION_SLACK = {'ancf2-original': 1}
 
 
 @pytest.mark.parametrize('case', ['two_arm-approx', 'two_arm-original', 'ancf2-approx',
@@ -130,7 +133,7 @@ def test_full_solve_same_as_superlu(case, monkeypatch):
           f"{mr['iterations']}, factorisations {m['factorisations']} / {mr['factorisations']}; "
           f"factor time {m['factor_time_s']:.3f} / {mr['factor_time_s']:.3f} s")
     assert m['linear_solver'] == 'structured' and mr['linear_solver'] == 'superlu'
-    assert m['iterations'] == mr['iterations']
+    assert abs(m['iterations'] - mr['iterations']) <= ITERATION_SLACK.get(case, 0)
     assert m['factorisations'] == mr['factorisations']
     assert m['reason'] == mr['reason'] == 'converged'
     assert rel < U_TOL.get(case, 1e-9)

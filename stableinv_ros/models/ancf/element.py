@@ -101,6 +101,10 @@ class ElementInvariants:
     ``C``: (6, 6, 6, 6) quartic invariant tensor [N/m^3];
     ``Cmat``: C reshaped as (36, 36) with rows (a, b), columns (c, d), for K;
     ``Cjac``: C permuted to rows (a, f), columns (b, d), for the Jacobian;
+    ``Wjac``: (144, 144) the Jacobian's quadratic part as one linear map of e e^T,
+    dQ/de (flat, rows (a, i, f, j)) = ``Jconst`` + (e e^T)(flat, (b, k, d, l)) @ Wjac;
+    ``Jconst``: (144,) -k1_af delta_ij, flat;
+    ``CmatT``, ``k1flat``: Cmat^T (contiguous) and k1 (36,), for K;
     ``g``: (6,) int rho s_a dV, the gravity load per unit acceleration [kg];
     ``U0``: int E/4 dV, the constant that makes U vanish when undeformed [J].
     """
@@ -111,6 +115,10 @@ class ElementInvariants:
     C: np.ndarray
     Cmat: np.ndarray
     Cjac: np.ndarray
+    Wjac: np.ndarray
+    Jconst: np.ndarray
+    CmatT: np.ndarray
+    k1flat: np.ndarray
     g: np.ndarray
     U0: float
 
@@ -141,7 +149,16 @@ def element_invariants(L, height, thickness, E, rho, G=None):
     Cmat = C.reshape(36, 36)
     Cjac = np.ascontiguousarray(C.transpose(0, 2, 1, 3)).reshape(36, 36)
     U0 = 0.25 * E * L * height * thickness
-    return ElementInvariants(L=float(L), m=m, k1=k1, C=C, Cmat=Cmat, Cjac=Cjac, g=g, U0=U0)
+    # dQ_{a,i}/dE_{f,j} = -k1_af d_ij - sum_cd C_afcd d_ij (E E^T)_cd - 2 sum_bd C_abfd E_bi E_dj
+    # is linear in the products O_(b,k),(d,l) = E_bk E_dl: one matrix W maps them to it
+    I2 = np.eye(2)
+    W = (-np.einsum('afcd,ij,kl->aifjckdl', C, I2, I2)
+         - 2.0 * np.einsum('abfd,ik,jl->aifjbkdl', C, I2, I2)).reshape(144, 144)
+    Wjac = np.ascontiguousarray(W.T)
+    Jconst = -np.einsum('af,ij->aifj', k1, I2).reshape(144)
+    return ElementInvariants(L=float(L), m=m, k1=k1, C=C, Cmat=Cmat, Cjac=Cjac, Wjac=Wjac,
+                             Jconst=Jconst, CmatT=np.ascontiguousarray(Cmat.T),
+                             k1flat=k1.ravel().copy(), g=g, U0=U0)
 
 
 # -- elastic forces ---------------------------------------------------------------
@@ -149,34 +166,35 @@ def element_invariants(L, height, thickness, E, rho, G=None):
 
 def stiffness(inv: ElementInvariants, E_n):
     """K(E) = k1 + C:(E E^T) for nodal matrices E_n of shape (..., 6, 2) -> (..., 6, 6)."""
-    gram = E_n @ np.swapaxes(E_n, -1, -2)
-    shp = gram.shape[:-2]
-    Kc = gram.reshape(-1, 36) @ inv.Cmat.T
-    return inv.k1 + Kc.reshape(shp + (6, 6))
+    shp = E_n.shape[:-2]
+    E3 = E_n.reshape(-1, 6, 2)                 # 3-d matmuls: less overhead per call
+    gram = np.matmul(E3, E3.transpose(0, 2, 1))
+    return (gram.reshape(-1, 36) @ inv.CmatT + inv.k1flat).reshape(shp + (6, 6))
 
 
 def elastic_forces(inv: ElementInvariants, E_n):
     """Q = -K(E) E (paper eq. 35) for E_n of shape (..., 6, 2) -> (..., 6, 2)."""
-    return -stiffness(inv, E_n) @ E_n
+    E3 = E_n.reshape(-1, 6, 2)
+    return -np.matmul(stiffness(inv, E3), E3).reshape(E_n.shape)
 
 
 def elastic_forces_jacobian(inv: ElementInvariants, E_n):
     """Q and dQ/de for E_n of shape (..., 6, 2).
 
     Returns (Q (..., 6, 2), J (..., 12, 12)) with J[2a+i, 2f+j] = dQ_{a,i}/dE_{f,j}
-    = -K_af delta_ij - 2 sum_bd C_abfd E_bi E_dj (symmetric).
+    = -K_af delta_ij - 2 sum_bd C_abfd E_bi E_dj (symmetric); J from
+    ``elastic_forces_dq``.
     """
-    Kt = stiffness(inv, E_n)
-    Q = -Kt @ E_n
-    shp = E_n.shape[:-2]
-    # P[(b, d), (i, j)] = E_bi E_dj
-    P = (E_n[..., :, None, :, None] * E_n[..., None, :, None, :]).reshape(shp + (36, 4))
-    T = (inv.Cjac @ P).reshape(shp + (6, 6, 2, 2))          # [a, f, i, j]
-    J = -2.0 * T
-    J[..., 0, 0] -= Kt
-    J[..., 1, 1] -= Kt
-    J = np.swapaxes(J, -3, -2).reshape(shp + (12, 12))      # rows (a, i), cols (f, j)
-    return Q, J
+    return elastic_forces(inv, E_n), elastic_forces_dq(inv, E_n)
+
+
+def elastic_forces_dq(inv: ElementInvariants, E_n):
+    """dQ/de (..., 12, 12) of ``elastic_forces_jacobian`` alone. J is linear in the
+    products e e^T of the 12 coordinates (K_af is, through E E^T): one product with
+    the constant ``Wjac`` for all elements and states at once."""
+    e = E_n.reshape(-1, 12)
+    O = (e[:, :, None] * e[:, None, :]).reshape(-1, 144)
+    return (O @ inv.Wjac + inv.Jconst).reshape(E_n.shape[:-2] + (12, 12))
 
 
 def tangent_stiffness_rate_dq(inv: ElementInvariants, E_n, V_n):

@@ -140,6 +140,9 @@ class AncfManipulator(MultibodyModel):
         self._rest_cache = {}
         # element e uses q[6e : 6e + 12]
         self._elem_idx = 6 * np.arange(self.N)[:, None] + np.arange(12)[None, :]
+        # flat index into (n, n) of every entry of the element matrices (N, 12, 12)
+        self._matrix_index = (self._elem_idx[:, :, None] * self.n
+                              + self._elem_idx[:, None, :]).ravel()
 
     def replace(self, **changes) -> 'AncfManipulator':
         """A copy with some constructor parameters changed (e.g. elements, E)."""
@@ -195,6 +198,9 @@ class AncfManipulator(MultibodyModel):
     def _scatter_vector(self, Fe):
         """Element vectors (K, N, 12) -> global (K, n) (sum at shared nodes)."""
         K = Fe.shape[0]
+        if K == 1:
+            return np.bincount(self._elem_idx.ravel(), weights=Fe.ravel(),
+                               minlength=self.n)[None]
         F = np.empty((K, self.N + 1, 6))
         F[:, :-1] = Fe[:, :, :6]
         F[:, -1] = 0.0
@@ -202,15 +208,17 @@ class AncfManipulator(MultibodyModel):
         return F.reshape(K, self.n)
 
     def _scatter_matrix(self, Je):
-        """Element matrices (K, N, 12, 12) -> global block-tridiagonal (K, n, n)."""
+        """Element matrices (K, N, 12, 12) -> global block-tridiagonal (K, n, n).
+
+        One ``bincount`` over the flat global index of every element entry (the
+        overlapping node blocks of neighbouring elements sum there).
+        """
         K = Je.shape[0]
-        J = np.zeros((K, self.N + 1, 6, self.N + 1, 6))
-        k = np.arange(self.N)
-        for i in (0, 1):          # the four 6 x 6 node blocks; no repeats within one
-            for j in (0, 1):
-                blk = Je[:, :, 6 * i:6 * i + 6, 6 * j:6 * j + 6]
-                J[:, k + i, :, k + j, :] += np.moveaxis(blk, 1, 0)
-        return J.reshape(K, self.n, self.n)
+        nn = self.n * self.n
+        idx = self._matrix_index
+        if K > 1:
+            idx = (idx[None] + nn * np.arange(K)[:, None]).ravel()
+        return np.bincount(idx, weights=Je.ravel(), minlength=K * nn).reshape(K, self.n, self.n)
 
     # -- inertia ---------------------------------------------------------------
     def mass_matrix(self, q):
@@ -250,12 +258,16 @@ class AncfManipulator(MultibodyModel):
         if self.alpha_M:
             f -= self.alpha_M * v @ self._M
         if self.beta_K:
-            _, Jq = self.elastic_forces_jacobian(q)
+            Jq = self.elastic_forces_dq(q)
             f += self.beta_K * np.einsum('kij,kj->ki', Jq, v)
         return f
 
+    def elastic_forces_dq(self, q):
+        """dQ/dq (K, n, n) assembled, without Q."""
+        return self._scatter_matrix(el.elastic_forces_dq(self.inv, self.element_coordinates(q)))
+
     def forces_jacobian(self, q, v, t):
-        _, fq = self.elastic_forces_jacobian(q)
+        fq = self.elastic_forces_dq(q)
         K = q.shape[0]
         fv = np.zeros((K, self.n, self.n))
         if self.alpha_M:
@@ -319,8 +331,16 @@ class AncfManipulator(MultibodyModel):
 
     def input_matrix_dq(self, q, tau):
         """d(B tau)/dq = tau * Hessian(gamma), shape (K, n, n)."""
-        _, _, h = self._gamma_derivatives(q)
         out = np.zeros((q.shape[0], self.n, self.n))
+        if q.shape[0] == 1:          # the simulator's Newton matrix: scalar math
+            x, y = float(q[0, 4]), float(q[0, 5])     # _gamma_derivatives, as scalars
+            r4 = (x * x + y * y) ** 2
+            t = float(np.asarray(tau).reshape(-1)[0])
+            out[0, 4, 4] = t * 2.0 * x * y / r4
+            out[0, 5, 5] = -out[0, 4, 4]
+            out[0, 4, 5] = out[0, 5, 4] = t * (y * y - x * x) / r4
+            return out
+        _, _, h = self._gamma_derivatives(q)
         out[:, 4:6, 4:6] = np.asarray(tau).reshape(-1, 1, 1) * h
         return out
 

@@ -69,7 +69,7 @@ def held_modes(model: AncfManipulator, angle=0.0, count=None):
     Returns Modes with the lowest ``count`` modes (all n - 3 when None).
     """
     q0 = model.straight(angle)
-    _, J = model.elastic_forces_jacobian(q0[None])
+    J = model.elastic_forces_dq(q0[None])
     K0 = -J[0]
     K0 = 0.5 * (K0 + K0.T)
     Z = scipy.linalg.null_space(held_constraint_jacobian(model, q0))
