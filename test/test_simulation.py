@@ -288,3 +288,29 @@ def test_extrapolate_must_be_a_bool():
     model = TwoArm()
     with pytest.raises(ParameterError, match='extrapolate'):
         simulate(model, np.array([0.0, 1.0]), np.zeros((2, 1)), 1.0, extrapolate='yes')
+
+
+def test_fresh_matrix_runs_after_stale_failures(monkeypatch):
+    """A vibrating stiff beam outdates the stored Newton matrix every step: the runs of
+    fresh matrices after a failed stale one save iterations and give the same motion
+    (to the Newton tolerance) as always trying the stored matrix first."""
+    from stableinv_ros.models.rigid_beam import RigidBeamInverse
+    from stableinv_ros.simulation import integrator
+    tr = RestToRest.from_degrees(0.0, 30.0, 1.0)
+    t_u, u = RigidBeamInverse(tr).samples()
+    model = AncfManipulator(4)
+    runs = {}
+    for run in (64, 0):
+        monkeypatch.setattr(integrator.Simulator, 'MAX_FRESH_RUN', run)
+        runs[run] = simulate(model, t_u, u, 2.0, step=0.02, shape_samples=0)
+    tight = simulate(model, t_u, u, 2.0, step=0.02, shape_samples=0, tol=1e-12)
+    new, old = (runs[k].meta['simulation'] for k in (64, 0))
+    err = {k: float(np.abs(r.z - tight.z).max()) for k, r in runs.items()}
+    print(f"\niterations {new['newton_iterations']} / {old['newton_iterations']}, "
+          f"matrices {new['jacobians']} / {old['jacobians']}, Newton error of z "
+          f"{err[64]:.1e} / {err[0]:.1e} rad")
+    assert new['newton_iterations'] < 0.9 * old['newton_iterations']
+    assert new['steps'] == old['steps'] and new['step_halvings'] == 0
+    # both stop at tol = 1e-8 (1 + |q|), whose iteration error adds up over the run to
+    # ~2e-5 rad of z here (measured 2.0e-5 / 1.7e-5): the same motion to that level
+    assert err[64] < 5e-5 and err[0] < 5e-5

@@ -45,9 +45,16 @@ Hairer-Wanner estimate theta/(1 - theta) |dq| <= tol (1 + |q|_inf); steps are ha
 (6 levels) if even a fresh matrix does not converge. For models whose coordinates
 are planar vectors (they expose ``frame_angle(q)``, as the ANCF arm does), the
 stored matrix is co-rotated by the change of frame angle, A(R q) = T A(q) T^T, so
-a large rigid rotation alone never forces a refresh.
+a large rigid rotation alone never forces a refresh. Bending is not a rigid
+rotation: in a stiff beam that vibrates, the axial stiffness turns with each
+element, and a matrix one step old can contract at a rate near 1. So after a stale
+matrix failed, the next steps start with a fresh one (a run of 1, 2, 4, ...
+MAX_FRESH_RUN steps while stale tries keep failing, halved when one works): ANCF
+N = 10 under the rigid input at 20 ms, 3.4 -> 2.7 iterations per step.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import scipy.linalg
@@ -110,6 +117,10 @@ class Simulator:
     effort), ``gamma_ref`` (velocity input), ``stats``.
     """
 
+    #: longest run of steps that start with a fresh Newton matrix after a stale one
+    #: failed (0: always try the stored matrix first)
+    MAX_FRESH_RUN = 64
+
     def __init__(self, model: MultibodyModel, step=None, rho_inf=0.9, tol=1e-8, max_iter=8):
         if not isinstance(model, MultibodyModel):
             raise ParameterError(f'model must be a MultibodyModel, got {type(model).__name__}')
@@ -127,6 +138,7 @@ class Simulator:
         self.tol, self.max_iter = float(tol), int(max_iter)
         #: largest accepted contraction rate of the (modified) Newton increments
         self.max_rate = 0.25
+        self._fresh_left, self._fresh_run, self._stale_failed = 0, min(1, self.MAX_FRESH_RUN), False
         self.extrapolate = True
         self.velocity = model.input_kind == 'velocity'
         self.r = model.nc + (model.m if self.velocity else 0)
@@ -138,6 +150,8 @@ class Simulator:
         # constraints are planar vectors (they expose frame_angle(q), e.g. the ANCF arm)
         self._corot = callable(getattr(model, 'frame_angle', None))
         self._nvec = model.n + model.nc
+        # df/dv enters the Newton matrix only where the model's pattern has entries
+        self._velocity_forces = bool(np.any(model.sparsity().forces_v))
         self.stats = {'steps': 0, 'newton_iterations': 0, 'jacobians': 0, 'step_halvings': 0}
         self._ready = False
 
@@ -190,6 +204,7 @@ class Simulator:
         self._t = float(t0)
         self._q, self._v = q0, v0
         self._lu, self._lu_h, self._theta = None, None, 0.5      # a new run: fresh matrix
+        self._fresh_left, self._fresh_run = 0, min(1, self.MAX_FRESH_RUN)
         self.stats = dict.fromkeys(self.stats, 0)
         u0 = np.zeros(m.m) if u0 is None else np.asarray(u0, dtype=float).reshape(m.m)
         du0 = np.zeros(m.m) if du0 is None else np.asarray(du0, dtype=float).reshape(m.m)
@@ -258,26 +273,36 @@ class Simulator:
         m = self.model
         bp = (1 - self.am) / (h * h * self.beta * (1 - self.af))
         gp = self.gam / (h * self.beta)
-        fq, fv = m.forces_jacobian(q[None], v[None], np.array([t]))
-        S = bp * self._mass(q) - gp * fv[0] - fq[0]
-        if not m.constant_mass:
-            S += m.mass_matrix_dq(q[None], vdot[None])[0]
-        nc = m.nc
-        if nc:
-            S -= m.constraint_reaction_dq(q[None], lam[None, :nc])[0]
-        S -= m.input_matrix_dq(q[None], (lam[nc:] if self.velocity else tau)[None])[0]
-        G = self._constraint_jacobian(q)
+        qk = q[None]
+        fq, fv = m.forces_jacobian(qk, v[None], np.array([t]))
         n, r = m.n, self.r
         A = np.zeros((n + r, n + r))
-        A[:n, :n], A[:n, n:], A[n:, :n] = S, -bp * G.T, bp * G
+        S = A[:n, :n]                                   # written in place
+        np.multiply(bp, self._mass(q), out=S)
+        S -= fq[0]
+        if self._velocity_forces:
+            S -= gp * fv[0]
+        if not m.constant_mass:
+            S += m.mass_matrix_dq(qk, vdot[None])[0]
+        nc = m.nc
+        if nc:
+            S -= m.constraint_reaction_dq(qk, lam[None, :nc])[0]
+        S -= m.input_matrix_dq(qk, (lam[nc:] if self.velocity else tau)[None])[0]
+        G = self._constraint_jacobian(q)
+        A[:n, n:] = G.T
+        A[:n, n:] *= -bp
+        np.multiply(bp, G, out=A[n:, :n])
         self.stats['jacobians'] += 1
-        if not np.all(np.isfinite(A)):
+        # one sum instead of an elementwise test: NaN and +-inf make it non-finite
+        if not math.isfinite(A.sum()):
             raise SimulationError(f'non-finite iteration matrix at t = {t:.6g} s')
         if n + r <= DENSE_MAX:
-            lu, piv, info = _getrf(A)
+            # A^T is A's memory in Fortran order: LAPACK factors it in place, and
+            # getrs solves with the transpose of that factor
+            lu, piv, info = _getrf(A.T, overwrite_a=1)
             if info != 0:
                 raise SimulationError(f'singular iteration matrix at t = {t:.6g} s')
-            self._lu_solve = lambda b: _getrs(lu, piv, b)[0]
+            self._lu_solve = lambda b: _getrs(lu, piv, b, trans=1)[0]
         else:
             lu = scipy.sparse.linalg.splu(scipy.sparse.csc_matrix(A))
             self._lu_solve = lu.solve
@@ -320,9 +345,10 @@ class Simulator:
         v = v0 + h * ((1 - gam) * a0 + gam * a)
         lam = self._lam.copy()
         # a stale matrix of a slightly different h only slows the contraction down
-        if fresh or self._lu is None or abs(self._lu_h - h) > 1e-6 * h:
+        first_fresh = None            # the iteration whose increment is the first on a
+        if fresh or self._lu is None or abs(self._lu_h - h) > 1e-6 * h:   # fresh matrix
             self._iteration_matrix(q, v, vdot, lam, t1, tau1, h)
-            self._theta = 0.5
+            self._theta, first_fresh = 0.5, 0
         scale = self.tol * (1.0 + abs(q).max())
         prev = None
         for it in range(self.max_iter):
@@ -347,11 +373,12 @@ class Simulator:
                 a = ((1 - af) * vdot + af * vd0 - am * a0) / (1 - am)
                 return q, v, vdot, a, lam
             if prev and theta > self.max_rate:   # too slow for modified Newton
-                if fresh or theta >= 1.0:
+                self._stale_failed = self._stale_failed or first_fresh is None
+                if first_fresh is not None or theta >= 1.0:
                     return None                   # diverging: restart or halve the step
                 # refresh the matrix at the current iterate and go on from there
                 self._iteration_matrix(q, v, vdot, lam, t1, tau1, h)
-                self._theta, fresh, err = 0.5, True, None
+                self._theta, first_fresh, err = 0.5, it + 1, None
             prev = err
         return None
 
@@ -359,7 +386,20 @@ class Simulator:
         """One step of size h to t1 (recursively halved on failure, 6 levels)."""
         d = np.atleast_1d(np.asarray(drive(t1), dtype=float))
         gref1, tau1 = (d, self._tau) if self.velocity else (self._gref, d)
-        out = self._try_step(h, t1, gref1, tau1, fresh=False)
+        # after a stale matrix failed, the next steps start with a fresh one (a run that
+        # doubles while stale ones keep failing and halves when one works): a stiff
+        # beam in vibration can outdate the matrix in every step, and each failed try
+        # costs two iterations before the refresh
+        started_fresh = self._fresh_left > 0
+        self._fresh_left -= started_fresh
+        self._stale_failed = False
+        out = self._try_step(h, t1, gref1, tau1, fresh=started_fresh)
+        if not started_fresh:
+            if self._stale_failed:
+                self._fresh_left = self._fresh_run
+                self._fresh_run = min(2 * self._fresh_run, self.MAX_FRESH_RUN)
+            else:
+                self._fresh_run = max(min(1, self.MAX_FRESH_RUN), self._fresh_run // 2)
         if out is None:
             out = self._try_step(h, t1, gref1, tau1, fresh=True)
         if out is None:
