@@ -154,6 +154,7 @@ class Simulator:
         self._velocity_forces = bool(np.any(model.sparsity().forces_v))
         self.stats = {'steps': 0, 'newton_iterations': 0, 'jacobians': 0, 'step_halvings': 0}
         self._ready = False
+        self._predictors = {}
 
     # -- state ---------------------------------------------------------------------
     @property
@@ -162,15 +163,15 @@ class Simulator:
 
     @property
     def q(self):
-        return self._q.copy()
+        return self._H[0].copy()
 
     @property
     def v(self):
-        return self._v.copy()
+        return self._H[1].copy()
 
     @property
     def z(self):
-        return self.model.output(self._q[None])[0]
+        return self.model.output(self._H[0][None])[0]
 
     @property
     def lam(self):
@@ -202,7 +203,6 @@ class Simulator:
             raise ParameterError(f'initial coordinates violate the joint constraints '
                                  f'(max |c| = {np.max(np.abs(c)):.3g})')
         self._t = float(t0)
-        self._q, self._v = q0, v0
         self._lu, self._lu_h, self._theta = None, None, 0.5      # a new run: fresh matrix
         self._fresh_left, self._fresh_run = 0, min(1, self.MAX_FRESH_RUN)
         self.stats = dict.fromkeys(self.stats, 0)
@@ -210,9 +210,10 @@ class Simulator:
         du0 = np.zeros(m.m) if du0 is None else np.asarray(du0, dtype=float).reshape(m.m)
         self._tau = np.zeros(m.m) if self.velocity else u0.copy()
         self._gref = m.actuated_coordinate(q0[None])[0][0] if self.velocity else np.zeros(0)
-        self._vdot, self._lam = self._consistent_acceleration(q0, v0, self._t, u0, du0)
-        self._a = self._vdot.copy()
-        self._vdot_prev, self._h_prev = self._vdot.copy(), self.h
+        vdot, self._lam = self._consistent_acceleration(q0, v0, self._t, u0, du0)
+        # the history the predictor uses: q, v, v', a and the v' of the step before
+        self._H = np.stack([q0, v0, vdot, vdot, vdot])
+        self._h_prev = self.h
         self._ready = True
         return self
 
@@ -320,7 +321,7 @@ class Simulator:
         d = self._frame_angle(q) - self._lu_angle
         if abs(d) < 1e-12:
             return self._lu_solve(b)
-        c, s = np.cos(d), np.sin(d)
+        c, s = math.cos(d), math.sin(d)
         R = np.array([[c, -s], [s, c]])
         k = self._nvec
         y = b.copy()
@@ -330,38 +331,52 @@ class Simulator:
         return x
 
     # -- one step --------------------------------------------------------------------------
+    def _predictor_matrix(self, h, rho):
+        """C (3, 5) with [q, v, v'] of the predictor = C @ [q, v, v', a, v'_prev] (the
+        history ``_H``): v' extrapolated linearly, v'_1 = (1 + rho) v'_0 - rho v'_prev
+        (rho = h / h_prev, 0 without extrapolation), and a, q, v by the
+        generalized-alpha relations of the module docstring. Cached per (h, rho)."""
+        key = (h, rho)
+        C = self._predictors.get(key)
+        if C is None:
+            am, af, gam, beta = self.am, self.af, self.gam, self.beta
+            vd = np.array([0.0, 0.0, 1.0 + rho, 0.0, -rho])
+            a = ((1 - af) * vd + af * np.array([0, 0, 1.0, 0, 0])
+                 - am * np.array([0, 0, 0, 1.0, 0])) / (1 - am)
+            q = np.array([1.0, h, 0.0, h * h * (0.5 - beta), 0.0]) + h * h * beta * a
+            v = np.array([0.0, 1.0, 0.0, h * (1 - gam), 0.0]) + h * gam * a
+            C = self._predictors[key] = np.stack([q, v, vd])
+            if len(self._predictors) > 64:
+                self._predictors.pop(next(iter(self._predictors)))
+        return C
+
     def _try_step(self, h, t1, gref1, tau1, fresh):
-        """Newton iterations for one step to t1; returns the new state or None."""
-        am, af, gam, beta = self.am, self.af, self.gam, self.beta
-        q0, v0, a0, vd0 = self._q, self._v, self._a, self._vdot
+        """Newton iterations for one step to t1; returns (X (3, n): q, v, v'; a; lam) of
+        the new state, or None."""
         n = self.model.n
-        bp = (1 - am) / (h * h * beta * (1 - af))
-        gp = gam / (h * beta)
-        # predictor: v' extrapolated linearly from the last two steps
-        vdot = vd0 + (h / self._h_prev) * (vd0 - self._vdot_prev) if self.extrapolate \
-            else vd0.copy()
-        a = ((1 - af) * vdot + af * vd0 - am * a0) / (1 - am)
-        q = q0 + h * v0 + h * h * ((0.5 - beta) * a0 + beta * a)
-        v = v0 + h * ((1 - gam) * a0 + gam * a)
+        bp = (1 - self.am) / (h * h * self.beta * (1 - self.af))
+        gp = self.gam / (h * self.beta)
+        X = self._predictor_matrix(h, h / self._h_prev if self.extrapolate else 0.0) @ self._H
+        q, v, vdot = X                # views: the Newton updates of X reach them
         lam = self._lam.copy()
+        coef = np.array([[1.0], [gp], [bp]])          # d(q, v, v') = coef dq
         # a stale matrix of a slightly different h only slows the contraction down
         first_fresh = None            # the iteration whose increment is the first on a
         if fresh or self._lu is None or abs(self._lu_h - h) > 1e-6 * h:   # fresh matrix
             self._iteration_matrix(q, v, vdot, lam, t1, tau1, h)
             self._theta, first_fresh = 0.5, 0
-        scale = self.tol * (1.0 + abs(q).max())
+        scale = self.tol * (1.0 + float(np.abs(q).max()))
         prev = None
         for it in range(self.max_iter):
             r, g = self._residual(q, v, vdot, lam, t1, tau1, gref1)
-            dx = self._solve(-np.concatenate([r, bp * g]), q)
+            # the solve is linear: the negated increment from the residual itself
+            dx = self._solve(np.concatenate((r, bp * g)), q)
             dq = dx[:n]
-            q = q + dq
-            v = v + gp * dq
-            vdot = vdot + bp * dq
-            lam = lam + bp * dx[n:]
+            X -= coef * dq
+            lam -= bp * dx[n:]
             self.stats['newton_iterations'] += 1
-            err = abs(dq).max()
-            if not np.isfinite(err):
+            err = float(np.abs(dq).max())
+            if not math.isfinite(err):
                 return None
             # Hairer-Wanner stopping: the remaining error of a contraction with rate
             # theta is about theta/(1 - theta) times the last increment; in the first
@@ -370,8 +385,9 @@ class Simulator:
             if err <= 1e-3 * scale or (theta < 1.0 and theta / (1.0 - theta) * err <= scale):
                 if prev:
                     self._theta = max(theta, 1e-3)
-                a = ((1 - af) * vdot + af * vd0 - am * a0) / (1 - am)
-                return q, v, vdot, a, lam
+                am, af = self.am, self.af
+                a = ((1 - af) * vdot + af * self._H[2] - am * self._H[3]) / (1 - am)
+                return X, a, lam
             if prev and theta > self.max_rate:   # too slow for modified Newton
                 self._stale_failed = self._stale_failed or first_fresh is None
                 if first_fresh is not None or theta >= 1.0:
@@ -410,11 +426,12 @@ class Simulator:
             self._step(0.5 * h, t1 - 0.5 * h, drive, depth + 1)
             self._step(0.5 * h, t1, drive, depth + 1)
             return
-        q, v, vdot, a, lam = out
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+        X, a, lam = out
+        if not math.isfinite(float(X[:2].sum())):
             raise SimulationError(f'non-finite state at t = {t1:.6g} s')
-        self._vdot_prev, self._h_prev = self._vdot, h
-        self._q, self._v, self._vdot, self._a, self._lam = q, v, vdot, a, lam
+        H = np.empty_like(self._H)
+        H[:3], H[3], H[4] = X, a, self._H[2]
+        self._H, self._h_prev, self._lam = H, h, lam
         self._t, self._gref, self._tau = t1, gref1, tau1
         self.stats['steps'] += 1
 
@@ -448,8 +465,8 @@ class Simulator:
         the round-off of its elastic forces; 1e-4 m/s^2 at the turning point of its
         first bending mode (omega^2 = 110 1/s^2) is an amplitude of 1e-6 m.
         """
-        return bool(np.abs(self._v).max(initial=0.0) <= v_tol
-                    and np.abs(self._vdot).max(initial=0.0) <= a_tol)
+        return bool(np.abs(self._H[1]).max(initial=0.0) <= v_tol
+                    and np.abs(self._H[2]).max(initial=0.0) <= a_tol)
 
     def hold(self, t_next):
         """Move time to ``t_next`` without integrating: for a state ``at_rest()`` under a

@@ -51,7 +51,7 @@ def _integrate(sim: Simulator, t, drive, velocity: bool):
     wall = time.perf_counter()
     for i in range(1, k + 1):
         sim.run(t[i], drive)
-        Q[i], V[i], TAU[i] = sim._q, sim._v, sim.tau
+        Q[i], V[i], TAU[i] = sim._H[0], sim._H[1], sim.tau
         if velocity:
             GAM[i] = sim._gref
     return (Q, V, TAU, GAM), time.perf_counter() - wall

@@ -324,6 +324,8 @@ class AncfManipulator(MultibodyModel):
         tangent stiffness to R K_t R^T and leaves M = m (x) I2 unchanged, so a Newton
         matrix factorised at one angle can be reused, co-rotated, at another.
         """
+        if q.shape[0] == 1:          # the simulator's per-iteration call: scalar math
+            return np.array([math.atan2(-float(q[0, 4]), float(q[0, 5]))])
         return np.arctan2(-q[:, 4], q[:, 5])
 
     def input_matrix(self, q):
