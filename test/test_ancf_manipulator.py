@@ -106,6 +106,21 @@ def test_sparsity_without_damping_has_no_velocity_coupling():
     assert not np.any((np.abs(R) > 0) & ~sp.reaction_q)
 
 
+def test_linear_constraints_as_declared():
+    """linear_constraints = True lets the simulator keep C and drop d(C^T lam)/dq: C is
+    the same at any q, c(q) = C q, and the reaction has no q-derivative."""
+    model = AncfManipulator(elements=3)
+    assert model.linear_constraints
+    C0 = model.constraint_jacobian(np.zeros((1, model.n)))[0]
+    for seed in range(3):
+        q, _ = random_state(model, seed)
+        q = q + np.random.default_rng(seed).standard_normal(q.shape)
+        np.testing.assert_array_equal(model.constraint_jacobian(q)[0], C0)
+        np.testing.assert_allclose(model.constraints(q)[0], C0 @ q[0], rtol=0, atol=1e-15)
+        lam = np.random.default_rng(seed).standard_normal((1, model.nc))
+        assert not np.any(model.constraint_reaction_dq(q, lam))
+
+
 def test_actuator_and_output_derivatives():
     m = AncfManipulator(3)
     q, v = random_state(m, 3)

@@ -67,6 +67,9 @@ class MultibodyModel(ABC):
     input_kind: str = 'torque'
     #: True when M does not depend on q (then d(M w)/dq = 0)
     constant_mass: bool = False
+    #: True when the joint constraints c(q) are linear: C = dc/dq is constant and
+    #: d(C^T lam)/dq = 0 (the simulator then keeps C instead of asking for it)
+    linear_constraints: bool = False
     #: Newton starting points this model offers (``inversion.solve.initial_guess``);
     #: 'auto' tries them in this order
     initial_guesses: tuple = ('rigid',)

@@ -152,6 +152,11 @@ class Simulator:
         self._nvec = model.n + model.nc
         # df/dv enters the Newton matrix only where the model's pattern has entries
         self._velocity_forces = bool(np.any(model.sparsity().forces_v))
+        # linear joint constraints: their rows of G, kept (the drive rows follow q)
+        self._G_joint = None
+        if model.linear_constraints:
+            self._G_joint = np.zeros((self.r, model.n))
+            self._G_joint[:model.nc] = model.constraint_jacobian(np.zeros((1, model.n)))[0]
         self.stats = {'steps': 0, 'newton_iterations': 0, 'jacobians': 0, 'step_halvings': 0}
         self._ready = False
         self._predictors = {}
@@ -251,9 +256,12 @@ class Simulator:
         m = self.model
         nc, qk = m.nc, q[None]
         g = np.empty(self.r)
-        G = np.empty((self.r, m.n))
         g[:nc] = m.constraints(qk)[0]
-        G[:nc] = m.constraint_jacobian(qk)[0]
+        if self._G_joint is not None:          # linear constraints: C kept
+            G = self._G_joint.copy()
+        else:
+            G = np.empty((self.r, m.n))
+            G[:nc] = m.constraint_jacobian(qk)[0]
         if self.velocity:
             gam, dgam = m.actuated_coordinate(qk)
             g[nc:] = gam[0] - gref
@@ -286,7 +294,7 @@ class Simulator:
         if not m.constant_mass:
             S += m.mass_matrix_dq(qk, vdot[None])[0]
         nc = m.nc
-        if nc:
+        if nc and self._G_joint is None:
             S -= m.constraint_reaction_dq(qk, lam[None, :nc])[0]
         S -= m.input_matrix_dq(qk, (lam[nc:] if self.velocity else tau)[None])[0]
         G = self._constraint_jacobian(q)

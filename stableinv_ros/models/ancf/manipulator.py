@@ -102,6 +102,7 @@ class AncfManipulator(MultibodyModel):
     m = 1
     input_kind = 'velocity'
     constant_mass = True
+    linear_constraints = True          # the root clamp r(0) = 0 (paper eq. 36)
     initial_guesses = ('rigid', 'coarse', 'paper')
     default_sim_step = 5e-3
 
