@@ -272,7 +272,9 @@ class Simulator:
         """r = M v' - f - G^T lam (- B tau for a torque input), (n,), and g (r,)."""
         m = self.model
         g, G = self._constraint_parts(q, gref)
-        r = self._mass(q) @ vdot - m.forces(q[None], v[None], np.array([t]))[0] - G.T @ lam
+        r = self._mass(q) @ vdot
+        r -= m.forces(q[None], v[None], np.array([t]))[0]
+        r -= lam @ G
         if not self.velocity:
             r -= m.input_matrix(q[None])[0] @ tau
         return r, g
@@ -343,7 +345,8 @@ class Simulator:
         """C (3, 5) with [q, v, v'] of the predictor = C @ [q, v, v', a, v'_prev] (the
         history ``_H``): v' extrapolated linearly, v'_1 = (1 + rho) v'_0 - rho v'_prev
         (rho = h / h_prev, 0 without extrapolation), and a, q, v by the
-        generalized-alpha relations of the module docstring. Cached per (h, rho)."""
+        generalized-alpha relations of the module docstring; and coef (3, 1) with
+        d[q, v, v'] = coef dq in Newton. Cached per (h, rho)."""
         key = (h, rho)
         C = self._predictors.get(key)
         if C is None:
@@ -353,7 +356,9 @@ class Simulator:
                  - am * np.array([0, 0, 0, 1.0, 0])) / (1 - am)
             q = np.array([1.0, h, 0.0, h * h * (0.5 - beta), 0.0]) + h * h * beta * a
             v = np.array([0.0, 1.0, 0.0, h * (1 - gam), 0.0]) + h * gam * a
-            C = self._predictors[key] = np.stack([q, v, vd])
+            bp = (1 - am) / (h * h * beta * (1 - af))
+            C = self._predictors[key] = (np.stack([q, v, vd]),
+                                         np.array([[1.0], [gam / (h * beta)], [bp]]))
             if len(self._predictors) > 64:
                 self._predictors.pop(next(iter(self._predictors)))
         return C
@@ -363,11 +368,10 @@ class Simulator:
         the new state, or None."""
         n = self.model.n
         bp = (1 - self.am) / (h * h * self.beta * (1 - self.af))
-        gp = self.gam / (h * self.beta)
-        X = self._predictor_matrix(h, h / self._h_prev if self.extrapolate else 0.0) @ self._H
+        C, coef = self._predictor_matrix(h, h / self._h_prev if self.extrapolate else 0.0)
+        X = C @ self._H
         q, v, vdot = X                # views: the Newton updates of X reach them
         lam = self._lam.copy()
-        coef = np.array([[1.0], [gp], [bp]])          # d(q, v, v') = coef dq
         # a stale matrix of a slightly different h only slows the contraction down
         first_fresh = None            # the iteration whose increment is the first on a
         if fresh or self._lu is None or abs(self._lu_h - h) > 1e-6 * h:   # fresh matrix
@@ -408,7 +412,9 @@ class Simulator:
 
     def _step(self, h, t1, drive, depth=0):
         """One step of size h to t1 (recursively halved on failure, 6 levels)."""
-        d = np.atleast_1d(np.asarray(drive(t1), dtype=float))
+        d = drive(t1)
+        if not (isinstance(d, np.ndarray) and d.ndim == 1 and d.dtype == float):
+            d = np.atleast_1d(np.asarray(d, dtype=float))
         gref1, tau1 = (d, self._tau) if self.velocity else (self._gref, d)
         # after a stale matrix failed, the next steps start with a fresh one (a run that
         # doubles while stale ones keep failing and halves when one works): a stiff
@@ -452,12 +458,12 @@ class Simulator:
         if not self._ready:
             raise SimulationError('call reset(q0) before advancing the simulator')
         span = float(t_next) - self._t
-        if not np.isfinite(span) or span < -1e-12:
+        if not math.isfinite(span) or span < -1e-12:
             raise ParameterError(f't_next must be >= the current time {self._t:.6g} s, '
                                  f'got {t_next!r}')
         if span <= 1e-12:
             return self
-        k = max(1, int(np.ceil(span / self.h - 1e-9)))
+        k = max(1, math.ceil(span / self.h - 1e-9))
         h = span / k
         t0 = self._t
         for i in range(1, k + 1):
