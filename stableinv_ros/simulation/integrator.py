@@ -48,9 +48,10 @@ stored matrix is co-rotated by the change of frame angle, A(R q) = T A(q) T^T, s
 a large rigid rotation alone never forces a refresh. Bending is not a rigid
 rotation: in a stiff beam that vibrates, the axial stiffness turns with each
 element, and a matrix one step old can contract at a rate near 1. So after a stale
-matrix failed, the next steps start with a fresh one (a run of 1, 2, 4, ...
-MAX_FRESH_RUN steps while stale tries keep failing, halved when one works): ANCF
-N = 10 under the rigid input at 20 ms, 3.4 -> 2.7 iterations per step.
+matrix failed (contraction rate >= STALE_LIMIT), the next steps start with a fresh
+one (a run of 1, 2, 4, ... MAX_FRESH_RUN steps while stale tries keep failing,
+halved when one works): ANCF N = 10 under the rigid input at 20 ms, 3.4 -> 2.85
+iterations per step; steps of 1-5 ms are left as they were.
 """
 from __future__ import annotations
 
@@ -120,6 +121,10 @@ class Simulator:
     #: longest run of steps that start with a fresh Newton matrix after a stale one
     #: failed (0: always try the stored matrix first)
     MAX_FRESH_RUN = 64
+    #: a stale matrix that contracts at this rate or slower starts the fresh runs; a
+    #: milder failure is only refreshed in its step (with 0.25, steps of 1-5 ms took
+    #: 2x the matrices for no fewer iterations)
+    STALE_LIMIT = 0.4
 
     def __init__(self, model: MultibodyModel, step=None, rho_inf=0.9, tol=1e-8, max_iter=8):
         if not isinstance(model, MultibodyModel):
@@ -401,7 +406,8 @@ class Simulator:
                 a = ((1 - af) * vdot + af * self._H[2] - am * self._H[3]) / (1 - am)
                 return X, a, lam
             if prev and theta > self.max_rate:   # too slow for modified Newton
-                self._stale_failed = self._stale_failed or first_fresh is None
+                self._stale_failed = self._stale_failed or (first_fresh is None
+                                                            and theta >= self.STALE_LIMIT)
                 if first_fresh is not None or theta >= 1.0:
                     return None                   # diverging: restart or halve the step
                 # refresh the matrix at the current iterate and go on from there
