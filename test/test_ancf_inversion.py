@@ -465,3 +465,56 @@ def test_cli_says_when_newton_stops_at_the_round_off_floor(tmp_path, capsys):
     est = float(line.split('error estimate ')[1].split()[0])
     assert 1e-9 < est < 1e-5
     assert 'round-off floor' in line
+
+
+# -- the coarse-mesh start of fine meshes ----------------------------------------------
+def test_fine_meshes_start_from_the_coarse_mesh_solution():
+    """From COARSE_FIRST_MIN elements on guess='auto' starts from the 2-element solution,
+    interpolated with the shape functions: it carries the rotation of the deformed arm,
+    so Newton needs one factorisation (from the rigid motion two here, three at N = 10)
+    and reaches the same u_ffw, to the Newton tolerance."""
+    from stableinv_ros.inversion.guesses import COARSE_ELEMENTS, COARSE_FIRST_MIN
+    model = AncfManipulator(elements=COARSE_FIRST_MIN)
+    auto = solve(Problem(model=model, z_d=Z_D, step=0.02))
+    rigid = solve(Problem(model=model, z_d=Z_D, step=0.02, guess='rigid'))
+    assert auto.meta['attempts'] == ['coarse: converged']
+    assert auto.meta['continuation']['guess'] == 'coarse'
+    assert auto.meta['continuation']['coarse_elements'] == COARSE_ELEMENTS == 2
+    assert auto.meta['newton']['factorisations'] == 1
+    assert rigid.meta['newton']['factorisations'] == 2
+    rel = np.linalg.norm(auto.u - rigid.u) / np.linalg.norm(rigid.u)
+    print(f'\nu_ffw from the coarse start vs from the rigid motion: {rel:.1e}')
+    assert rel < 2e-9
+
+
+def test_a_failed_coarse_start_falls_back_to_the_rigid_motion(monkeypatch):
+    """Whatever stops the coarse start -- even a divergence its coarse sub-problem calls
+    infeasible -- 'auto' goes on from the rigid motion."""
+    from stableinv_ros.errors import DivergenceError
+    from stableinv_ros.inversion import solve as solve_module
+    real = solve_module.initial_guess
+
+    def coarse_fails(problem, inv, grid, info):
+        if problem.guess == 'coarse':
+            raise DivergenceError('the coarse sub-problem diverges', infeasible=True)
+        return real(problem, inv, grid, info)
+
+    monkeypatch.setattr(solve_module, 'initial_guess', coarse_fails)
+    res = solve(Problem(model=AncfManipulator(elements=8), z_d=Z_D, step=0.02))
+    assert res.meta['attempts'] == ['coarse: the coarse sub-problem diverges',
+                                    'rigid: converged']
+    assert res.meta['continuation']['guess'] == 'rigid'
+
+
+def test_the_actuator_limit_is_checked_on_the_fine_solution_only():
+    """The coarse guess is solved without u_max: a limit between the coarse and the fine
+    peak of u_ffw is decided on the fine solution."""
+    model = AncfManipulator(elements=8)
+    fine = solve(Problem(model=model, z_d=Z_D, step=0.02))
+    coarse = solve(Problem(model=model.replace(elements=2), z_d=Z_D, step=0.02,
+                           pre=fine.meta['pre'], post=fine.meta['post'], guess='rigid'))
+    peak_f, peak_c = np.abs(fine.u).max(), np.abs(coarse.u).max()
+    assert peak_f < peak_c - 0.01        # measured 0.877 and 0.897 rad/s
+    res = solve(Problem(model=model, z_d=Z_D, step=0.02, u_max=0.5 * (peak_f + peak_c)))
+    assert res.meta['attempts'] == ['coarse: converged']
+    np.testing.assert_allclose(res.u, fine.u, rtol=0, atol=1e-12)

@@ -10,14 +10,26 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..errors import ParameterError
+from ..errors import ConvergenceError, ParameterError, StableInvError
 from .collocation import SimpsonGrid
 from .inverse_model import InverseModel
 from .problem import Problem
 
 GUESSES = ('auto', 'rigid', 'paper', 'coarse')
-#: mesh continuation: the coarse mesh of the 'coarse' guess
-COARSE_ELEMENTS = 4
+#: mesh continuation: the coarse mesh of the 'coarse' guess. Two elements already carry
+#: the rotation of the deformed arm: from them N = 10 and 20 take one factorisation
+#: (from the rigid motion three), from one element two and three (README "Initial guess")
+COARSE_ELEMENTS = 2
+#: from this many elements on, 'auto' starts with the 'coarse' guess (measured: N = 8
+#: 0.98-1.06 -> 0.85-0.95 s, N = 10 1.55-1.77 -> 0.93-1.17 s, N = 20 5.9-6.0 ->
+#: 2.9-3.4 s; at N = 4 and 6 the rigid motion is as fast or faster)
+COARSE_FIRST_MIN = 8
+
+
+def coarse_first(model) -> bool:
+    """True where guess='auto' starts from the coarse-mesh solution."""
+    return 'coarse' in getattr(model, 'initial_guesses', ()) \
+        and getattr(model, 'N', 0) >= COARSE_FIRST_MIN
 
 
 def initial_guess(problem: Problem, inv: InverseModel, grid: SimpsonGrid, info: dict):
@@ -29,14 +41,15 @@ def initial_guess(problem: Problem, inv: InverseModel, grid: SimpsonGrid, info: 
     'coarse': mesh continuation for ANCF meshes finer than COARSE_ELEMENTS: solve on
              the coarse mesh (from the rigid motion) and interpolate the solution
              with the element shape functions.
-    'auto': 'rigid' first; ``solve`` falls back to 'coarse', then 'paper'.
+    'auto': 'coarse' first from COARSE_FIRST_MIN elements on, else 'rigid'; ``solve``
+            falls back along ``solve._strategies``.
     """
     kind = problem.guess
     if kind not in GUESSES:
         raise ParameterError(f"guess must be one of {', '.join(GUESSES)}, got {kind!r}")
     model = problem.model
     if kind == 'auto':   # solve() tries the others in turn on failure
-        kind = 'rigid'
+        kind = 'coarse' if coarse_first(model) else 'rigid'
     if kind not in getattr(model, 'initial_guesses', ('rigid',)):
         raise ParameterError(f"guess '{kind}' is not defined for the {model.name} model "
                              f"(it has {', '.join(getattr(model, 'initial_guesses', ('rigid',)))})")
@@ -49,9 +62,16 @@ def initial_guess(problem: Problem, inv: InverseModel, grid: SimpsonGrid, info: 
         if model.N <= COARSE_ELEMENTS:
             return inv.rigid_guess(grid.t).ravel(), {'guess': 'rigid'}
         coarse_model = model.replace(elements=COARSE_ELEMENTS)
-        coarse = solve(replace(problem, model=coarse_model, pre=info['pre'], post=info['post'],
-                               guess='rigid', progress=None, estimate_condition=False,
-                               initial_guess=None))
+        try:
+            # no actuator limit here: it holds for the fine u_ffw, not for the guess
+            coarse = solve(replace(problem, model=coarse_model, pre=info['pre'],
+                                   post=info['post'], guess='rigid', progress=None,
+                                   estimate_condition=False, initial_guess=None, u_max=0.0))
+        except ConvergenceError:
+            raise
+        except StableInvError as exc:   # e.g. singular: a failed guess, not a verdict
+            raise ConvergenceError(f'the {COARSE_ELEMENTS}-element problem of the coarse '
+                                   f'guess failed: {exc}') from exc
         T = transfer_matrix(coarse_model, model)
         X = np.concatenate([coarse.q @ T.T, coarse.v @ T.T, coarse.extras['w'] @ T.T,
                             coarse.extras['lam'], coarse.extras['effort']], axis=1)

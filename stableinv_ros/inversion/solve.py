@@ -41,7 +41,7 @@ from .runtime import keep_freed_memory, no_huge_pages, single_blas_thread
 from .checks import (check_rate_bound, check_regular, check_smooth,  # noqa: F401
                      explain_divergence)
 from .collocation import Discretisation, SimpsonGrid
-from .guesses import COARSE_ELEMENTS, GUESSES, initial_guess  # noqa: F401
+from .guesses import COARSE_ELEMENTS, GUESSES, coarse_first, initial_guess  # noqa: F401
 from .inverse_model import InverseModel
 from .newton import newton
 # the request and its parameter mapping, re-exported: solve.Problem, solve.problem_from_params
@@ -129,6 +129,11 @@ def _strategies(problem: Problem):
     from the previous failure (a spurious solution adds the horizon and step retries)."""
     guesses = [k for k in getattr(problem.model, 'initial_guesses', ('rigid',))
                if not (k == 'coarse' and problem.model.N <= COARSE_ELEMENTS)]
+    if coarse_first(problem.model):
+        # fine ANCF meshes: the coarse-mesh solution first (one factorisation instead
+        # of three); whatever stops it, the rigid motion comes next
+        yield 'coarse', replace(problem, guess='coarse')
+        guesses = [k for k in guesses if k != 'coarse']
     exc = yield 'rigid', replace(problem, guess='rigid')
     if isinstance(exc, SpuriousSolutionError) and exc.horizon is not None:
         pre, post = (SPURIOUS_HORIZON_FACTOR * x for x in exc.horizon)
@@ -145,6 +150,7 @@ def solve(problem: Problem) -> Result:
     """Stable inversion of ``problem``; see the module docstring.
 
     With ``guess='auto'`` one driver tries a list of strategies (``_strategies``):
+    on ANCF meshes of COARSE_FIRST_MIN elements or more the coarse-mesh solution;
     the rigid motion; after a spurious zig-zag solution the same with a longer
     horizon and then a halved step; then the model's other guesses (ANCF: mesh
     continuation, the paper's stiff-arm guess; README "Initial guess"). The
@@ -163,7 +169,9 @@ def solve(problem: Problem) -> Result:
             res = _solve(attempt)
         except DivergenceError as exc:
             errors.append(f'{label}: {exc}')
-            if exc.infeasible:
+            # only a divergence from the rigid motion marks the request as beyond the arm
+            # (the coarse guess diverges with its coarse sub-problem)
+            if exc.infeasible and label.startswith('rigid'):
                 # the request itself is beyond the arm: every guess near the rigid
                 # motion meets the same deformation, so stop here
                 rest = [k for k in guesses if k != 'rigid' and f'{k}:' not in ' '.join(errors)]
