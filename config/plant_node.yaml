@@ -22,7 +22,7 @@ plant_node:
     gravity: 0.0            # [m/s^2]; 0 = horizontal plane (the paper's case)
     gravity_angle_deg: -90.0  # direction of gravity in the plane, from x [deg]
     step: 0.001             # plant step = clock period [s]; each command held over it
-    substeps: 4             # integrator steps per plant step
+    substeps: 0             # integrator steps per plant step; 0 = automatic (one 1 ms step here)
     real_time_factor: 1.0   # 0 = as fast as possible
     lockstep: true          # wait for each step's command while a stream runs
     lockstep_timeout: 1.0   # [s] wall time; a longer stall ends the lockstep

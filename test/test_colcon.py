@@ -219,3 +219,43 @@ def test_launch_arguments_set_the_solver_arm_and_the_plant_arm_independently(mon
     params = {n.kwargs['name']: n.kwargs['parameters'][1] for n in nodes}
     assert params['solver_node'] == {'model': 'ancf', 'tip_mass': 3.7, 'gravity': 9.81}
     assert params['plant_node'] == {'model': 'ancf', 'tip_mass': 4.0, 'gravity': 9.81}
+
+
+#: where a shipped params file deliberately differs from the node's declared default
+PARAMS_FILE_CHOICES = {('plant_node', 'lockstep'): True,       # the demo's closed loop
+                       ('player_node', 'use_sim_time'): True,  # ticks on the plant's clock
+                       ('recorder_node', 'use_sim_time'): True}
+
+
+def test_params_files_hold_the_declared_defaults():
+    """config/*.yaml is what ``ros2 run ... --params-file`` users start with: every value
+    is one the node declares, equal to its default unless chosen above (a stale
+    ``substeps: 4`` had run the plant at four 0.25 ms steps per tick, slower than the
+    automatic default the README measures)."""
+    import importlib
+
+    import yaml
+
+    from stableinv_ros import params as P
+    root = Path(__file__).resolve().parents[1] / 'config'
+    files = sorted(root.glob('*_node.yaml'))
+    assert [f.stem for f in files] == ['plant_node', 'player_node', 'recorder_node',
+                                       'solver_node']
+    for f in files:
+        node = f.stem
+        values = yaml.safe_load(f.read_text())[node]['ros__parameters']
+        mod = importlib.import_module(f'stableinv_ros.nodes.{node}')
+        declared = {p.name: p.default for p in (*getattr(mod, 'PARAMS', ()),
+                                                *getattr(mod, 'ARM', ()),
+                                                *getattr(mod, 'NODE_PARAMS', ()))}
+        if node == 'solver_node':
+            declared.update({n: P.get(n).default for n in mod.PROBLEM})
+        for name, value in values.items():
+            if (node, name) in PARAMS_FILE_CHOICES:
+                assert value == PARAMS_FILE_CHOICES[node, name], (node, name)
+                continue
+            assert name in declared, f'{node}: {name} is not a parameter of the node'
+            default = declared[name]
+            if isinstance(default, tuple):      # array parameters: a YAML list
+                default = list(default)
+            assert value == default, f'{node}: {name} = {value!r}, default {default!r}'
