@@ -487,6 +487,36 @@ def test_fine_meshes_start_from_the_coarse_mesh_solution():
     assert rel < 2e-9
 
 
+def test_the_coarse_guess_is_solved_at_twice_the_step_and_resampled():
+    """At h = 0.01 s the 2-element problem is solved at 0.02 s over a horizon that covers
+    the fine one, and its not-a-knot spline gives the fine grid's points: the fine
+    Newton still takes one factorisation."""
+    res = solve(Problem(model=AncfManipulator(elements=8), z_d=Z_D, step=0.01))
+    c = res.meta['continuation']
+    assert c['guess'] == 'coarse' and abs(c['coarse_step'] - 0.02) < 1e-12
+    assert res.meta['newton']['factorisations'] == 1
+
+
+def test_resample_is_the_cubic_spline_with_end_values_outside():
+    """guesses.resample: fourth order on smooth data (error ratio ~16-21 per halving),
+    exact on cubics, the end values outside the knots."""
+    from stableinv_ros.inversion.guesses import resample
+    t = np.linspace(0.0, 1.0, 301)
+    errs = []
+    for k in (21, 41, 81):
+        tc = np.linspace(0.0, 1.0, k)
+        X = np.stack([np.sin(3 * tc), np.exp(tc)], axis=1)
+        Y = resample(tc, X, t)
+        errs.append(np.abs(Y - np.stack([np.sin(3 * t), np.exp(t)], axis=1)).max())
+    # measured 21.5 and 20.5 (the not-a-knot ends approach 16 from above)
+    assert 12 < errs[0] / errs[1] < 25 and 12 < errs[1] / errs[2] < 25
+    tc = np.linspace(0.0, 1.0, 11)
+    cubic = (2 * tc ** 3 - tc)[:, None]
+    np.testing.assert_allclose(resample(tc, cubic, t)[:, 0], 2 * t ** 3 - t, atol=1e-13)
+    out = resample(tc, cubic, np.array([-0.5, 1.5]))[:, 0]
+    np.testing.assert_array_equal(out, [cubic[0, 0], cubic[-1, 0]])
+
+
 def test_a_failed_coarse_start_falls_back_to_the_rigid_motion(monkeypatch):
     """Whatever stops the coarse start -- even a divergence its coarse sub-problem calls
     infeasible -- 'auto' goes on from the rigid motion."""

@@ -24,6 +24,26 @@ COARSE_ELEMENTS = 2
 #: 0.98-1.06 -> 0.85-0.95 s, N = 10 1.55-1.77 -> 0.93-1.17 s, N = 20 5.9-6.0 ->
 #: 2.9-3.4 s; at N = 4 and 6 the rigid motion is as fast or faster)
 COARSE_FIRST_MIN = 8
+#: the coarse guess is solved at twice the step, up to this step [s] (at h = 0.01 s: N = 4
+#: coarse solve 0.145 -> 0.075 s, the fine Newton still one factorisation; at 0.03 s
+#: N = 10 needed two)
+COARSE_STEP_MAX = 0.02
+
+
+def resample(t_c: np.ndarray, X: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """X (K, nx) given at t_c, evaluated at t (J,) by the not-a-knot cubic spline of each
+    column (``spline.knot_derivatives``) as piecewise cubic Hermite; t outside t_c takes
+    the end values (the rest states of the longer coarse horizon)."""
+    from .spline import knot_derivatives
+
+    s, _ = knot_derivatives(t_c, X)
+    tt = np.clip(t, t_c[0], t_c[-1])
+    i = np.clip(np.searchsorted(t_c, tt, side='right') - 1, 0, t_c.size - 2)
+    dx = (t_c[i + 1] - t_c[i])[:, None]
+    x = (tt - t_c[i])[:, None] / dx
+    h00, h10 = 2 * x ** 3 - 3 * x ** 2 + 1, x ** 3 - 2 * x ** 2 + x
+    h01, h11 = -2 * x ** 3 + 3 * x ** 2, x ** 3 - x ** 2
+    return h00 * X[i] + h10 * dx * s[i] + h01 * X[i + 1] + h11 * dx * s[i + 1]
 
 
 def coarse_first(model) -> bool:
@@ -62,11 +82,14 @@ def initial_guess(problem: Problem, inv: InverseModel, grid: SimpsonGrid, info: 
         if model.N <= COARSE_ELEMENTS:
             return inv.rigid_guess(grid.t).ravel(), {'guess': 'rigid'}
         coarse_model = model.replace(elements=COARSE_ELEMENTS)
+        # twice the step, up to COARSE_STEP_MAX, and a horizon that covers the fine one
+        hc = max(grid.h, min(2.0 * grid.h, COARSE_STEP_MAX))
+        pre, post = (np.ceil(info[k] / hc - 1e-9) * hc for k in ('pre', 'post'))
         try:
             # no actuator limit here: it holds for the fine u_ffw, not for the guess
-            coarse = solve(replace(problem, model=coarse_model, pre=info['pre'],
-                                   post=info['post'], guess='rigid', progress=None,
-                                   estimate_condition=False, initial_guess=None, u_max=0.0))
+            coarse = solve(replace(problem, model=coarse_model, step=hc, pre=pre, post=post,
+                                   guess='rigid', progress=None, estimate_condition=False,
+                                   initial_guess=None, u_max=0.0))
         except ConvergenceError:
             raise
         except StableInvError as exc:   # e.g. singular: a failed guess, not a verdict
@@ -75,7 +98,11 @@ def initial_guess(problem: Problem, inv: InverseModel, grid: SimpsonGrid, info: 
         T = transfer_matrix(coarse_model, model)
         X = np.concatenate([coarse.q @ T.T, coarse.v @ T.T, coarse.extras['w'] @ T.T,
                             coarse.extras['lam'], coarse.extras['effort']], axis=1)
+        if coarse.t.size != grid.t.size or not np.allclose(coarse.t, grid.t, rtol=0,
+                                                            atol=1e-9):
+            X = resample(coarse.t, X, grid.t)
         return X.ravel(), {'guess': 'coarse', 'coarse_elements': COARSE_ELEMENTS,
+                           'coarse_step': float(coarse.meta['step']),
                            'coarse_newton': coarse.meta['newton'],
                            'coarse_time_s': coarse.meta['solve_time_s']}
     # 'paper': forward simulation of the stiff arm under u_rigid
