@@ -84,21 +84,32 @@ class Spinner:
         self.executor = MultiThreadedExecutor(num_threads=threads, context=ctx)
         for n in self.nodes:
             self.executor.add_node(n)
+        self._stop = threading.Event()
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
 
     def _spin(self):
         from rclpy.executors import ExternalShutdownException
         try:
-            self.executor.spin()
+            while not self._stop.is_set() and self.ctx.ok():
+                self.executor.spin_once(timeout_sec=0.05)
         except ExternalShutdownException:
             pass
 
     def stop(self):
+        # Stop handing out callbacks, let the ones in the thread pool finish, and only
+        # then shut the executor down: rclpy 7.1.6's Executor.shutdown neither waits
+        # for them (it sets _is_shutdown before it tests it) nor keeps the guard
+        # condition they trigger when done (InvalidHandle, printed at exit as
+        # 'exception was never retrieved').
+        self._stop.set()
+        self.thread.join(timeout=5.0)
+        pool = getattr(self.executor, '_executor', None)
+        if pool is not None:
+            pool.shutdown(wait=True)
         self.executor.shutdown(timeout_sec=5.0)
         for n in self.nodes:
             n.destroy_node()
-        self.thread.join(timeout=5.0)
 
 
 @pytest.fixture
