@@ -143,7 +143,8 @@ class Simulator:
         self.tol, self.max_iter = float(tol), int(max_iter)
         #: largest accepted contraction rate of the (modified) Newton increments
         self.max_rate = 0.25
-        self._fresh_left, self._fresh_run, self._stale_failed = 0, min(1, self.MAX_FRESH_RUN), False
+        self._fresh_left, self._fresh_run = 0, min(1, self.MAX_FRESH_RUN)
+        self._stale_failed = False
         self.extrapolate = True
         self.velocity = model.input_kind == 'velocity'
         self.r = model.nc + (model.m if self.velocity else 0)
