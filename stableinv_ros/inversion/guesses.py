@@ -1,7 +1,8 @@
 """Initial guesses for Newton (README "Initial guess").
 
 'rigid' carries the rest shape along z_d; 'coarse' solves the problem on a coarse
-ANCF mesh and interpolates it; 'paper' simulates the stiff arm under the rigid input.
+ANCF mesh and interpolates it (the default start from COARSE_FIRST_MIN elements on);
+'paper' simulates the stiff arm under the rigid input.
 The order 'auto' tries them in lives in ``solve._strategies``.
 """
 from __future__ import annotations
@@ -59,8 +60,9 @@ def initial_guess(problem: Problem, inv: InverseModel, grid: SimpsonGrid, info: 
     'paper': the paper's guess -- u_rigid = z_d' applied to the arm with E = 1.2e9 Pa
              in a forward simulation, its states sampled on the grid.
     'coarse': mesh continuation for ANCF meshes finer than COARSE_ELEMENTS: solve on
-             the coarse mesh (from the rigid motion) and interpolate the solution
-             with the element shape functions.
+             the coarse mesh (from the rigid motion, at twice the step up to
+             COARSE_STEP_MAX) and interpolate the solution with the element shape
+             functions in space and ``resample`` in time.
     'auto': 'coarse' first from COARSE_FIRST_MIN elements on, else 'rigid'; ``solve``
             falls back along ``solve._strategies``.
     """
