@@ -548,3 +548,19 @@ def test_the_actuator_limit_is_checked_on_the_fine_solution_only():
     res = solve(Problem(model=model, z_d=Z_D, step=0.02, u_max=0.5 * (peak_f + peak_c)))
     assert res.meta['attempts'] == ['coarse: converged']
     np.testing.assert_allclose(res.u, fine.u, rtol=0, atol=1e-12)
+
+
+def test_a_too_fast_request_on_a_fine_mesh_says_which_attempt_said_what():
+    """0 -> 30 deg in 0.05 s on N = 8: the coarse start fails in its 2-element problem
+    (named so in the message), the rigid motion diverges as infeasible and ends the
+    retries, with the reason for the user."""
+    from stableinv_ros.errors import DivergenceError
+    with pytest.raises(DivergenceError) as info:
+        solve(Problem(model=AncfManipulator(elements=8),
+                      z_d=RestToRest.from_degrees(0.0, 30.0, 0.05)))
+    exc = info.value
+    assert exc.infeasible and len(exc.attempts) == 2
+    assert exc.attempts[0].startswith('coarse: the 2-element problem of the coarse guess '
+                                      'failed: ')
+    assert exc.attempts[1].startswith('rigid: ')
+    assert 'too fast or too large for the arm' in str(exc)

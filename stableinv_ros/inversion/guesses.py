@@ -92,9 +92,7 @@ def initial_guess(problem: Problem, inv: InverseModel, grid: SimpsonGrid, info: 
             coarse = solve(replace(problem, model=coarse_model, step=hc, pre=pre, post=post,
                                    guess='rigid', progress=None, estimate_condition=False,
                                    initial_guess=None, u_max=0.0))
-        except ConvergenceError:
-            raise
-        except StableInvError as exc:   # e.g. singular: a failed guess, not a verdict
+        except StableInvError as exc:   # a failed guess, not a verdict on the request
             raise ConvergenceError(f'the {COARSE_ELEMENTS}-element problem of the coarse '
                                    f'guess failed: {exc}') from exc
         T = transfer_matrix(coarse_model, model)
