@@ -498,9 +498,9 @@ def test_the_coarse_guess_is_solved_at_twice_the_step_and_resampled():
 
 
 def test_resample_is_the_cubic_spline_with_end_values_outside():
-    """guesses.resample: fourth order on smooth data (error ratio ~16-21 per halving),
+    """spline.resample: fourth order on smooth data (error ratio ~16-21 per halving),
     exact on cubics, the end values outside the knots."""
-    from stableinv_ros.inversion.guesses import resample
+    from stableinv_ros.inversion.spline import resample
     t = np.linspace(0.0, 1.0, 301)
     errs = []
     for k in (21, 41, 81):

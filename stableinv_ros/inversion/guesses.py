@@ -15,6 +15,7 @@ from ..errors import ConvergenceError, ParameterError, StableInvError
 from .collocation import SimpsonGrid
 from .inverse_model import InverseModel
 from .problem import Problem
+from .spline import resample
 
 GUESSES = ('auto', 'rigid', 'paper', 'coarse')
 #: mesh continuation: the coarse mesh of the 'coarse' guess. Two elements already carry
@@ -29,22 +30,6 @@ COARSE_FIRST_MIN = 8
 #: coarse solve 0.145 -> 0.075 s, the fine Newton still one factorisation; at 0.03 s
 #: N = 10 needed two)
 COARSE_STEP_MAX = 0.02
-
-
-def resample(t_c: np.ndarray, X: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """X (K, nx) given at t_c, evaluated at t (J,) by the not-a-knot cubic spline of each
-    column (``spline.knot_derivatives``) as piecewise cubic Hermite; t outside t_c takes
-    the end values (the rest states of the longer coarse horizon)."""
-    from .spline import knot_derivatives
-
-    s, _ = knot_derivatives(t_c, X)
-    tt = np.clip(t, t_c[0], t_c[-1])
-    i = np.clip(np.searchsorted(t_c, tt, side='right') - 1, 0, t_c.size - 2)
-    dx = (t_c[i + 1] - t_c[i])[:, None]
-    x = (tt - t_c[i])[:, None] / dx
-    h00, h10 = 2 * x ** 3 - 3 * x ** 2 + 1, x ** 3 - 2 * x ** 2 + x
-    h01, h11 = -2 * x ** 3 + 3 * x ** 2, x ** 3 - x ** 2
-    return h00 * X[i] + h10 * dx * s[i] + h01 * X[i + 1] + h11 * dx * s[i + 1]
 
 
 def coarse_first(model) -> bool:
@@ -62,7 +47,7 @@ def initial_guess(problem: Problem, inv: InverseModel, grid: SimpsonGrid, info: 
     'coarse': mesh continuation for ANCF meshes finer than COARSE_ELEMENTS: solve on
              the coarse mesh (from the rigid motion, at twice the step up to
              COARSE_STEP_MAX) and interpolate the solution with the element shape
-             functions in space and ``resample`` in time.
+             functions in space and ``spline.resample`` in time.
     'auto': 'coarse' first from COARSE_FIRST_MIN elements on, else 'rigid'; ``solve``
             falls back along ``solve._strategies``.
     """

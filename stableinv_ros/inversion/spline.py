@@ -1,12 +1,13 @@
-"""First and second derivatives at the knots of the not-a-knot cubic interpolating spline.
+"""The not-a-knot cubic interpolating spline: its derivatives at the knots, and its values.
 
 u_ffw of the velocity-controlled joint is d/dt Gamma(q(t)) along the grid
 (``solve._input_from_solution``), and Newton's error measure evaluates it on every
 step. This is the spline of ``scipy.interpolate.CubicSpline(t, y, bc_type='not-a-knot')``
 (the same tridiagonal slope equations and end rows, solved with ``solve_banded``),
-evaluated at its knots only. Written out because importing scipy.interpolate costs
-~0.3 s of a CLI run that needs nothing else from it, and because the knots alone
-need no piecewise-polynomial object.
+evaluated at its knots; ``resample`` evaluates it between them (the coarse initial
+guess on a finer grid). Written out because importing scipy.interpolate costs ~0.3 s
+of a CLI run that needs nothing else from it, and because the knots alone need no
+piecewise-polynomial object.
 """
 from __future__ import annotations
 
@@ -57,3 +58,18 @@ def knot_derivatives(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarr
     dd[:-1] = 2.0 * c1
     dd[-1] = 2.0 * c1[-1] + 6.0 * c[-1]
     return s, dd
+
+
+def resample(t_c: np.ndarray, X: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """X (K, nx) given at the knots t_c, evaluated at t (J,) by the not-a-knot cubic
+    spline of each column: piecewise cubic Hermite with the knot slopes of
+    ``knot_derivatives``; t outside t_c takes the end values (the coarse guess: the
+    rest states of its longer horizon)."""
+    s, _ = knot_derivatives(t_c, X)
+    tt = np.clip(t, t_c[0], t_c[-1])
+    i = np.clip(np.searchsorted(t_c, tt, side='right') - 1, 0, t_c.size - 2)
+    dx = (t_c[i + 1] - t_c[i])[:, None]
+    x = (tt - t_c[i])[:, None] / dx
+    h00, h10 = 2 * x ** 3 - 3 * x ** 2 + 1, x ** 3 - 2 * x ** 2 + x
+    h01, h11 = -2 * x ** 3 + 3 * x ** 2, x ** 3 - x ** 2
+    return h00 * X[i] + h10 * dx * s[i] + h01 * X[i + 1] + h11 * dx * s[i + 1]

@@ -197,16 +197,13 @@ class AncfManipulator(MultibodyModel):
         return q[:, self._elem_idx].reshape(q.shape[0], self.N, 6, 2)
 
     def _scatter_vector(self, Fe):
-        """Element vectors (K, N, 12) -> global (K, n) (sum at shared nodes)."""
+        """Element vectors (K, N, 12) -> global (K, n): one ``bincount`` over the flat
+        global index of every entry (shared nodes sum there)."""
         K = Fe.shape[0]
-        if K == 1:
-            return np.bincount(self._elem_idx.ravel(), weights=Fe.ravel(),
-                               minlength=self.n)[None]
-        F = np.empty((K, self.N + 1, 6))
-        F[:, :-1] = Fe[:, :, :6]
-        F[:, -1] = 0.0
-        F[:, 1:] += Fe[:, :, 6:]
-        return F.reshape(K, self.n)
+        idx = self._elem_idx.ravel()
+        if K > 1:
+            idx = (idx[None] + self.n * np.arange(K)[:, None]).ravel()
+        return np.bincount(idx, weights=Fe.ravel(), minlength=K * self.n).reshape(K, self.n)
 
     def _scatter_matrix(self, Je):
         """Element matrices (K, N, 12, 12) -> global block-tridiagonal (K, n, n).
