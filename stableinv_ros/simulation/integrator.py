@@ -379,13 +379,12 @@ class Simulator:
         q, v, vdot = X                # views: the Newton updates of X reach them
         lam = self._lam.copy()
         # a stale matrix of a slightly different h only slows the contraction down
-        first_fresh = None            # the iteration whose increment is the first on a
-        if fresh or self._lu is None or abs(self._lu_h - h) > 1e-6 * h:   # fresh matrix
+        if fresh or self._lu is None or abs(self._lu_h - h) > 1e-6 * h:
             self._iteration_matrix(q, v, vdot, lam, t1, tau1, h)
-            self._theta, first_fresh = 0.5, 0
+            self._theta, fresh = 0.5, True      # fresh: the matrix is of this step
         scale = self.tol * (1.0 + float(np.abs(q).max()))
         prev = None
-        for it in range(self.max_iter):
+        for _ in range(self.max_iter):
             r, g = self._residual(q, v, vdot, lam, t1, tau1, gref1)
             # the solve is linear: the negated increment from the residual itself
             dx = self._solve(np.concatenate((r, bp * g)), q)
@@ -407,13 +406,13 @@ class Simulator:
                 a = ((1 - af) * vdot + af * self._H[2] - am * self._H[3]) / (1 - am)
                 return X, a, lam
             if prev and theta > self.max_rate:   # too slow for modified Newton
-                self._stale_failed = self._stale_failed or (first_fresh is None
+                self._stale_failed = self._stale_failed or (not fresh
                                                             and theta >= self.STALE_LIMIT)
-                if first_fresh is not None or theta >= 1.0:
+                if fresh or theta >= 1.0:
                     return None                   # diverging: restart or halve the step
                 # refresh the matrix at the current iterate and go on from there
                 self._iteration_matrix(q, v, vdot, lam, t1, tau1, h)
-                self._theta, first_fresh, err = 0.5, it + 1, None
+                self._theta, fresh, err = 0.5, True, None
             prev = err
         return None
 
