@@ -10,6 +10,7 @@ shows the count in force.
 from __future__ import annotations
 
 import ctypes
+import inspect
 
 import numpy as np
 import pytest
@@ -64,6 +65,8 @@ with runtime.keep_freed_memory():
     out['rss_kept'] = rss()
 out['rss_after'] = rss()
 out['restored'] = mapped(big)
+out['decorated'] = runtime.keep_freed_memory()(lambda: mapped(big))()
+out['after_decorated'] = mapped(big)
 out['depth'] = runtime.keep_freed_memory._depth
 print(json.dumps(out))
 """
@@ -91,6 +94,7 @@ def test_keep_freed_memory_serves_large_blocks_from_the_heap_and_restores(alloca
     assert c['inside'] == 0                       # from the heap
     assert c['nested'] == 0 and c['after_inner_exit'] == 0   # the inner exit keeps it
     assert c['restored'] == 1                     # the outermost exit restores
+    assert c['decorated'] == 0 and c['after_decorated'] == 1   # as a decorator too
     assert c['depth'] == 0
 
 
@@ -106,6 +110,13 @@ def test_no_huge_pages_restores_numpys_setting():
         with runtime.no_huge_pages():
             assert _set_madvise_hugepage(False) is False      # off inside
         assert _set_madvise_hugepage(True) is True            # restored
+
+        @runtime.no_huge_pages()
+        def decorated():
+            return _set_madvise_hugepage(False)
+
+        assert decorated() is False and decorated() is False  # off in every call
+        assert _set_madvise_hugepage(True) is True            # restored after each
     finally:
         _set_madvise_hugepage(before)
 
@@ -169,16 +180,11 @@ def test_the_runtime_settings_change_no_number(monkeypatch):
 
     problem = lambda: Problem(AncfManipulator(elements=2), RestToRest.from_degrees(0, 30, 1.0))
     with_settings = solve(problem())
-
-    class off:
-        def __enter__(self):
-            return self
-
-        def __exit__(self, *exc):
-            return False
-    monkeypatch.setattr(solve_module, 'keep_freed_memory', off)
-    monkeypatch.setattr(solve_module, 'no_huge_pages', off)
-    monkeypatch.setattr(solve_module, '_solve', solve_module._solve.__wrapped__)
+    # the attempt without its three decorators (single_blas_thread, keep_freed_memory,
+    # no_huge_pages)
+    bare = inspect.unwrap(solve_module._solve)
+    assert bare is not solve_module._solve and not hasattr(bare, '__wrapped__')
+    monkeypatch.setattr(solve_module, '_solve', bare)
     without = solve(problem())
     assert np.array_equal(with_settings.u, without.u)
     assert with_settings.meta['newton']['iterations'] == without.meta['newton']['iterations']

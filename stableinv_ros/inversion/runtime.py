@@ -87,8 +87,9 @@ class _ProcessSetting:
         return False
 
 
-class keep_freed_memory(_ProcessSetting):
-    """Context: freed blocks stay in glibc's heap for reuse while the solve runs.
+class keep_freed_memory(_ProcessSetting, contextlib.ContextDecorator):
+    """Context (and decorator): freed blocks stay in glibc's heap for reuse while the
+    solve runs.
 
     Process-wide and reentrant (nested solves, solves in several threads: the
     outermost exit restores). On exit M_MMAP_THRESHOLD and M_TRIM_THRESHOLD go back
@@ -98,6 +99,9 @@ class keep_freed_memory(_ProcessSetting):
     """
 
     _lib = False            # not looked up yet
+
+    def _recreate_cm(self):
+        return type(self)()     # as a decorator: a fresh instance per call
 
     @classmethod
     def _glibc(cls):
@@ -121,8 +125,9 @@ class keep_freed_memory(_ProcessSetting):
             trim(0)
 
 
-class no_huge_pages:
-    """Context: numpy does not ask for transparent huge pages for the arrays made inside.
+class no_huge_pages(contextlib.ContextDecorator):
+    """Context (and decorator): numpy does not ask for transparent huge pages for the
+    arrays made inside.
 
     Where the kernel defragments on a huge-page fault (THP ``defrag = madvise``, a common
     default), the first factorisation of a process waited in direct compaction: ANCF
@@ -130,6 +135,9 @@ class no_huge_pages:
     0.29-0.44 s either way: streamed once, the blocks gain nothing from huge pages).
     A process-wide numpy flag, restored on exit; where numpy lacks it this does nothing.
     """
+
+    def _recreate_cm(self):
+        return type(self)()     # as a decorator: a fresh instance per call (it keeps _prev)
 
     def __enter__(self):
         try:

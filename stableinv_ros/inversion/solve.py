@@ -198,7 +198,15 @@ def solve(problem: Problem) -> Result:
                            + '\n  '.join(errors))
 
 
-@single_blas_thread()     # small dense blocks: OpenBLAS threads only cost (runtime.py)
+# The process settings of an attempt, setup and coarse guess included (runtime.py):
+# small dense blocks, so OpenBLAS threads only cost; freed blocks reused, not faulted
+# in again; no transparent huge pages (their direct compaction costs more than they
+# gain). Around Newton alone they left the setup's arrays (N = 10: 0.1 GB of grid
+# index arrays, the coarse solve) to fault in page by page: N = 10 0.90-1.02 ->
+# 0.84-0.89 s, N = 20 2.88-2.93 -> 2.67-2.71 s.
+@single_blas_thread()
+@keep_freed_memory()
+@no_huge_pages()
 def _solve(problem: Problem) -> Result:
     """One attempt with the initial guess the problem names."""
     t_start = time.perf_counter()
@@ -230,15 +238,12 @@ def _solve(problem: Problem) -> Result:
         report('newton', min(1.0, it / max(problem.max_iter, 1)))
 
     try:
-        # freed blocks reused, not faulted in again at every factorisation; no
-        # transparent huge pages (their direct compaction cost more than they gain)
-        with no_huge_pages(), keep_freed_memory():
-            X, rep, lu, D = newton(disc.residual, disc.jacobian, X0, tol=problem.tol,
-                                   max_iter=problem.max_iter, progress=progress,
-                                   name=f'stable inversion of {problem.model.name}',
-                                   weights=step_weights(inv, grid),
-                                   error_of=newton_error(inv, grid),
-                                   structure=disc.block_structure())
+        X, rep, lu, D = newton(disc.residual, disc.jacobian, X0, tol=problem.tol,
+                               max_iter=problem.max_iter, progress=progress,
+                               name=f'stable inversion of {problem.model.name}',
+                               weights=step_weights(inv, grid),
+                               error_of=newton_error(inv, grid),
+                               structure=disc.block_structure())
     except ConvergenceError as exc:
         # Best diagnostic: does the last iterate run into the singular inverse?
         if exc.last is not None and np.all(np.isfinite(exc.last)):

@@ -848,7 +848,13 @@ def _factor(J, D, st):
         J = J.tocsc()
     dest = st.destinations(J.indices, J.indptr)
     _, total = st._layout()
-    buf = np.zeros(max(total, int(dest.max()) + 1 if dest.size else 0))
+    # written zeros, not np.zeros: calloc leaves fresh pages unmapped, the condensing
+    # reads the untouched (all-zero) ones through the shared zero page, and the first
+    # write there is then a copy-on-write fault with a TLB shootdown to the other core
+    # (an IPI, a VM exit on a virtual machine): N = 20 1.7 -> 0.9 s system time,
+    # factor 1.66-1.8 -> 1.33-1.35 s (perf: native_write_msr under do_wp_page)
+    buf = np.empty(max(total, int(dest.max()) + 1 if dest.size else 0))
+    buf.fill(0.0)
     vals = J.data * D[J.indices]
     buf[dest] = vals
     outside = buf[total:]
