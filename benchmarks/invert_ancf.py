@@ -22,9 +22,9 @@ own; the import-only baseline of such a subprocess is printed for comparison.
    seen by tracemalloc) in a second subprocess, because tracing slows the run.
 2. Horizon: N = 4, dT = pre = post = 0.25, 0.5, 1, 2 s: time per grid point.
 3. Mesh: N = 2, 4, 6, 8, 10, 20 (and 40 with --big) at dT = 0.36 s: time vs unknowns
-   and vs the per-point size nx, fitted exponents, ru_maxrss. (N = 40, --big, is
-   refused in ``prepare``: double precision does not resolve its zero dynamics;
-   benchmarks/linear_solver.py measures the factorisations there.)
+   and vs the per-point size nx, fitted exponents, ru_maxrss. (N = 40, --big: double
+   precision does not resolve its zero dynamics, which the approximated conditions
+   at a given dT do not need; about 30 s and 5 GiB a solve.)
 4. Where the time of one N = 4 and one N = 10 solve goes (structured solver).
 
 Figures only, no asserts. Wall times are best of --repeat subprocess runs.

@@ -19,6 +19,12 @@ class SingularInverseError(StableInvError):
     exit_code = 3
 
 
+class UnresolvedZeroDynamicsError(SingularInverseError):
+    """Double precision does not resolve the zero dynamics (the ANCF arm beyond ~20
+    elements): the eigenspace boundary conditions and the automatic horizon need them,
+    bc='approx' with pre and post given does not."""
+
+
 class ConvergenceError(StableInvError):
     """Newton did not converge; ``history`` holds the residual norms per iteration."""
 

@@ -451,8 +451,51 @@ def test_zero_dynamics_of_20_elements_resolved_and_40_refused_clearly():
     ref = np.abs(lam.real[np.abs(lam.real) > 1e-3 * np.abs(lam)]).min()
     assert ref == pytest.approx(29.8645, abs=1e-3)
     assert zd.slowest_hyperbolic_rate == pytest.approx(ref, rel=1e-3)
-    with pytest.raises(SingularInverseError, match='not resolved in double precision'):
+    # the summary's slowest pair by the same classification (a fixed 1e-6 threshold
+    # showed round-off centre modes as lambda_u = 0.0000)
+    s = zd.summary()
+    assert s['lambda_u'] == pytest.approx(ref, rel=1e-3)
+    assert s['lambda_s'] == pytest.approx(-ref, rel=1e-3)
+    from stableinv_ros.errors import UnresolvedZeroDynamicsError
+    with pytest.raises(UnresolvedZeroDynamicsError,
+                       match="not resolved in double precision.*bc='approx' with pre and post"):
         zero_dynamics(InverseModel(make_model({'elements': 40}), z_d), 0.0)
+    assert issubclass(UnresolvedZeroDynamicsError, SingularInverseError)
+
+
+def test_approx_bcs_with_a_given_horizon_need_no_zero_dynamics(monkeypatch, tmp_path, capsys):
+    """Where the zero dynamics are not resolved (N = 40; here forced on N = 2), bc='approx'
+    with pre and post given still solves, to the same u_ffw, and says the zero dynamics
+    are missing; the eigenspace conditions and the automatic horizon still refuse."""
+    from stableinv_ros.cli.solve import summary
+    from stableinv_ros.errors import UnresolvedZeroDynamicsError
+    from stableinv_ros.inversion import solve as solve_module
+
+    problem = lambda **kw: Problem(AncfManipulator(elements=2),
+                                   RestToRest.from_degrees(0, 30, 1.0), **kw)
+    ref = solve(problem(bc='approx', pre=0.3, post=0.3))
+    assert ref.meta['zero_dynamics']['resolved'] is True
+
+    def unresolved(inv, z_eq):
+        raise UnresolvedZeroDynamicsError('not resolved in double precision (forced)')
+    monkeypatch.setattr(solve_module, 'zero_dynamics', unresolved)
+    res = solve(problem(bc='approx', pre=0.3, post=0.3))
+    np.testing.assert_array_equal(res.u, ref.u)
+    zd = res.meta['zero_dynamics']
+    assert zd['resolved'] is False and 'forced' in zd['reason']
+    assert zd['n_unstable'] is None and zd['eigenvalues_real'] == []
+    assert res.meta['pre'] == pytest.approx(0.3) and res.meta['post'] == pytest.approx(0.3)
+    s = summary(res)
+    assert s['zero_dynamics_resolved'] is False and s['lambda_u'] is None
+    for kw in ({'bc': 'original', 'pre': 0.3, 'post': 0.3}, {'bc': 'approx'},
+               {'bc': 'approx', 'pre': 0.3}):
+        with pytest.raises(UnresolvedZeroDynamicsError, match='forced'):
+            solve(problem(**kw))
+    # the CLI prints the summary without the eigenvalues
+    rc = cli_main(['solve', 'ancf', '--elements', '2', '--pre', '0.3', '--post', '0.3',
+                   '--out', str(tmp_path / 'r.npz')])
+    out = capsys.readouterr().out
+    assert rc == 0 and 'zero dynamics: not resolved in double precision' in out
 
 
 def test_cli_says_when_newton_stops_at_the_round_off_floor(tmp_path, capsys):

@@ -33,7 +33,6 @@ def register(sub):
 def summary(res) -> dict:
     m = res.meta
     zd = m['zero_dynamics']
-    ev = np.array(zd['eigenvalues_real']) + 1j * np.array(zd['eigenvalues_imag'])
     return {
         'model': m['model']['name'], 'bc': m['bc'], 'pre_s': m['pre'], 'post_s': m['post'],
         'step_s': m['step'], 'unknowns': m['unknowns'],
@@ -46,9 +45,9 @@ def summary(res) -> dict:
         'solve_time_s': m['solve_time_s'],
         'slowest_hyperbolic_rate': zd['slowest_hyperbolic_rate'],
         # the slowest hyperbolic pair sets the horizon (two-link: the only pair)
-        'lambda_u': float(ev.real[ev.real > 1e-6].min()) if (ev.real > 1e-6).any() else None,
-        'lambda_s': float(ev.real[ev.real < -1e-6].max()) if (ev.real < -1e-6).any() else None,
+        'lambda_u': zd['lambda_u'], 'lambda_s': zd['lambda_s'],
         'n_stable': zd['n_stable'], 'n_unstable': zd['n_unstable'], 'n_centre': zd['n_centre'],
+        'zero_dynamics_resolved': zd.get('resolved', True),
         'midpoint_servo_error_deg': m['midpoint_servo_error_deg'],
         'condition_estimate': m.get('condition_estimate'),
         'max_abs_u': float(np.abs(res.u).max()),
@@ -76,9 +75,13 @@ def run(args) -> int:
     else:
         print(f"{s['model']}: bc={s['bc']}, dT = {s['pre_s']:.3f} s / {s['post_s']:.3f} s, "
               f"h = {s['step_s']:g} s, {s['unknowns']} unknowns")
-        print(f"  zero dynamics: {s['n_unstable']} unstable, {s['n_stable']} stable, "
-              f"{s['n_centre']} centre eigenvalues; slowest hyperbolic lambda_u = "
-              f"{s['lambda_u']:.4f} 1/s, lambda_s = {s['lambda_s']:.4f} 1/s")
+        if s['zero_dynamics_resolved']:
+            print(f"  zero dynamics: {s['n_unstable']} unstable, {s['n_stable']} stable, "
+                  f"{s['n_centre']} centre eigenvalues; slowest hyperbolic lambda_u = "
+                  f"{s['lambda_u']:.4f} 1/s, lambda_s = {s['lambda_s']:.4f} 1/s")
+        else:
+            print('  zero dynamics: not resolved in double precision; not needed by '
+                  'bc=approx with pre and post given')
         err, xtol = s['newton_error_estimate'], s['newton_xtol']
         floor = err is not None and xtol is not None and err > xtol
         print(f"  Newton: {s['newton_iterations']} iterations "

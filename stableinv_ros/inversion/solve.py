@@ -32,7 +32,8 @@ import numpy as np
 
 from .. import params as P
 from ..errors import (ActuatorLimitError, ConvergenceError, DivergenceError, ParameterError,
-                      SingularInverseError, SpuriousSolutionError)
+                      SingularInverseError, SpuriousSolutionError,
+                      UnresolvedZeroDynamicsError)
 from ..models.base import MultibodyModel
 from ..results import Result
 from .boundary import build_boundary_conditions
@@ -46,7 +47,7 @@ from .inverse_model import InverseModel
 from .newton import newton
 # the request and its parameter mapping, re-exported: solve.Problem, solve.problem_from_params
 from .problem import Problem, problem_from_params, trajectory_from_params  # noqa: F401
-from .zero_dynamics import zero_dynamics
+from .zero_dynamics import unresolved_summary, zero_dynamics
 
 #: target of the automatic horizon: exp(-2 sigma dT) <= AUTO_HORIZON_EPS
 AUTO_HORIZON_EPS = 1e-10
@@ -80,7 +81,12 @@ def _input_from_solution(inv: InverseModel, grid: SimpsonGrid, P: np.ndarray):
 
 
 def prepare(problem: Problem):
-    """Validated pieces of a problem: (inverse model, zero dynamics, grid, bc, info)."""
+    """Validated pieces of a problem: (inverse model, zero dynamics, grid, bc, info).
+
+    The zero dynamics are None where double precision does not resolve them and the
+    problem does not need them (bc='approx' with pre and post given); info then says
+    so under 'zero_dynamics' ('resolved': False and the reason).
+    """
     model, z_d = problem.model, problem.z_d
     h = P.get('step').check(problem.step)
     for name in ('pre', 'post'):
@@ -89,14 +95,28 @@ def prepare(problem: Problem):
     d = problem.defaults()
     level = problem.level or d['level']
     inv = InverseModel(model, z_d, level)
-    zd = zero_dynamics(inv, z_d.z0)
-    # under gravity the rest shape, and so the zero dynamics, depend on the output
-    zd_end = (zero_dynamics(inv, z_d.zf)
-              if getattr(model, 'rest_depends_on_output', False)
-              and np.any(np.asarray(z_d.zf) != np.asarray(z_d.z0)) else zd)
-    sigma = min(zd.slowest_hyperbolic_rate, zd_end.slowest_hyperbolic_rate)
-    pre = horizon_from_rate(sigma, h) if problem.pre < 0 else _round_to_steps(problem.pre, h)
-    post = horizon_from_rate(sigma, h) if problem.post < 0 else _round_to_steps(problem.post, h)
+    try:
+        zd = zero_dynamics(inv, z_d.z0)
+        # under gravity the rest shape, and so the zero dynamics, depend on the output
+        zd_end = (zero_dynamics(inv, z_d.zf)
+                  if getattr(model, 'rest_depends_on_output', False)
+                  and np.any(np.asarray(z_d.zf) != np.asarray(z_d.z0)) else zd)
+    except UnresolvedZeroDynamicsError as exc:
+        # the approximated conditions pin states to the rest and the horizon is given:
+        # nothing below needs the zero dynamics (README "Zero dynamics", N = 40)
+        if problem.bc != 'approx' or problem.pre < 0 or problem.post < 0:
+            raise
+        zd = zd_end = None
+        zd_info = zd_end_info = unresolved_summary(str(exc))
+    if zd is None:
+        pre, post = _round_to_steps(problem.pre, h), _round_to_steps(problem.post, h)
+    else:
+        zd_info, zd_end_info = zd.summary(), zd_end.summary()
+        sigma = min(zd.slowest_hyperbolic_rate, zd_end.slowest_hyperbolic_rate)
+        pre = (horizon_from_rate(sigma, h) if problem.pre < 0
+               else _round_to_steps(problem.pre, h))
+        post = (horizon_from_rate(sigma, h) if problem.post < 0
+                else _round_to_steps(problem.post, h))
     T0, Tf = z_d.t0 - pre, z_d.tf + post
     K = int(round((Tf - T0) / h))
     if K < 2:
@@ -115,7 +135,7 @@ def prepare(problem: Problem):
                                    else d['select_end'], zd_end=zd_end)
     info = {'pre': pre, 'post': post, 'T0': T0, 'Tf': Tf, 'step': grid.h, 'intervals': K,
             'level': level, 'bc': problem.bc, 'bc_rows': bc.description,
-            'zero_dynamics': zd.summary(), 'zero_dynamics_end': zd_end.summary()}
+            'zero_dynamics': zd_info, 'zero_dynamics_end': zd_end_info}
     return inv, zd, grid, bc, info
 
 

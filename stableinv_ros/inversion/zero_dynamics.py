@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from ..errors import SingularInverseError
+from ..errors import SingularInverseError, UnresolvedZeroDynamicsError
 from .inverse_model import InverseModel
 from .runtime import single_blas_thread
 
@@ -120,11 +120,25 @@ class ZeroDynamics:
 
     def summary(self) -> dict:
         ev = self.eigenvalues
-        return {'relative_degree': self.relative_degree,
+        re = ev.real
+        return {'resolved': True, 'relative_degree': self.relative_degree,
                 'n_stable': int(self.stable.sum()), 'n_unstable': int(self.unstable.sum()),
                 'n_centre': int(self.centre.sum()),
                 'slowest_hyperbolic_rate': self.slowest_hyperbolic_rate,
+                # the slowest unstable and stable real parts, by the classification above
+                # (a fixed threshold counted round-off centre modes at N = 20)
+                'lambda_u': float(re[self.unstable].min()) if self.unstable.any() else None,
+                'lambda_s': float(re[self.stable].max()) if self.stable.any() else None,
                 'eigenvalues_real': ev.real.tolist(), 'eigenvalues_imag': ev.imag.tolist()}
+
+
+def unresolved_summary(reason: str) -> dict:
+    """``ZeroDynamics.summary`` of zero dynamics that were not computed: the keys of a
+    summary, None and empty, and ``reason`` (the UnresolvedZeroDynamicsError's text)."""
+    return {'resolved': False, 'reason': reason, 'relative_degree': None,
+            'n_stable': None, 'n_unstable': None, 'n_centre': None,
+            'slowest_hyperbolic_rate': None, 'lambda_u': None, 'lambda_s': None,
+            'eigenvalues_real': [], 'eigenvalues_imag': []}
 
 
 def linearise(inv: InverseModel, z_eq) -> Linearisation:
@@ -317,11 +331,12 @@ def zero_dynamics(inv: InverseModel, z_eq, hyperbolic_tol: float = 1e-6) -> Zero
     if not np.any(lin.Dv) and zd.stable.sum() != zd.unstable.sum():
         # undamped: the spectrum is symmetric (lambda, -lambda); if it does not come out
         # so, double precision does not resolve it (the ANCF arm beyond ~20 elements)
-        raise SingularInverseError(
+        raise UnresolvedZeroDynamicsError(
             f'the zero dynamics of this undamped model must have as many stable as unstable '
             f'eigenvalues, the computation gave {int(zd.stable.sum())} and '
             f'{int(zd.unstable.sum())}: its eigenvalue problem (size {A_z.shape[0]}) is not '
-            'resolved in double precision; use fewer elements (the ANCF arm: at most 20)')
+            'resolved in double precision; use fewer elements (the ANCF arm: at most 20), '
+            "or bc='approx' with pre and post given, which need no zero dynamics")
     return zd
 
 
