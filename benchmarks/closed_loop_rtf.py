@@ -4,8 +4,11 @@ The pipeline (ANCF N = 10 inverse model and plant, 1 kHz lockstep, player on the
 clock), recorded on the wall clock so that each plant output sample carries its sim
 time (stamp) and its wall time (log time). The real-time factor over each window of
 WINDOW s of wall time during the stream is d(sim)/d(wall); the table prints its mean,
-p5 (the aim: >= 1.0) and minimum, with the closed loop against an offline simulation
-of the same feedforward (the aim: within 0.05 deg).
+p5 (the aim: >= 1.0) and minimum, the minimum over 0.5 s windows, and the lag of sim
+time behind the wall clock since the stream's start (p95, max, at the end: bounded
+where the plant keeps real time, growing where it does not; ``lag_ms``), with the
+closed loop against an offline simulation of the same feedforward (the aim: within
+0.05 deg).
 
 Cases: the plant's integrator substeps per 1 ms step (0 = automatic, one 1 ms step;
 4 = the old default, 0.25 ms), and the player's ``lead``: 0 = one sample per tick (the
@@ -37,8 +40,9 @@ WINDOW = 0.1   # [s] wall time
 LEAD = 20      # samples the player sends ahead in the third case (stamped commands)
 
 
-def rtf_windows(path) -> np.ndarray:
-    """Real-time factor of the plant over WINDOW-s wall-time windows of the stream."""
+def stream_times(path):
+    """(wall, sim) [s] of the plant's output samples during the stream: the recorder's
+    receive time and the sample's stamp."""
     rec = read_recording(path)
     cmd = np.array([r[1] for r in rec.raw if r[0].endswith('/commands')]) * 1e-9
     rows = [(r[1] * 1e-9, rec.decode(r[0], r[3]).header.stamp) for r in rec.raw
@@ -46,10 +50,25 @@ def rtf_windows(path) -> np.ndarray:
     wall = np.array([w for w, _ in rows])
     sim = np.array([s.sec + 1e-9 * s.nanosec for _, s in rows])
     keep = (wall >= cmd[0]) & (wall <= cmd[-1])
-    wall, sim = wall[keep], sim[keep]
-    edges = np.arange(wall[0], wall[-1], WINDOW)
+    return wall[keep], sim[keep]
+
+
+def rtf_windows(path, window=WINDOW) -> np.ndarray:
+    """Real-time factor of the plant over ``window``-s wall-time windows of the stream."""
+    wall, sim = stream_times(path)
+    edges = np.arange(wall[0], wall[-1], window)
     s_at = np.interp(edges, wall, sim)
-    return np.diff(s_at) / WINDOW
+    return np.diff(s_at) / window
+
+
+def lag_ms(path) -> np.ndarray:
+    """How far the plant's sim time trails the wall clock at each output sample, since
+    the stream's first one [ms]. A plant that keeps real time has a bounded lag (the
+    samples' delivery jitter, ~1 ms); one that does not, a growing one. The 0.1 s
+    windows cannot tell these apart to better than that jitter over the window
+    (outputs every 10 ms: +-1-2 %), so a paced plant's p5 stays just below 1.0."""
+    wall, sim = stream_times(path)
+    return 1e3 * ((wall - wall[0]) - (sim - sim[0]))
 
 
 def main(argv=None) -> int:
@@ -65,7 +84,8 @@ def main(argv=None) -> int:
              (0, LEAD, 5, 'events'), (0, 50, 10, 'single_threaded')]
     pick = [int(c) for c in args.cases.split(',') if c] or range(len(cases))
     print(f'{"case":>4} {"executor":>15} {"substeps":>8} {"lead":>5} {"clock/":>6} | '
-          f'{"RTF mean":>8} {"p5":>6} {"min":>6} | {"vs offline [deg]":>16} | '
+          f'{"RTF mean":>8} {"p5":>6} {"min":>6} | {"0.5 s min":>9} | '
+          f'{"lag p95 / max / end [ms]":>24} | {"vs offline [deg]":>16} | '
           f'{"max err [deg]":>13} | complete')
     for r in range(args.repeat):
         for i in pick:
@@ -78,10 +98,11 @@ def main(argv=None) -> int:
             rep = run_pipeline(output=path, model='ancf', problem={'elements': 10},
                                record_sim_time=False, offline=True, settle=0.3,
                                node_params=nodes, log_dir=tmp / f'logs{r}_{i}', verbose=False)
-            w = rtf_windows(path)
+            w, w5, lag = rtf_windows(path), rtf_windows(path, 0.5), lag_ms(path)
+            lags = f'{np.percentile(lag, 95):.1f} / {lag.max():.1f} / {lag[-1]:.1f}'
             print(f'{i:>4} {executor:>15} {substeps:>8} {lead:>5} {divider:>6} | {w.mean():8.3f} '
-                  f'{np.percentile(w, 5):6.3f} {w.min():6.3f} | '
-                  f'{rep["closed_loop_vs_offline_max_deg"]:16.4f} | '
+                  f'{np.percentile(w, 5):6.3f} {w.min():6.3f} | {w5.min():9.4f} | '
+                  f'{lags:>24} | {rep["closed_loop_vs_offline_max_deg"]:16.4f} | '
                   f'{rep["max_abs_error_deg"]:13.5f} | {rep["complete"]}', flush=True)
     return 0
 
