@@ -607,3 +607,72 @@ def test_a_too_fast_request_on_a_fine_mesh_says_which_attempt_said_what():
                                       'failed: ')
     assert exc.attempts[1].startswith('rigid: ')
     assert 'too fast or too large for the arm' in str(exc)
+
+
+# -- the quasi-static start of coarser meshes ------------------------------------------
+def _rotating_frame_deflection(model, zd, sweeps):
+    """(t, transverse nodal deflection (K, N + 1) of the quasi-static guess in the frame
+    turning with z_d, z_d'' (K,)) on the grid of a 0.36 s horizon."""
+    from stableinv_ros.inversion.guesses import quasi_static
+    inv, _, grid, _, _ = prepare(Problem(model, zd, pre=0.36, post=0.36))
+    X0 = inv.rigid_guess(grid.t)
+    X = quasi_static(inv, grid.t, X0, sweeps)
+    d = (X[:, :inv.n] - X0[:, :inv.n]).reshape(grid.t.size, model.N + 1, 6)
+    z = zd(grid.t)[:, 0]
+    trans = -np.sin(z)[:, None] * d[:, :, 0] + np.cos(z)[:, None] * d[:, :, 1]
+    return grid.t, trans, zd(grid.t, 2)[:, 0]
+
+
+def test_quasi_static_guess_is_the_inertia_loaded_euler_bernoulli_beam():
+    """One sweep from the rigid motion is the static deflection under the rigid motion's
+    inertia load q(x) = -rho A x z_d'' with the root pinned (hub torque free), the tip
+    held on the line at z_d (the servo row) and free of moment and shear. Euler-Bernoulli:
+    EI w'''' = q, w(0) = w(L) = 0, w''(L) = w'''(L) = 0 gives
+    w = rho A z_d'' / EI (11 L^4 x / 120 - x^5 / 120 + L^2 x^3 / 12 - L^3 x^2 / 6).
+    Measured 0.26 % (N = 8) and 2.0 % (N = 4) off at the nodes: the ANCF beam's shear and
+    its mesh. The deflection scales as 1/T^2 (the quasi-static law)."""
+    model = AncfManipulator(elements=8)
+    L = model.length
+    x = np.linspace(0.0, L, model.N + 1)
+    shape = 11 * L ** 4 * x / 120 - x ** 5 / 120 + L ** 2 * x ** 3 / 12 - L ** 3 * x ** 2 / 6
+    EI = model.E * model.area * model.height ** 2 / 12
+    peaks = []
+    for T in (2.0, 4.0):
+        _, trans, zdd = _rotating_frame_deflection(model, RestToRest.from_degrees(0, 30, T), 1)
+        eb = model.rho * model.area / EI * zdd[:, None] * shape[None, :]
+        assert np.abs(trans - eb).max() <= 5e-3 * np.abs(eb).max()
+        peaks.append(np.abs(trans).max())
+    assert peaks[0] / peaks[1] == pytest.approx(4.0, rel=1e-4)
+
+
+def test_coarser_meshes_start_from_the_quasi_static_guess_unless_it_deflects_too_far():
+    from stableinv_ros.inversion.guesses import QUASI_STATIC_MAX_DEFLECTION
+    res = solve(Problem(model=AncfManipulator(elements=6), z_d=Z_D))
+    c = res.meta['continuation']
+    assert res.meta['attempts'] == ['quasi-static: converged']
+    assert c['guess'] == 'quasi-static' and 0.02 < c['deflection_m'] < 0.05
+    # 0 -> 30 deg in 0.3 s deflects the quasi-static arm by 0.44 m: the rigid motion
+    # starts instead (from the quasi-static guess Newton diverges there), and the
+    # skipped guess is no attempt
+    fast = solve(Problem(model=AncfManipulator(elements=4),
+                         z_d=RestToRest.from_degrees(0, 30, 0.3)))
+    assert fast.meta['attempts'] == ['rigid: converged']
+    (note,) = fast.meta['guesses_not_used']
+    assert 'deflects the arm by 0.44' in note
+    assert f'more than {QUASI_STATIC_MAX_DEFLECTION * 1.0:g} m' in note
+    # the eigenspace conditions and the 2-element coarse problem are not affected
+    orig = solve(Problem(model=AncfManipulator(elements=2), z_d=Z_D, bc='original'))
+    assert orig.meta['attempts'][-1].startswith('rigid')
+
+
+def test_a_failed_quasi_static_start_falls_back_to_the_rigid_motion(monkeypatch):
+    from stableinv_ros.inversion import guesses
+
+    def fails(*args, **kwargs):
+        raise ConvergenceError('quasi-static guess: singular point equations')
+    monkeypatch.setattr(guesses, 'quasi_static', fails)
+    res = solve(Problem(model=AncfManipulator(elements=4), z_d=Z_D))
+    first, second = res.meta['attempts']
+    assert first.startswith('quasi-static: quasi-static guess: singular')
+    assert second == 'rigid: converged'
+    assert res.meta['newton']['factorisations'] == 2

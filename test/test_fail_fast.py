@@ -116,12 +116,18 @@ def test_singular_two_link_request_ends_early_with_the_singularity():
 def test_default_solve_converges_as_before():
     res = solve(Problem(model=AncfManipulator(elements=4), z_d=Z_D))
     newton = res.meta['newton']
-    # 2 factorisations and 6 steps (4 of them chord steps) to the error-based stop;
-    # the residual-only stop took 3 steps, each with a new factor
-    assert newton['factorisations'] == 2 and newton['iterations'] == 6
+    # from the quasi-static guess (the default below 8 elements): 1 factorisation and
+    # 6 steps (5 of them chord steps) to the error-based stop
+    assert newton['factorisations'] == 1 and newton['iterations'] == 6
     assert newton['reason'] == 'converged' and newton['error_estimate'] <= 1e-9
     assert newton['correction'][0] < EARLY_STOP_CORRECTION
-    assert res.meta['attempts'] == ['rigid: converged']
+    assert res.meta['attempts'] == ['quasi-static: converged']
+    # from the rigid motion: 2 factorisations and 6 steps (4 of them chord steps); the
+    # residual-only stop took 3 steps, each with a new factor
+    rigid = solve(Problem(model=AncfManipulator(elements=4), z_d=Z_D, guess='rigid'))
+    assert rigid.meta['newton']['factorisations'] == 2
+    assert rigid.meta['newton']['iterations'] == 6
+    assert np.abs(res.u - rigid.u).max() <= 1e-9 * np.abs(rigid.u).max()
 
 
 def test_hard_feasible_request_still_converges_after_a_long_damped_phase():

@@ -48,7 +48,8 @@ def explain_divergence(exc: DivergenceError, problem: Problem, start: str) -> Di
     rep = exc.report
     first = rep.correction[0] if rep is not None and rep.correction else float('nan')
     start = {'rigid': 'rigid motion', 'paper': "paper's stiff-arm guess",
-             'coarse': 'coarse-mesh solution'}.get(start, start)
+             'coarse': 'coarse-mesh solution',
+             'quasi-static': 'quasi-static guess'}.get(start, start)
     if first > EARLY_STOP_CORRECTION:
         msg = (f'{exc}. Its first correction, the inverse linearised about the {start}, '
                f'changes the states by {first:.3g} times their size (RMS over q, v): the '

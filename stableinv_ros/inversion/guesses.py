@@ -1,8 +1,10 @@
 """Initial guesses for Newton (README "Initial guess").
 
-'rigid' carries the rest shape along z_d; 'coarse' solves the problem on a coarse
-ANCF mesh and interpolates it (the default start from COARSE_FIRST_MIN elements on);
-'paper' simulates the stiff arm under the rigid input.
+'rigid' carries the rest shape along z_d; 'quasi-static' adds the deflection that the
+rigid motion's inertia loads hold at each instant (the default start below
+COARSE_FIRST_MIN elements); 'coarse' solves the problem on a coarse ANCF mesh and
+interpolates it (the default start from COARSE_FIRST_MIN elements on); 'paper'
+simulates the stiff arm under the rigid input.
 The order 'auto' tries them in lives in ``solve._strategies``.
 """
 from __future__ import annotations
@@ -15,9 +17,9 @@ from ..errors import ConvergenceError, ParameterError, StableInvError
 from .collocation import SimpsonGrid
 from .inverse_model import InverseModel
 from .problem import Problem
-from .spline import resample
+from .spline import knot_derivatives, resample
 
-GUESSES = ('auto', 'rigid', 'paper', 'coarse')
+GUESSES = ('auto', 'rigid', 'quasi-static', 'paper', 'coarse')
 #: mesh continuation: the coarse mesh of the 'coarse' guess. Two elements already carry
 #: the rotation of the deformed arm: from them N = 10 and 20 take one factorisation
 #: (from the rigid motion three), from one element two and three (README "Initial guess")
@@ -32,6 +34,65 @@ COARSE_FIRST_MIN = 8
 COARSE_STEP_MAX = 0.02
 
 
+#: 'quasi-static': sweeps of the point equations from the rigid motion (one sweep: N = 6
+#: failed twice in a sweep of 8 motions, spurious and not converging; two: none)
+QUASI_STATIC_SWEEPS = 2
+#: ... and the largest static deflection (after the first sweep) it may add, as a
+#: fraction of the arm's length, before the rigid motion is used instead: beyond it the
+#: linearised deflection is no guide (0 -> 30 deg in 0.3 s: 0.44 m, and Newton
+#: diverges from the guess where it converges from the rigid motion; 0.05 s: 16 m;
+#: README "Initial guess"). In a sweep of 7 requests on N = 4 and 6 it was used for 10
+#: of 14: none took more factorisations than from the rigid motion, 8 took fewer.
+QUASI_STATIC_MAX_DEFLECTION = 0.1
+
+
+class GuessNotUsed(ConvergenceError):
+    """The guess does not apply to this request (it was not tried): the next one is."""
+
+
+def quasi_static(inv: InverseModel, t: np.ndarray, X: np.ndarray,
+                 sweeps: int = QUASI_STATIC_SWEEPS) -> np.ndarray:
+    """X (K, nx) with q and mu corrected by ``sweeps`` Newton steps on the point
+    equations (eq. 6 and the position-level constraint and servo rows, eqs. 7-8) at
+    every point at once, v and w held; after each sweep v, w = q', q'' by the
+    not-a-knot spline along t (``spline.knot_derivatives``). From the rigid motion the
+    first sweep adds the deflection under its inertia loads with the reactions and
+    the holding effort that keep the output on z_d. Raises ConvergenceError where a
+    point system is singular or the result is not finite.
+    """
+    n, p = inv.n, inv.p
+    X = np.array(X, dtype=float)
+    ref = inv.servo_reference(t)
+    for _ in range(sweeps):
+        pj = inv.jacobian(t, X)
+        A = np.zeros((t.size, n + p, n + p))
+        A[:, :n, :n] = pj.dyn_q
+        A[:, :n, n:] = pj.dyn_mu
+        A[:, n:, :n] = pj.alg_q
+        rhs = np.concatenate([inv.dynamics(t, X), inv.algebraic(t, X, ref)], axis=1)
+        try:
+            d = np.linalg.solve(A, -rhs[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            raise ConvergenceError('quasi-static guess: singular point equations') from None
+        X[:, :n] += d[:, :n]
+        X[:, 3 * n:] += d[:, n:]
+        X[:, n:2 * n], X[:, 2 * n:3 * n] = knot_derivatives(t, X[:, :n])
+    if not np.all(np.isfinite(X)):
+        raise ConvergenceError('quasi-static guess: not finite')
+    return X
+
+
+def quasi_static_first(problem: Problem) -> bool:
+    """True where guess='auto' starts from the quasi-static guess: models that offer it,
+    below COARSE_FIRST_MIN elements, the approximated conditions at the position level
+    (the eigenspace conditions start from the approximated solution, whose own solve
+    starts here)."""
+    model = problem.model
+    level = problem.level or problem.defaults()['level']
+    return ('quasi-static' in getattr(model, 'initial_guesses', ())
+            and not coarse_first(model) and problem.bc == 'approx' and level == 'position')
+
+
 def coarse_first(model) -> bool:
     """True where guess='auto' starts from the coarse-mesh solution."""
     return 'coarse' in getattr(model, 'initial_guesses', ()) \
@@ -42,14 +103,18 @@ def initial_guess(problem: Problem, inv: InverseModel, grid: SimpsonGrid, info: 
     """Starting point X0 (flat) for Newton and a note for meta (README "Initial guess").
 
     'rigid': the rest shape carried along z_d (the rigid motion; no simulation).
+    'quasi-static': the rigid motion with ``quasi_static`` sweeps (deflection, reactions
+             and effort under its inertia loads); GuessNotUsed where the deflection
+             exceeds QUASI_STATIC_MAX_DEFLECTION of the arm's length.
     'paper': the paper's guess -- u_rigid = z_d' applied to the arm with E = 1.2e9 Pa
              in a forward simulation, its states sampled on the grid.
     'coarse': mesh continuation for ANCF meshes finer than COARSE_ELEMENTS: solve on
              the coarse mesh (from the rigid motion, at twice the step up to
              COARSE_STEP_MAX) and interpolate the solution with the element shape
              functions in space and ``spline.resample`` in time.
-    'auto': 'coarse' first from COARSE_FIRST_MIN elements on, else 'rigid'; ``solve``
-            falls back along ``solve._strategies``.
+    'auto': 'coarse' from COARSE_FIRST_MIN elements on, else 'rigid' (``solve`` itself
+            tries 'quasi-static' first below COARSE_FIRST_MIN, ``quasi_static_first``,
+            and falls back along ``solve._strategies``).
     """
     kind = problem.guess
     if kind not in GUESSES:
@@ -62,6 +127,20 @@ def initial_guess(problem: Problem, inv: InverseModel, grid: SimpsonGrid, info: 
                              f"(it has {', '.join(getattr(model, 'initial_guesses', ('rigid',)))})")
     if kind == 'rigid':
         return inv.rigid_guess(grid.t).ravel(), {'guess': 'rigid'}
+    if kind == 'quasi-static':
+        if inv.level != 'position':
+            raise ParameterError("guess 'quasi-static' needs the position-level servo rows")
+        X0 = inv.rigid_guess(grid.t)
+        X = quasi_static(inv, grid.t, X0, sweeps=1)     # the static deflection
+        deflection = float(np.abs(X[:, :inv.n] - X0[:, :inv.n]).max())
+        limit = QUASI_STATIC_MAX_DEFLECTION * model.length
+        if deflection > limit:     # decided before the second sweep: a skip costs less
+            raise GuessNotUsed(f'quasi-static guess not used: it deflects the arm by '
+                               f'{deflection:.3g} m, more than {limit:.3g} m '
+                               f'({QUASI_STATIC_MAX_DEFLECTION:g} of its length)')
+        X = quasi_static(inv, grid.t, X, sweeps=QUASI_STATIC_SWEEPS - 1)
+        return X.ravel(), {'guess': 'quasi-static', 'sweeps': QUASI_STATIC_SWEEPS,
+                           'deflection_m': deflection}
     if kind == 'coarse':
         from ..models.ancf.mesh import transfer_matrix
         from .solve import solve     # a sub-problem on the coarse mesh

@@ -42,7 +42,8 @@ from .runtime import keep_freed_memory, no_huge_pages, single_blas_thread
 from .checks import (check_rate_bound, check_regular, check_smooth,  # noqa: F401
                      explain_divergence)
 from .collocation import Discretisation, SimpsonGrid
-from .guesses import COARSE_ELEMENTS, GUESSES, coarse_first, initial_guess  # noqa: F401
+from .guesses import (COARSE_ELEMENTS, GUESSES, GuessNotUsed, coarse_first,  # noqa: F401
+                      initial_guess, quasi_static_first)
 from .inverse_model import InverseModel
 from .newton import newton
 # the request and its parameter mapping, re-exported: solve.Problem, solve.problem_from_params
@@ -154,6 +155,13 @@ def _strategies(problem: Problem):
         # of three); whatever stops it, the rigid motion comes next
         yield 'coarse', replace(problem, guess='coarse')
         guesses = [k for k in guesses if k != 'coarse']
+    elif quasi_static_first(problem):
+        # coarser ANCF meshes: the rigid motion with its quasi-static deflection first
+        # (N = 4: 2 -> 1 factorisations for 0 -> 30 deg in 1 s); whatever stops it, or
+        # too large a deflection (GuessNotUsed: not counted as an attempt), the rigid
+        # motion comes next
+        yield 'quasi-static', replace(problem, guess='quasi-static')
+    guesses = [k for k in guesses if k != 'quasi-static']
     exc = yield 'rigid', replace(problem, guess='rigid')
     if isinstance(exc, SpuriousSolutionError) and exc.horizon is not None:
         pre, post = (SPURIOUS_HORIZON_FACTOR * x for x in exc.horizon)
@@ -181,12 +189,15 @@ def solve(problem: Problem) -> Result:
     guesses = getattr(problem.model, 'initial_guesses', ('rigid',))
     if problem.guess != 'auto' or problem.initial_guess is not None or len(guesses) < 2:
         return _solve(problem)
-    errors = []
+    errors, unused = [], []
     plan = _strategies(problem)
     label, attempt = next(plan)
     while True:
         try:
             res = _solve(attempt)
+        except GuessNotUsed as exc:      # not tried: no attempt of the request
+            unused.append(f'{label}: {exc}')
+            failure = exc
         except DivergenceError as exc:
             errors.append(f'{label}: {exc}')
             # only a divergence from the rigid motion marks the request as beyond the arm
@@ -209,6 +220,8 @@ def solve(problem: Problem) -> Result:
             failure = exc
         else:
             res.meta['attempts'] = errors + [f'{label}: converged']
+            if unused:
+                res.meta['guesses_not_used'] = unused
             return res
         try:
             label, attempt = plan.send(failure)

@@ -103,7 +103,7 @@ class AncfManipulator(MultibodyModel):
     input_kind = 'velocity'
     constant_mass = True
     linear_constraints = True          # the root clamp r(0) = 0 (paper eq. 36)
-    initial_guesses = ('rigid', 'coarse', 'paper')
+    initial_guesses = ('rigid', 'quasi-static', 'coarse', 'paper')
     default_sim_step = 5e-3
 
     def __init__(self, elements=4, length=1.0, height=0.09, thickness=0.09, E=1.2e7,
