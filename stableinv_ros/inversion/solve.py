@@ -178,8 +178,10 @@ def solve(problem: Problem) -> Result:
     """Stable inversion of ``problem``; see the module docstring.
 
     With ``guess='auto'`` one driver tries a list of strategies (``_strategies``):
-    on ANCF meshes of COARSE_FIRST_MIN elements or more the coarse-mesh solution;
-    the rigid motion; after a spurious zig-zag solution the same with a longer
+    on ANCF meshes of COARSE_FIRST_MIN elements or more the coarse-mesh solution,
+    below them (approximated conditions) the quasi-static guess where its deflection
+    is small enough (else it is not used, ``GuessNotUsed``, and listed in
+    meta['guesses_not_used']); the rigid motion; after a spurious zig-zag solution the same with a longer
     horizon and then a halved step; then the model's other guesses (ANCF: mesh
     continuation, the paper's stiff-arm guess; README "Initial guess"). The
     attempts are listed in meta['attempts']. A divergence that marks the request
