@@ -181,9 +181,10 @@ def solve(problem: Problem) -> Result:
     on ANCF meshes of COARSE_FIRST_MIN elements or more the coarse-mesh solution,
     below them (approximated conditions) the quasi-static guess where its deflection
     is small enough (else it is not used, ``GuessNotUsed``, and listed in
-    meta['guesses_not_used']); the rigid motion; after a spurious zig-zag solution the same with a longer
-    horizon and then a halved step; then the model's other guesses (ANCF: mesh
-    continuation, the paper's stiff-arm guess; README "Initial guess"). The
+    meta['guesses_not_used']); the rigid motion; after a spurious zig-zag solution
+    the same with a longer horizon and then a halved step; then the model's other
+    guesses (ANCF: mesh continuation, the paper's stiff-arm guess; README "Initial
+    guess"). The
     attempts are listed in meta['attempts']. A divergence that marks the request
     itself as beyond the arm (``DivergenceError.infeasible``, see
     ``explain_divergence``) ends the retries: the error lists the attempts made.
