@@ -40,10 +40,10 @@ QUASI_STATIC_SWEEPS = 2
 #: ... and the largest static deflection (after the first sweep) it may add, as a
 #: fraction of the arm's length, before the rigid motion is used instead: beyond it the
 #: linearised deflection is no guide (0 -> 30 deg in 0.3 s: 0.44 m, and Newton
-#: diverges from the guess where it converges from the rigid motion; 0.05 s: 16 m;
-#: README "Initial guess"). In a sweep of 7 requests on N = 4 and 6 it was used for 10
-#: of 14: none took more factorisations than from the rigid motion, 8 took fewer.
-QUASI_STATIC_MAX_DEFLECTION = 0.1
+#: diverges from the guess where it converges from the rigid motion; 0.05 s: 16 m).
+#: At 10 % some requests took more factorisations (0 -> 60 deg in 1 s, 0.080 m: 5
+#: instead of 3); below 5 % none on N = 4 and 6 in the sweeps of README "Initial guess".
+QUASI_STATIC_MAX_DEFLECTION = 0.05
 
 
 class GuessNotUsed(ConvergenceError):
