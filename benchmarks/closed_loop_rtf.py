@@ -53,21 +53,20 @@ def stream_times(path):
     return wall[keep], sim[keep]
 
 
-def rtf_windows(path, window=WINDOW) -> np.ndarray:
-    """Real-time factor of the plant over ``window``-s wall-time windows of the stream."""
-    wall, sim = stream_times(path)
+def rtf_windows(wall, sim, window=WINDOW) -> np.ndarray:
+    """Real-time factor of the plant over ``window``-s wall-time windows of the stream
+    (``stream_times``)."""
     edges = np.arange(wall[0], wall[-1], window)
     s_at = np.interp(edges, wall, sim)
     return np.diff(s_at) / window
 
 
-def lag_ms(path) -> np.ndarray:
+def lag_ms(wall, sim) -> np.ndarray:
     """How far the plant's sim time trails the wall clock at each output sample, since
-    the stream's first one [ms]. A plant that keeps real time has a bounded lag (the
-    samples' delivery jitter, ~1 ms); one that does not, a growing one. The 0.1 s
-    windows cannot tell these apart to better than that jitter over the window
-    (outputs every 10 ms: +-1-2 %), so a paced plant's p5 stays just below 1.0."""
-    wall, sim = stream_times(path)
+    the stream's first one [ms] (``stream_times``). A plant that keeps real time has a
+    bounded lag (the samples' delivery jitter, ~1 ms); one that does not, a growing
+    one. The 0.1 s windows cannot tell these apart to better than that jitter over the
+    window (outputs every 10 ms: +-1-2 %), so a paced plant's p5 stays just below 1.0."""
     return 1e3 * ((wall - wall[0]) - (sim - sim[0]))
 
 
@@ -98,7 +97,8 @@ def main(argv=None) -> int:
             rep = run_pipeline(output=path, model='ancf', problem={'elements': 10},
                                record_sim_time=False, offline=True, settle=0.3,
                                node_params=nodes, log_dir=tmp / f'logs{r}_{i}', verbose=False)
-            w, w5, lag = rtf_windows(path), rtf_windows(path, 0.5), lag_ms(path)
+            wall, sim = stream_times(path)
+            w, w5, lag = rtf_windows(wall, sim), rtf_windows(wall, sim, 0.5), lag_ms(wall, sim)
             lags = f'{np.percentile(lag, 95):.1f} / {lag.max():.1f} / {lag[-1]:.1f}'
             print(f'{i:>4} {executor:>15} {substeps:>8} {lead:>5} {divider:>6} | {w.mean():8.3f} '
                   f'{np.percentile(w, 5):6.3f} {w.min():6.3f} | {w5.min():9.4f} | '
