@@ -183,12 +183,15 @@ class Discretisation:
         crow = np.concatenate(crow)
         ccol = np.concatenate(ccol)
         self._const_vals = np.concatenate(cval)
-        # boundary rows: dense over the first and the last point
-        kb = self.bc.k0 + self.bc.kf
-        brow = np.repeat(self.bc_row0 + np.arange(kb), nx)
-        bcol0 = np.tile(np.arange(nx), kb)
-        bcolf = bcol0 + (self.npts - 1) * nx
-        all_rows = self._row_position[np.concatenate(rows + [crow, brow, brow])]
+        # boundary rows, separated: the k0 T0 rows dense over the first point, the kf
+        # Tf rows over the last (stored zeros of the other end made SuperLU fill the
+        # whole matrix in the natural order: two-link factor 2.0 -> 1.1 ms)
+        k0, kf = self.bc.k0, self.bc.kf
+        brow0 = np.repeat(self.bc_row0 + np.arange(k0), nx)
+        browf = np.repeat(self.bc_row0 + k0 + np.arange(kf), nx)
+        bcol0 = np.tile(np.arange(nx), k0)
+        bcolf = np.tile(np.arange(nx), kf) + (self.npts - 1) * nx
+        all_rows = self._row_position[np.concatenate(rows + [crow, brow0, browf])]
         all_cols = np.concatenate(cols + [ccol, bcol0, bcolf])
         self._n_const = crow.size
         # Fixed CSC layout: remember where each COO entry lands.
@@ -234,6 +237,7 @@ class Discretisation:
             sel = slice(None) if pts.size == block.shape[0] else pts[:, None]
             vals.append(block[sel, ii, jj].ravel())
         J0, Jf = self.bc.jacobian(P[0], P[-1])
-        data = np.concatenate(vals + [self._const_vals, J0.ravel(), Jf.ravel()])
+        k0 = self.bc.k0
+        data = np.concatenate(vals + [self._const_vals, J0[:k0].ravel(), Jf[k0:].ravel()])
         return sp.csc_matrix((data[self._perm], self._indices, self._indptr),
                              shape=(self.size, self.size))
