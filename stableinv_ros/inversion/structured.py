@@ -72,7 +72,7 @@ from __future__ import annotations
 import threading
 
 import numpy as np
-from scipy.linalg.blas import dtrsm
+from scipy.linalg.blas import dtrmm, dtrsm
 from scipy.linalg.lapack import dgetrf, dlaswp, dtrtrs
 
 from ..errors import SingularInverseError
@@ -218,9 +218,8 @@ class BlockStructure:
         dest += np.where(iscol, sec, lc_c[col])
         ok &= ~iscol | ((comp_c[col] == kc) & (sec < 3))
         dest[~ok] = -1
-        # entries outside the layout (e.g. the boundary rows are stored dense over the
-        # first and the last point) must hold exact zeros: they go to a scratch region
-        # that ``factor`` checks
+        # entries outside the layout (a Jacobian of another pattern) must hold exact
+        # zeros: they go to a scratch region that ``factor`` checks
         bad = np.flatnonzero(dest < 0)
         _, total = self._layout()
         dest[bad] = total + np.arange(bad.size)
@@ -536,7 +535,7 @@ class _Sweep:
         umax = 0.0
         S = first
         M = k + l + r
-        diag = np.arange(M - m)
+        below = np.tril_indices(M - m, -1)       # strictly lower part of the carried block
         # one work array for the whole sweep: getrf overwrites it, the factor keeps
         # copies (fresh arrays per node cost page faults: the first factorisation of a
         # process took 2.5x the next ones)
@@ -554,11 +553,15 @@ class _Sweep:
             lu11 = np.asfortranarray(lu[:m, :m])
             l21 = np.ascontiguousarray(lu[m:, :m])
             U12 = np.asfortranarray(lu[:m, m:])
-            LS = np.tril(lu[m:, m:M], -1)
-            LS[diag, diag] = 1.0
-            S = LS @ np.triu(lu[m:, m:])
+            # the carried rows S = L_S U_S: trmm with the unit lower L_S on U_S in place,
+            # into Fortran order, so that the next window takes S without a transpose
+            # (N = 10: 80 -> 50 us a node against tril, triu and a matmul)
+            S = np.asfortranarray(lu[m:, m:])
+            if S.size:
+                S[below] = 0.0
+                S = dtrmm(1.0, lu[m:, m:M], S, lower=1, diag=1, overwrite_b=1)
             # U11, U12 (and the multipliers, <= 1) and the carried rows
-            umax = max(umax, float(np.abs(lu[:m]).max()), float(np.abs(S).max(initial=0.0)))
+            umax = max(umax, _absmax(lu11), _absmax(U12), _absmax(S))
             self.stages.append((lu11, l21, pr, U12))
         self.carried = S
         self.umax = umax
@@ -830,6 +833,11 @@ class ReducedStaircase:
         local_a = np.stack([dtrsm(1.0, lu1, xia[s], lower=0)
                             for s, (lu1, _, _, _, _) in enumerate(self.nodes)])
         return top_a, local_a, cond_a, bot_a
+
+def _absmax(a) -> float:
+    """max |a| (0 for an empty a) from max and min, without an |a| temporary."""
+    return max(float(a.max(initial=0.0)), -float(a.min(initial=0.0)))
+
 
 def _perm_from_ipiv(ipiv, M):
     """Row permutation (gather order) of LAPACK's sequential interchanges (0-based, as
