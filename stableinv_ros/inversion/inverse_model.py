@@ -84,7 +84,10 @@ class InverseModel:
         """Residual of eq. (6) at each point, shape (K, n)."""
         q, v, w, lam, tau = self.split(X)
         model = self.model
-        Mw = np.einsum('kij,kj->ki', model.mass_matrix(q), w)
+        if model.constant_mass:   # one product, not M copied to every point (N = 10: 22 MB)
+            Mw = w @ model.mass_matrix(q[:1])[0].T
+        else:
+            Mw = np.einsum('kij,kj->ki', model.mass_matrix(q), w)
         GT = self.reaction_matrix(q)
         mu = X[:, 3 * self.n:]
         return Mw - model.forces(q, v, t) - np.einsum('kij,kj->ki', GT, mu)
