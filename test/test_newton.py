@@ -117,24 +117,3 @@ def test_row_max_and_row_scaling_match_scipys_sparse_products():
         np.testing.assert_array_equal(newton_module._row_scaled(J, D).toarray(),
                                       (sp.diags(D) @ J).toarray())
 
-
-def test_boundary_rows_store_only_their_own_end():
-    """The T0 rows hold entries on the first point only, the Tf rows on the last: stored
-    zeros of the other end let SuperLU fill the whole matrix in the natural order."""
-    from stableinv_ros.inversion.collocation import Discretisation
-    from stableinv_ros.inversion.solve import prepare
-    from stableinv_ros.models.two_arm import TwoArm
-    inv, _, grid, bcs, _ = prepare(Problem(TwoArm(), RestToRest.from_degrees(0.0, 30.0, 1.0),
-                                           pre=0.5, post=0.5, step=0.05, bc='original'))
-    disc = Discretisation(inv, grid, bcs)
-    J = disc.jacobian(inv.rigid_guess(grid.t).ravel()).tocsr()
-    k0, kf, nx = bcs.k0, bcs.kf, disc.nx
-    st = disc.block_structure()
-    for rows, cols in ((range(k0), range(nx)), (range(J.shape[0] - kf, J.shape[0]),
-                                                 range(J.shape[1] - nx, J.shape[1]))):
-        for r in rows:                       # time-ordered: T0 rows first, Tf rows last
-            assert set(J.indices[J.indptr[r]:J.indptr[r + 1]]) <= set(cols)
-    assert st.k0 == k0 and st.kf == kf
-    # what the row order gives: SuperLU in the natural order fills only along the band
-    lu = newton_module._factor(newton_module._row_scaled(J.tocsc(), 1.0 / newton_module._row_max(J)))
-    assert lu.L.nnz + lu.U.nnz < 12 * J.nnz

@@ -32,6 +32,18 @@ from .inverse_model import InverseModel
 from .structured import BlockStructure
 
 
+#: layouts kept across Discretisations (``_build_structure``), the newest last: the
+#: solver node's later requests with the same model, grid and boundary rows skip the
+#: build (ANCF N = 4: 10-19 ms of a 0.17-0.2 s solve; two-link 1 ms of 8). Layouts
+#: of more than STRUCTURE_CACHE_MAX_NNZ stored entries (N >~ 15) are not kept: there
+#: the build is a small part of the solve and the index arrays are 40 MB and more.
+STRUCTURE_CACHE_SIZE = 2
+STRUCTURE_CACHE_MAX_NNZ = 2_000_000
+_STRUCTURE_CACHE: dict = {}
+_STRUCTURE_FIELDS = ('_row_position', '_blocks', '_n_var', '_const_vals', '_n_const',
+                     '_perm', '_indices', '_indptr')
+
+
 class SimpsonGrid:
     """Uniform grid on [T0, Tf] with K intervals; ``t`` (2K + 1,) holds nodes and midpoints."""
 
@@ -134,9 +146,26 @@ class Discretisation:
         return position
 
     def _build_structure(self):
+        """The fixed CSC layout of the Jacobian, from ``_STRUCTURE_CACHE`` where the same
+        sizes, step, level, boundary rows and model sparsity were laid out before."""
+        pat = self.inv.patterns()
+        key = (self.n, self.p, self.grid.K, self.grid.h, self.position_level, self.bc.k0,
+               self.bc.kf, tuple((name, a.shape, a.tobytes()) for name, a in vars(pat).items()))
+        hit = _STRUCTURE_CACHE.pop(key, None)
+        if hit is None:
+            self._lay_out(pat)
+            hit = tuple(getattr(self, name) for name in _STRUCTURE_FIELDS)
+        else:
+            for name, value in zip(_STRUCTURE_FIELDS, hit):
+                setattr(self, name, value)
+        if self._perm.size <= STRUCTURE_CACHE_MAX_NNZ:
+            _STRUCTURE_CACHE[key] = hit
+            while len(_STRUCTURE_CACHE) > STRUCTURE_CACHE_SIZE:
+                _STRUCTURE_CACHE.pop(next(iter(_STRUCTURE_CACHE)))
+
+    def _lay_out(self, pat):
         n, p, nx, K, h = self.n, self.p, self.nx, self.grid.K, self.grid.h
         self._row_position = self._time_ordered_rows()
-        pat = self.inv.patterns()
         all_pts = np.arange(self.npts)
         alg_pts = all_pts[0::2] if self.position_level else all_pts
         # (name, points, row offset, column offset, pattern) of the varying blocks
