@@ -31,7 +31,8 @@ def test_boundary_rows_store_only_their_own_end():
             assert set(J.indices[J.indptr[r]:J.indptr[r + 1]]) <= set(cols)
     assert st.k0 == k0 and st.kf == kf
     # what the row order gives: SuperLU in the natural order fills only along the band
-    lu = newton_module._factor(newton_module._row_scaled(J.tocsc(), 1.0 / newton_module._row_max(J)))
+    D = 1.0 / newton_module._row_max(J)
+    lu = newton_module._factor(newton_module._row_scaled(J.tocsc(), D))
     assert lu.L.nnz + lu.U.nnz < 12 * J.nnz
 
 

@@ -834,6 +834,7 @@ class ReducedStaircase:
                             for s, (lu1, _, _, _, _) in enumerate(self.nodes)])
         return top_a, local_a, cond_a, bot_a
 
+
 def _absmax(a) -> float:
     """max |a| (0 for an empty a) from max and min, without an |a| temporary."""
     return max(float(a.max(initial=0.0)), -float(a.min(initial=0.0)))
