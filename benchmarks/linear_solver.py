@@ -32,12 +32,11 @@ def run_case(elements: int, dT: float, solver: str, compare: bool, repeat: int) 
 
     sys.path.insert(0, str(ROOT))
     import numpy as np
-    import scipy.sparse as sp
 
     from stableinv_ros.inversion import structured
     from stableinv_ros.inversion.collocation import Discretisation, SimpsonGrid
     from stableinv_ros.inversion.inverse_model import InverseModel
-    from stableinv_ros.inversion.newton import _factor
+    from stableinv_ros.inversion.newton import _factor, _row_max, _row_scaled
     from stableinv_ros.inversion.solve import build_boundary_conditions
     from stableinv_ros.models.ancf.manipulator import AncfManipulator
     from stableinv_ros.trajectories import RestToRest
@@ -52,7 +51,7 @@ def run_case(elements: int, dT: float, solver: str, compare: bool, repeat: int) 
     disc = Discretisation(inv, grid, bc)
     X = inv.rigid_guess(grid.t).ravel()
     J = disc.jacobian(X)
-    D = 1.0 / abs(J).max(axis=1).toarray().ravel()
+    D = 1.0 / _row_max(J)                     # Newton's row scaling
     b = np.random.default_rng(0).normal(size=disc.size)
     out = {'elements': elements, 'dT': dT, 'points': grid.npts, 'nx': inv.nx,
            'unknowns': disc.size, 'solver': solver}
@@ -73,7 +72,7 @@ def run_case(elements: int, dT: float, solver: str, compare: bool, repeat: int) 
         times = []
         for _ in range(max(repeat, 1)):
             t = time.perf_counter()
-            lu = _factor((sp.diags(D) @ J).tocsc())
+            lu = _factor(_row_scaled(J, D))
             times.append(time.perf_counter() - t)
             if len(times) < max(repeat, 1):
                 del lu
@@ -83,7 +82,7 @@ def run_case(elements: int, dT: float, solver: str, compare: bool, repeat: int) 
     out['solve_s'] = time.perf_counter() - t
     out['nnz'] = int(lu.nnz) if solver == 'structured' else int(lu.L.nnz + lu.U.nnz)
     if compare:
-        ref = _factor((sp.diags(D) @ J).tocsc())
+        ref = _factor(_row_scaled(J, D))
         xr = ref.solve(b)
         out['rel_diff'] = float(np.linalg.norm(x - xr) / np.linalg.norm(xr))
     out['rss_before_mib'] = rss0 / 1024

@@ -384,10 +384,11 @@ def condition_estimate(lu, D, disc, X) -> float:
     LU (Higham's onenormest with one column, t = 1, as LAPACK's xGECON: 4 solves where
     t = 2 took 8 for the same estimate on the ANCF arm; a lower bound, in tests within
     a factor of 3 of the exact value)."""
-    import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
-    J = (sp.diags(D) @ disc.jacobian(X)).tocsc()
+    from .newton import _row_scaled
+
+    J = _row_scaled(disc.jacobian(X), D)
     inv = spla.LinearOperator(J.shape, matvec=lu.solve, rmatvec=lambda b: lu.solve(b, 'T'),
                               dtype=float)
     return float(abs(J).sum(axis=0).max() * spla.onenormest(inv, t=1))
