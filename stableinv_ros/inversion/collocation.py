@@ -155,6 +155,9 @@ class Discretisation:
         if hit is None:
             self._lay_out(pat)
             hit = tuple(getattr(self, name) for name in _STRUCTURE_FIELDS)
+            for a in hit:       # shared by every Discretisation of the layout: read-only
+                if isinstance(a, np.ndarray):
+                    a.flags.writeable = False
         else:
             for name, value in zip(_STRUCTURE_FIELDS, hit):
                 setattr(self, name, value)
