@@ -314,3 +314,41 @@ def test_fresh_matrix_runs_after_stale_failures(monkeypatch):
     # both stop at tol = 1e-8 (1 + |q|), whose iteration error adds up over the run to
     # ~2e-5 rad of z here (measured 2.0e-5 / 1.7e-5): the same motion to that level
     assert err[64] < 5e-5 and err[0] < 5e-5
+
+
+@pytest.mark.parametrize('model', [AncfManipulator(3, alpha_M=0.3, beta_K=2e-3), TwoArm()],
+                         ids=['ancf-damped', 'two-arm'])
+def test_newton_matrix_is_the_derivative_of_the_newton_right_hand_side(model, monkeypatch):
+    """The iteration matrix assembled in place (scaled mass kept per step, reactions at
+    their structural non-zeros) against central differences of ``_newton_rhs`` along
+    the generalized-alpha map d[q, v, v'] = (1, gamma', beta') dq, lam = beta' mu."""
+    from stableinv_ros.simulation import integrator
+    h = 0.01
+    sim = Simulator(model, step=h).reset(model.equilibrium(np.zeros(model.m)))
+    rng = np.random.default_rng(3)
+    n, r = model.n, sim.r
+    q = sim.q + 1e-2 * rng.standard_normal(n)
+    v, vdot = rng.standard_normal(n), rng.standard_normal(n)
+    # reactions and torques large enough that their q-derivatives count in A
+    lam, tau = 1e3 * rng.standard_normal(r), 1e3 * rng.standard_normal(model.m)
+    gref = np.zeros(model.m) if sim.velocity else sim._gref
+    bp = (1 - sim.am) / (h * h * sim.beta * (1 - sim.af))
+    gp = sim.gam / (h * sim.beta)
+    seen = {}
+    real_getrf = integrator._getrf
+
+    def capture(a, overwrite_a=0):
+        seen['A'] = a.T.copy()
+        return real_getrf(a, overwrite_a=overwrite_a)
+    monkeypatch.setattr(integrator, '_getrf', capture)
+    sim._iteration_matrix(q, v, vdot, lam, 0.3, tau, h)
+
+    def rhs(x):
+        dq = x[:n]
+        return sim._newton_rhs(np.empty(n + r), q + dq, v + gp * dq, vdot + bp * dq,
+                               lam + bp * x[n:], 0.3, tau, gref, bp).copy()
+    eps = 1e-6
+    fd = np.column_stack([(rhs(eps * e) - rhs(-eps * e)) / (2 * eps)
+                          for e in np.eye(n + r)])
+    A = seen['A']
+    assert np.abs(A - fd).max() <= 1e-7 * np.abs(A).max()

@@ -166,6 +166,16 @@ class Simulator:
         self.stats = {'steps': 0, 'newton_iterations': 0, 'jacobians': 0, 'step_halvings': 0}
         self._ready = False
         self._predictors = {}
+        self._rhs = np.empty(model.n + self.r)          # the Newton right-hand side
+        self._bpM, self._bpM_h = None, None
+        # d(C^T lam + B tau)/dq enters the Newton matrix at its structural non-zeros only
+        # (ANCF: the 2 x 2 Hessian of the drive angle, not a full n x n subtraction)
+        pattern = model.sparsity().reaction_q
+        self._reaction_entries = (np.nonzero(pattern) if pattern.sum() < pattern.size // 4
+                                  else (slice(None), slice(None)))
+        am, af = self.am, self.af
+        self._a_of_vdot = (1 - af) / (1 - am)
+        self._a_of_history = np.array([0.0, 0.0, af, -am, 0.0]) / (1 - am)
 
     # -- state ---------------------------------------------------------------------
     @property
@@ -254,6 +264,14 @@ class Simulator:
     def _mass(self, q):
         return self._M if self._M is not None else self.model.mass_matrix(q[None])[0]
 
+    def _scaled_mass(self, q, h, bp):
+        """beta' M (n, n), kept for the last h where M is constant."""
+        if self._M is None:
+            return bp * self.model.mass_matrix(q[None])[0]
+        if self._bpM_h != h:
+            self._bpM, self._bpM_h = bp * self._M, h
+        return self._bpM
+
     def _constraint_jacobian(self, q):
         return self._constraint_parts(q, self._gref)[1]
 
@@ -263,8 +281,8 @@ class Simulator:
         nc, qk = m.nc, q[None]
         g = np.empty(self.r)
         g[:nc] = m.constraints(qk)[0]
-        if self._G_joint is not None:          # linear constraints: C kept
-            G = self._G_joint.copy()
+        if self._G_joint is not None:          # linear constraints: C kept, drive rows
+            G = self._G_joint                  # rewritten (callers use G at once)
         else:
             G = np.empty((self.r, m.n))
             G[:nc] = m.constraint_jacobian(qk)[0]
@@ -274,16 +292,21 @@ class Simulator:
             G[nc:] = dgam[0]
         return g, G
 
-    def _residual(self, q, v, vdot, lam, t, tau, gref):
-        """r = M v' - f - G^T lam (- B tau for a torque input), (n,), and g (r,)."""
+    def _newton_rhs(self, out, q, v, vdot, lam, t, tau, gref, bp):
+        """The Newton right-hand side [r; beta' g] (module docstring) into ``out``
+        (n + r,): r = M v' - f - G^T lam (- B tau for a torque input), g (r,) the
+        constraints and the drive."""
         m = self.model
+        n = m.n
         g, G = self._constraint_parts(q, gref)
-        r = self._mass(q) @ vdot
+        r = out[:n]
+        np.matmul(self._mass(q), vdot, out=r)
         r -= m.forces(q[None], v[None], np.array([t]))[0]
         r -= lam @ G
         if not self.velocity:
             r -= m.input_matrix(q[None])[0] @ tau
-        return r, g
+        np.multiply(g, bp, out=out[n:])
+        return out
 
     def _iteration_matrix(self, q, v, vdot, lam, t, tau, h):
         """Assemble and factorise the Newton matrix (module docstring) for step h."""
@@ -293,22 +316,22 @@ class Simulator:
         qk = q[None]
         fq, fv = m.forces_jacobian(qk, v[None], np.array([t]))
         n, r = m.n, self.r
-        A = np.zeros((n + r, n + r))
+        A = np.empty((n + r, n + r))
         S = A[:n, :n]                                   # written in place
-        np.multiply(bp, self._mass(q), out=S)
-        S -= fq[0]
+        np.subtract(self._scaled_mass(q, h, bp), fq[0], out=S)
         if self._velocity_forces:
             S -= gp * fv[0]
         if not m.constant_mass:
             S += m.mass_matrix_dq(qk, vdot[None])[0]
         nc = m.nc
+        R = self._reaction_entries                     # structural non-zeros (or all)
         if nc and self._G_joint is None:
-            S -= m.constraint_reaction_dq(qk, lam[None, :nc])[0]
-        S -= m.input_matrix_dq(qk, (lam[nc:] if self.velocity else tau)[None])[0]
+            S[R] -= m.constraint_reaction_dq(qk, lam[None, :nc])[0][R]
+        S[R] -= m.input_matrix_dq(qk, (lam[nc:] if self.velocity else tau)[None])[0][R]
         G = self._constraint_jacobian(q)
-        A[:n, n:] = G.T
-        A[:n, n:] *= -bp
+        np.multiply(G.T, -bp, out=A[:n, n:])
         np.multiply(bp, G, out=A[n:, :n])
+        A[n:, n:] = 0.0
         self.stats['jacobians'] += 1
         # one sum instead of an elementwise test: NaN and +-inf make it non-finite
         if not math.isfinite(A.sum()):
@@ -382,17 +405,18 @@ class Simulator:
         if fresh or self._lu is None or abs(self._lu_h - h) > 1e-6 * h:
             self._iteration_matrix(q, v, vdot, lam, t1, tau1, h)
             self._theta, fresh = 0.5, True      # fresh: the matrix is of this step
-        scale = self.tol * (1.0 + float(np.abs(q).max()))
+        scale = self.tol * (1.0 + max(float(q.max()), -float(q.min())))
         prev = None
+        rhs = self._rhs
         for _ in range(self.max_iter):
-            r, g = self._residual(q, v, vdot, lam, t1, tau1, gref1)
+            self._newton_rhs(rhs, q, v, vdot, lam, t1, tau1, gref1, bp)
             # the solve is linear: the negated increment from the residual itself
-            dx = self._solve(np.concatenate((r, bp * g)), q)
+            dx = self._solve(rhs, q)
             dq = dx[:n]
             X -= coef * dq
             lam -= bp * dx[n:]
             self.stats['newton_iterations'] += 1
-            err = float(np.abs(dq).max())
+            err = max(float(dq.max()), -float(dq.min()))
             if not math.isfinite(err):
                 return None
             # Hairer-Wanner stopping: the remaining error of a contraction with rate
@@ -402,8 +426,9 @@ class Simulator:
             if err <= 1e-3 * scale or (theta < 1.0 and theta / (1.0 - theta) * err <= scale):
                 if prev:
                     self._theta = max(theta, 1e-3)
-                am, af = self.am, self.af
-                a = ((1 - af) * vdot + af * self._H[2] - am * self._H[3]) / (1 - am)
+                # a of the new step: ((1 - af) v'_1 + af v'_0 - am a_0) / (1 - am)
+                a = self._a_of_vdot * vdot
+                a += self._a_of_history @ self._H
                 return X, a, lam
             if prev and theta > self.max_rate:   # too slow for modified Newton
                 self._stale_failed = self._stale_failed or (not fresh

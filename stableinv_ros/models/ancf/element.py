@@ -104,7 +104,8 @@ class ElementInvariants:
     ``Wjac``: (144, 144) the Jacobian's quadratic part as one linear map of e e^T,
     dQ/de (flat, rows (a, i, f, j)) = ``Jconst`` + (e e^T)(flat, (b, k, d, l)) @ Wjac;
     ``Jconst``: (144,) -k1_af delta_ij, flat;
-    ``CmatT``, ``k1flat``: Cmat^T (contiguous) and k1 (36,), for K;
+    ``CmatT``, ``k1flat``: Cmat^T (contiguous) and k1 (36,), for K; ``CmatT_neg``:
+    -Cmat^T, for Q = -K E;
     ``g``: (6,) int rho s_a dV, the gravity load per unit acceleration [kg];
     ``U0``: int E/4 dV, the constant that makes U vanish when undeformed [J].
     """
@@ -119,6 +120,7 @@ class ElementInvariants:
     Jconst: np.ndarray
     CmatT: np.ndarray
     k1flat: np.ndarray
+    CmatT_neg: np.ndarray
     g: np.ndarray
     U0: float
 
@@ -158,7 +160,8 @@ def element_invariants(L, height, thickness, E, rho, G=None):
     Jconst = -np.einsum('af,ij->aifj', k1, I2).reshape(144)
     return ElementInvariants(L=float(L), m=m, k1=k1, C=C, Cmat=Cmat, Cjac=Cjac, Wjac=Wjac,
                              Jconst=Jconst, CmatT=np.ascontiguousarray(Cmat.T),
-                             k1flat=k1.ravel().copy(), g=g, U0=U0)
+                             k1flat=k1.ravel().copy(), CmatT_neg=-Cmat.T.copy(), g=g,
+                             U0=U0)
 
 
 # -- elastic forces ---------------------------------------------------------------
@@ -173,9 +176,15 @@ def stiffness(inv: ElementInvariants, E_n):
 
 
 def elastic_forces(inv: ElementInvariants, E_n):
-    """Q = -K(E) E (paper eq. 35) for E_n of shape (..., 6, 2) -> (..., 6, 2)."""
+    """Q = -K(E) E (paper eq. 35) for E_n of shape (..., 6, 2) -> (..., 6, 2).
+
+    ``stiffness`` inlined with the signs folded into the constants: the simulator
+    calls this once per Newton iteration, where each numpy call's overhead counts."""
     E3 = E_n.reshape(-1, 6, 2)
-    return -np.matmul(stiffness(inv, E3), E3).reshape(E_n.shape)
+    gram = np.matmul(E3, E3.transpose(0, 2, 1)).reshape(-1, 36)
+    negK = gram @ inv.CmatT_neg
+    negK -= inv.k1flat
+    return np.matmul(negK.reshape(-1, 6, 6), E3).reshape(E_n.shape)
 
 
 def elastic_forces_jacobian(inv: ElementInvariants, E_n):

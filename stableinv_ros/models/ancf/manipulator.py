@@ -141,6 +141,7 @@ class AncfManipulator(MultibodyModel):
         self._rest_cache = {}
         # element e uses q[6e : 6e + 12]
         self._elem_idx = 6 * np.arange(self.N)[:, None] + np.arange(12)[None, :]
+        self._elem_flat = self._elem_idx.ravel()
         # flat index into (n, n) of every entry of the element matrices (N, 12, 12)
         self._matrix_index = (self._elem_idx[:, :, None] * self.n
                               + self._elem_idx[:, None, :]).ravel()
@@ -230,6 +231,9 @@ class AncfManipulator(MultibodyModel):
     # -- forces ------------------------------------------------------------------
     def elastic_forces(self, q):
         """Q(e) assembled (paper eq. 35): (K, n) -> (K, n)."""
+        if q.shape[0] == 1:          # the simulator's per-iteration call: fewer numpy calls
+            Qe = el.elastic_forces(self.inv, q[0, self._elem_idx].reshape(self.N, 6, 2))
+            return np.bincount(self._elem_flat, weights=Qe.ravel(), minlength=self.n)[None]
         Qe = el.elastic_forces(self.inv, self.element_coordinates(q))
         return self._scatter_vector(Qe.reshape(q.shape[0], self.N, 12))
 
@@ -252,7 +256,8 @@ class AncfManipulator(MultibodyModel):
         return self.strain_energy(q) - q @ self._fg
 
     def forces(self, q, v, t):
-        f = self.elastic_forces(q) + self._fg
+        f = self.elastic_forces(q)
+        f += self._fg
         if self.alpha_M:
             f -= self.alpha_M * v @ self._M
         if self.beta_K:
