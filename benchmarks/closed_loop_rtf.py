@@ -15,7 +15,11 @@ Cases: the plant's integrator substeps per 1 ms step (0 = automatic, one 1 ms st
 serial lockstep), LEAD = samples sent ahead, stamped, queued by the plant; and the
 plant's ``clock_divider`` (its /clock every that many steps while stamped commands run);
 and the executor plant and player spin (their ``executor`` parameter), both in a
-``spin_once`` loop (README "Executors").
+``spin_once`` loop (README "Executors"); and whether the plant paces its steps to the
+wall clock (``real_time_factor`` 1, the normal run) or runs as fast as the loop allows
+(0). Paced, the factor cannot exceed 1.0, and its windows scatter about 1.0 by the
+samples' delivery jitter; unpaced, it is what the whole 1 kHz loop (plant, player, DDS,
+recorder on the same two cores) could do: its p5 is the headroom above real time.
 
     .venv/bin/python benchmarks/closed_loop_rtf.py [--repeat 2] [--cases 0,1] [--priority 50]
 """
@@ -78,17 +82,22 @@ def main(argv=None) -> int:
                     help='thread_priority of plant and player (0 = ordinary, the default)')
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix='stableinv_rtf_'))
-    cases = [(0, 0, 1, 'single_threaded'), (0, 0, 1, 'events'), (4, 0, 1, 'single_threaded'),
-             (0, LEAD, 1, 'single_threaded'), (0, LEAD, 5, 'single_threaded'),
-             (0, LEAD, 5, 'events'), (0, 50, 10, 'single_threaded')]
+    # (substeps, lead, clock_divider, executor, real-time factor of the plant's pacing:
+    # 1 = paced to the wall clock, 0 = as fast as it can, what the loop could do)
+    cases = [(0, 0, 1, 'single_threaded', 1.0), (0, 0, 1, 'events', 1.0),
+             (4, 0, 1, 'single_threaded', 1.0), (0, LEAD, 1, 'single_threaded', 1.0),
+             (0, LEAD, 5, 'single_threaded', 1.0), (0, LEAD, 5, 'events', 1.0),
+             (0, 50, 10, 'single_threaded', 1.0), (0, LEAD, 5, 'events', 0.0),
+             (0, 0, 1, 'events', 0.0)]
     pick = [int(c) for c in args.cases.split(',') if c] or range(len(cases))
-    print(f'{"case":>4} {"executor":>15} {"substeps":>8} {"lead":>5} {"clock/":>6} | '
+    print(f'{"case":>4} {"executor":>15} {"substeps":>8} {"lead":>5} {"clock/":>6} '
+          f'{"paced":>5} | '
           f'{"RTF mean":>8} {"p5":>6} {"min":>6} | {"0.5 s min":>9} | '
           f'{"lag p95 / max / end [ms]":>24} | {"vs offline [deg]":>16} | '
           f'{"max err [deg]":>13} | complete')
     for r in range(args.repeat):
         for i in pick:
-            substeps, lead, divider, executor = cases[i]
+            substeps, lead, divider, executor, pace = cases[i]
             path = tmp / f'rtf{r}_{i}.mcap'
             nodes = {'plant_node': {'substeps': substeps, 'clock_divider': divider,
                                     'executor': executor, 'thread_priority': args.priority},
@@ -96,11 +105,13 @@ def main(argv=None) -> int:
                                      'thread_priority': args.priority}}
             rep = run_pipeline(output=path, model='ancf', problem={'elements': 10},
                                record_sim_time=False, offline=True, settle=0.3,
+                               real_time_factor=pace,
                                node_params=nodes, log_dir=tmp / f'logs{r}_{i}', verbose=False)
             wall, sim = stream_times(path)
             w, w5, lag = rtf_windows(wall, sim), rtf_windows(wall, sim, 0.5), lag_ms(wall, sim)
             lags = f'{np.percentile(lag, 95):.1f} / {lag.max():.1f} / {lag[-1]:.1f}'
-            print(f'{i:>4} {executor:>15} {substeps:>8} {lead:>5} {divider:>6} | {w.mean():8.3f} '
+            print(f'{i:>4} {executor:>15} {substeps:>8} {lead:>5} {divider:>6} '
+                  f'{"yes" if pace else "no":>5} | {w.mean():8.3f} '
                   f'{np.percentile(w, 5):6.3f} {w.min():6.3f} | {w5.min():9.4f} | '
                   f'{lags:>24} | {rep["closed_loop_vs_offline_max_deg"]:16.4f} | '
                   f'{rep["max_abs_error_deg"]:13.5f} | {rep["complete"]}', flush=True)

@@ -141,7 +141,12 @@ class AncfManipulator(MultibodyModel):
         self._rest_cache = {}
         # element e uses q[6e : 6e + 12]
         self._elem_idx = 6 * np.arange(self.N)[:, None] + np.arange(12)[None, :]
-        self._elem_flat = self._elem_idx.ravel()
+        # element e's 6 nodal vectors are the node vectors 3e .. 3e + 5: where its E E^T
+        # (6, 6) sits in the (3 (N + 1))^2 Gram matrix of all of them
+        vec = 3 * np.arange(self.N)[:, None] + np.arange(6)[None, :]
+        self._gram_index = (vec[:, :, None] * (3 * (self.N + 1)) + vec[:, None, :]).reshape(
+            self.N, 36)
+        self._gram_flat = self._gram_index.ravel()
         # flat index into (n, n) of every entry of the element matrices (N, 12, 12)
         self._matrix_index = (self._elem_idx[:, :, None] * self.n
                               + self._elem_idx[:, None, :]).ravel()
@@ -232,10 +237,22 @@ class AncfManipulator(MultibodyModel):
     def elastic_forces(self, q):
         """Q(e) assembled (paper eq. 35): (K, n) -> (K, n)."""
         if q.shape[0] == 1:          # the simulator's per-iteration call: fewer numpy calls
-            Qe = el.elastic_forces(self.inv, q[0, self._elem_idx].reshape(self.N, 6, 2))
-            return np.bincount(self._elem_flat, weights=Qe.ravel(), minlength=self.n)[None]
+            return self._elastic_forces_one(q[0])[None]
         Qe = el.elastic_forces(self.inv, self.element_coordinates(q))
         return self._scatter_vector(Qe.reshape(q.shape[0], self.N, 12))
+
+    def _elastic_forces_one(self, q):
+        """Q(e) (n,) of one state by the node vectors r, r_x, r_y (3 (N + 1), 2): their
+        Gram matrix in one product gives every element's E E^T, and -K(E) of all
+        elements, summed into one node-by-node matrix, multiplies them back (eq. 35
+        as Q = -K_global V: 7.6 against 10.1 us through the element stacks)."""
+        V = q.reshape(-1, 2)
+        gram = (V @ V.T).ravel()[self._gram_index]                # (N, 36) E E^T
+        negK = gram @ self.inv.CmatT_neg
+        negK -= self.inv.k1flat
+        nv = V.shape[0]
+        K = np.bincount(self._gram_flat, weights=negK.ravel(), minlength=nv * nv)
+        return (K.reshape(nv, nv) @ V).ravel()
 
     def elastic_forces_jacobian(self, q):
         """(Q (K, n), dQ/dq (K, n, n)) assembled; dQ/dq is symmetric."""
