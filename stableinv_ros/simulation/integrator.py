@@ -267,7 +267,7 @@ class Simulator:
     def _scaled_mass(self, q, h, bp):
         """beta' M (n, n), kept for the last h where M is constant."""
         if self._M is None:
-            return bp * self.model.mass_matrix(q[None])[0]
+            return bp * self._mass(q)
         if self._bpM_h != h:
             self._bpM, self._bpM_h = bp * self._M, h
         return self._bpM

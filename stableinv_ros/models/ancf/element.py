@@ -178,8 +178,7 @@ def stiffness(inv: ElementInvariants, E_n):
 def elastic_forces(inv: ElementInvariants, E_n):
     """Q = -K(E) E (paper eq. 35) for E_n of shape (..., 6, 2) -> (..., 6, 2).
 
-    ``stiffness`` inlined with the signs folded into the constants: the simulator
-    calls this once per Newton iteration, where each numpy call's overhead counts."""
+    ``stiffness`` inlined, its sign folded into -Cmat^T: no pass that negates K or Q."""
     E3 = E_n.reshape(-1, 6, 2)
     gram = np.matmul(E3, E3.transpose(0, 2, 1)).reshape(-1, 36)
     negK = gram @ inv.CmatT_neg
