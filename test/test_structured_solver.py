@@ -106,6 +106,42 @@ def test_undetermined_midpoint_reactions_name_their_interval_in_either_half(monk
             structured.StructuredLU(st, buf[:total])
 
 
+def test_the_block_buffer_is_freed_before_the_staircase(monkeypatch):
+    """``factor`` hands the scattered Jacobian blocks to the factor, which drops them
+    once the midpoints are condensed: the staircase's factor then reuses their pages
+    (ANCF N = 10: peak RSS 463 -> 423 MiB, N = 20: 1400 -> 1284 MiB). The solves are
+    those of a factor whose caller keeps the buffer alive."""
+    import weakref
+    disc, J, D = scaled_system(CASES['ancf4-approx']())
+    st = disc.block_structure()
+    J = J.tocsc()
+    refs, alive = [], []
+    init, stair = structured.StructuredLU.__init__, structured.Staircase.__init__
+
+    def spy_init(self, st_, buf, amax=1.0):
+        refs.append(weakref.ref(buf[0].base if isinstance(buf, list) else buf.base))
+        init(self, st_, buf, amax)
+
+    def spy_stair(self, *a, **k):
+        alive.append(refs[-1]() is not None)
+        stair(self, *a, **k)
+
+    monkeypatch.setattr(structured.StructuredLU, '__init__', spy_init)
+    monkeypatch.setattr(structured.Staircase, '__init__', spy_stair)
+    lu = structured.factor(J, D, st)
+    assert alive == [False]
+    # the same factor from a buffer the caller keeps (a plain array, not handed over)
+    _, total = st._layout()
+    dest = st.destinations(J.indices, J.indptr)
+    buf = np.zeros(max(total, int(dest.max()) + 1))
+    buf[dest] = J.data * D[J.indices]
+    kept = structured.StructuredLU(st, buf[:total], float(np.abs(J.data * D[J.indices]).max()))
+    assert alive == [False, True]
+    b = np.random.default_rng(4).normal(size=(disc.size, 2))
+    for trans in ('N', 'T'):
+        assert np.array_equal(lu.solve(b, trans), kept.solve(b, trans))
+
+
 #: u_ffw agreement of the two solvers. The eigenspace ('original') conditions on the
 #: ANCF arm give a row-scaled Jacobian with a condition estimate ~9e15 (both factors
 #: agree on it): its discrete solution is determined only to ~1e-8 relative, and two

@@ -273,8 +273,10 @@ class StructuredLU:
 
     transpose_solve = True
 
-    def __init__(self, st: BlockStructure, buf: np.ndarray, amax: float = 1.0):
+    def __init__(self, st: BlockStructure, buf, amax: float = 1.0):
         self.st = st
+        if isinstance(buf, list):       # handed over: this factor holds the only reference
+            buf = buf.pop()
         K, n, p, nx = st.K, st.n, st.p, st.nx
         npp = n + p
         off, _ = st._layout()
@@ -305,6 +307,9 @@ class StructuredLU:
                                                   cond[sl]) for sl in halves])
         L = self.L1
         cond = cond.reshape(K, 2 * n, 2 * nx)
+        # the midpoint blocks are spent: keep the staircase rows, free the rest
+        top, bot, node = top.copy(), bot.copy(), node.copy()
+        del buf, mid, midn, cn, cm
         # -- 3. staircase: GEPP with the row window of each node
         self.abd = (ReducedStaircase if ELIMINATION == 'alternate' else Staircase)(
             top, node, cond, bot)
@@ -872,5 +877,10 @@ def _factor(J, D, st):
         r, c = st._outside[0][k], st._outside[1][k]
         raise StructureError(f'{int(np.count_nonzero(outside))} Jacobian entries outside the '
                              f'block layout (first at row {r}, column {c})')
+    amax = float(np.abs(vals).max(initial=0.0))
+    # the factor gets the only reference to the blocks: it frees the condensing ones
+    # before the staircase, whose factor then reuses their pages
+    holder = [buf[:total]]
+    del buf, outside, vals
     with single_blas_thread():
-        return StructuredLU(st, buf[:total], float(np.abs(vals).max(initial=0.0)))
+        return StructuredLU(st, holder, amax)
