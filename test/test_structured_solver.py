@@ -317,6 +317,48 @@ def test_two_sided_staircase_is_gepp_from_both_ends(split):
                                atol=1e-12 * np.abs(z).max())
 
 
+@pytest.mark.parametrize('split', [None, 40])
+def test_sparse_coupling_rows_are_the_dense_ones(split):
+    """Coupling rows given by their few entries (``diag``, as the factor passes the
+    Simpson-q rows: 3 coefficients a side) give the factor of the same rows stored
+    densely, bitwise, and the solution of the dense matrix."""
+    K, d = 40, 3
+    m = 2 * d
+    top, local, cond, bot, _ = dichotomic_abd(K=K, d=d)
+    r2, cols = 2, np.array([[0, 3], [1, 5]])
+    vals = np.random.default_rng(11).uniform(0.5, 1.5, size=(K, r2, 2, 2))
+    dense = cond.copy()
+    dense[:, m - r2:] = 0.0
+    for i in range(K):
+        for a in range(r2):
+            for side in (0, 1):
+                dense[i, m - r2 + a, side * m + cols[a]] = vals[i, a, side]
+    ref = structured.Staircase(top, local, dense, bot, split=split)
+    abd = structured.Staircase(top, local, cond[:, :m - r2], bot, split=split,
+                               diag=(vals, cols))
+    assert np.array_equal(structured._dense_coupling(cond[:, :m - r2], (vals, cols)), dense)
+    rng = np.random.default_rng(12)
+    rhs = (rng.normal(size=(d, 2)), np.zeros((K + 1, 0, 2)), rng.normal(size=(K, m, 2)),
+           rng.normal(size=(d, 2)))
+    Y = abd.solve(*rhs)
+    assert np.array_equal(Y, ref.solve(*rhs))
+    Ya = rng.normal(size=(K + 1, m, 2))
+    for a, b in zip(abd.solve_t(Ya), ref.solve_t(Ya)):
+        assert np.array_equal(a, b)
+    assert abd.umax == ref.umax and abd.nnz == ref.nnz
+    # and it is the solution of the dense matrix (rows: top, then per interval, then bot)
+    A = np.zeros(((K + 1) * m, (K + 1) * m))
+    A[:d, :m] = top
+    for i in range(K):
+        A[d + i * m:d + (i + 1) * m, i * m:(i + 2) * m] = dense[i]
+    A[-d:, -m:] = bot
+    b = np.concatenate([rhs[0], rhs[2].reshape(K * m, 2), rhs[3]])
+    np.testing.assert_allclose(Y.reshape(-1, 2), np.linalg.solve(A, b), rtol=1e-9,
+                               atol=1e-11 * np.abs(Y).max())
+    with pytest.raises(structured.StructureError, match='sparse coupling rows'):
+        structured.Staircase(top, local, cond[:, :m - r2], bot, diag=(vals, cols + m))
+
+
 def test_a_zero_pivot_in_the_backward_sweep_names_its_node():
     K, d = 40, 3
     top, local, cond, bot, _ = dichotomic_abd(K=K, d=d)

@@ -20,7 +20,9 @@ structure instead of a general sparse LU, in three steps:
    Gaussian elimination with partial pivoting on that (n + p) x p block, vectorised
    over the K intervals, leaves n rows free of midpoint unknowns. With the n
    Simpson-q rows they form the condensed block row [A_i, B_i] (2n rows) that
-   couples the node states y_i, y_{i+1} (nx each).
+   couples the node states y_i, y_{i+1} (nx each). The Simpson-q rows are kept as
+   their 3 coefficients a side (q, v, w of their component; ``Staircase``'s
+   ``diag``), the midpoint rows densely: half the memory of dense [A_i, B_i].
 3. **Almost-block-diagonal staircase** (sequential in K, dense LAPACK per block):
    the condensed system -- T0 boundary rows and the point rows of node 0, then per
    interval [A_i, B_i] and the point rows of node i+1, then the Tf rows -- is
@@ -298,21 +300,27 @@ class StructuredLU:
         self.Lmu = np.empty((K, npp, p))
         self.Umu = np.empty((K, p, p))
         self.Upn = np.empty((K, p, 2 * nx))
-        if st._cond is None or st._cond.shape != (K, 2 * n, 2, nx):
-            st._cond = np.empty((K, 2 * n, 2, nx))
-        cond = st._cond                                              # fully overwritten
+        if st._cond is None or st._cond.shape != (K, n, 2, nx):
+            st._cond = np.empty((K, n, 2, nx))
+        cond = st._cond                      # the condensed midpoint rows, fully overwritten
+        # the Simpson-q rows keep their 3 coefficients per side (on q, v, w of component
+        # k), not dense rows: half the condensed system's memory (N = 10: 34 MB)
+        sq = np.empty((K, n, 2, 3))
         halves = ([slice(0, K // 2), slice(K // 2, K)]
                   if K >= 2 and K * npp * nx >= CONDENSE_SPLIT_MIN else [slice(0, K)])
         _in_threads([lambda sl=sl: self._condense(sl, cm[sl], cn[sl], mid[sl], midn[sl],
-                                                  cond[sl]) for sl in halves])
+                                                  cond[sl], sq[sl]) for sl in halves])
         L = self.L1
-        cond = cond.reshape(K, 2 * n, 2 * nx)
+        cond = cond.reshape(K, n, 2 * nx)
+        diag = (sq, n * np.arange(3)[None, :] + np.arange(n)[:, None])   # columns (n, 3)
         # the midpoint blocks are spent: keep the staircase rows, free the rest
         top, bot, node = top.copy(), bot.copy(), node.copy()
         del buf, mid, midn, cn, cm
         # -- 3. staircase: GEPP with the row window of each node
-        self.abd = (ReducedStaircase if ELIMINATION == 'alternate' else Staircase)(
-            top, node, cond, bot)
+        if ELIMINATION == 'alternate':
+            self.abd = ReducedStaircase(top, node, _dense_coupling(cond, diag), bot)
+        else:
+            self.abd = Staircase(top, node, cond, bot, diag=diag)
         # growth factor: largest entry of the factors over the largest of the matrix
         amax = max(amax, 1e-300)
         self.growth = self.abd.umax / amax
@@ -324,10 +332,11 @@ class StructuredLU:
                        + self.Upn.size)
         self.shape = (st.size, st.size)
 
-    def _condense(self, sl, cm, cn, mid, midn, cond):
+    def _condense(self, sl, cm, cn, mid, midn, cond, sq_out):
         """Steps 1 and 2 of the module docstring for the intervals ``sl``: the row blocks
-        cm, cn, mid, midn and cond are theirs (sliced along the first axis); the
-        multipliers go into this factor's arrays at ``sl``, the condensed rows into cond."""
+        cm, cn, mid, midn, cond and sq_out are theirs (sliced along the first axis); the
+        multipliers go into this factor's arrays at ``sl``, the condensed midpoint rows
+        into cond (K, n, 2, nx), the Simpson-q rows' coefficients into sq_out (K, n, 2, 3)."""
         n, p, nx = self.st.n, self.st.p, self.st.nx
         npp, K = n + p, cm.shape[0]
         # -- 1. substitution of q_m (Hermite q), v_m (Hermite v), w_m (Simpson v)
@@ -386,14 +395,12 @@ class StructuredLU:
         Upn[...] = W[idx[:, None], perm[:, :p]]                      # (K, p, 2nx)
         for j in range(1, p):
             Upn[:, j] -= np.einsum('ki,kic->kc', Lmu[:, j, :j], Upn[:, :j])
-        # condensed interval rows [A_i, B_i] (K, 2n, 2nx): midpoint rows, Simpson q rows
-        rest = cond[:, :n].reshape(K, n, 2 * nx)
+        # condensed interval rows [A_i, B_i]: the n midpoint rows (K, n, 2nx) here, the
+        # n Simpson q rows as their coefficients on (q, v, w)_k of either node
+        rest = cond.reshape(K, n, 2 * nx)
         rest[...] = W[idx[:, None], perm[:, p:]]
         rest -= np.matmul(Lmu[:, p:], Upn)
-        cond[:, n:] = 0.0
-        kk = np.arange(n)
-        for sec in range(3):
-            cond[:, n + kk, :, sec * n + kk] = np.moveaxis(sq[:, :, :, sec], 1, 0)
+        sq_out[...] = sq
 
     # -- solves -------------------------------------------------------------------
     def solve(self, b, trans='N'):
@@ -505,16 +512,42 @@ class StructuredLU:
 
 
 
-def _staircase_shape(top, local, cond, bot):
+def _staircase_shape(top, local, cond, bot, diag=None):
     """(K, m, k0, l, r, kf) of a staircase: top (k0, m), local (K+1, l, m) rows per node,
-    cond (K, r, 2m) coupling rows, bot (kf, m); StructureError unless it is square."""
+    cond (K, r1, 2m) dense coupling rows and ``diag`` = (vals (K, r2, 2, s), cols (r2, s))
+    sparse ones after them (r = r1 + r2), bot (kf, m); StructureError unless it is square."""
     K, r, m2 = cond.shape
     m = top.shape[1]
+    if diag is not None:
+        vals, cols = diag
+        if vals.shape != (K, cols.shape[0], 2, cols.shape[1]) or (
+                cols.size and not 0 <= cols.min() <= cols.max() < m):
+            raise StructureError(f'sparse coupling rows of shape {vals.shape}, columns '
+                                 f'{cols.shape} do not fit K={K}, m={m}')
+        r += cols.shape[0]
     k0, l, kf = top.shape[0], local.shape[1], bot.shape[0]
     if m2 != 2 * m or l + r != m or k0 + l + kf != m or local.shape[0] != K + 1:
         raise StructureError(f'not a square staircase: k0={k0}, l={l}, r={r}, kf={kf}, '
                              f'm={m}, K={K}')
     return K, m, k0, l, r, kf
+
+
+def _dense_coupling(cond, diag):
+    """The coupling rows of a staircase as one dense (K, r1 + r2, 2m) array: ``cond``
+    (K, r1, 2m) and the sparse rows ``diag`` = (vals (K, r2, 2, s), cols (r2, s)),
+    value vals[i, a, side, b] at column side m + cols[a, b] of row r1 + a."""
+    if diag is None:
+        return cond
+    vals, cols = diag
+    K, r1, m2 = cond.shape
+    m, r2 = m2 // 2, cols.shape[0]
+    out = np.zeros((K, r1 + r2, m2))
+    out[:, :r1] = cond
+    rows = r1 + np.arange(r2)[:, None]
+    for side in (0, 1):
+        out[:, rows, side * m + cols] = vals[:, :, side]
+    return out
+
 
 class _Sweep:
     """GEPP of one side of an ABD matrix: its nodes in elimination order.
@@ -529,12 +562,22 @@ class _Sweep:
     Schur complement (k x m), which is multiplied back (P_S S = L_S U_S: the rows
     carried to the next node, in getrf's final row order, with l21 in that order).
     getrf releases the GIL, so the two sweeps of ``Staircase`` run in parallel.
+    ``diag`` = (dpiv (n, r2, s), dother (n, r2, s), cols (r2, s)): r2 more coupling rows
+    after ``piv``'s, with their values at the columns ``cols`` of this node and of the
+    next (the Simpson-q rows of the collocation matrix: 3 entries a side).
     """
 
-    def __init__(self, first, local, piv, other):
+    def __init__(self, first, local, piv, other, diag=None):
         n = local.shape[0]
         k, m = first.shape
-        l, r = local.shape[1], piv.shape[1]
+        l, r1 = local.shape[1], piv.shape[1]
+        if diag is None:
+            dpiv = dother = dcols = None
+            r2 = 0
+        else:
+            dpiv, dother, dcols = diag
+            r2 = dcols.shape[0]
+        r = r1 + r2
         self.k, self.m, self.l, self.r = k, m, l, r
         self.stages = []
         umax = 0.0
@@ -545,12 +588,17 @@ class _Sweep:
         # copies (fresh arrays per node cost page faults: the first factorisation of a
         # process took 2.5x the next ones)
         A = np.empty((M, 2 * m), order='F')
+        drows = (k + l + r1 + np.arange(r2))[:, None]
         for j in range(n):
             A[:k, :m] = S
             A[k:k + l, :m] = local[j]
-            A[k + l:, :m] = piv[j]
+            A[k + l:k + l + r1, :m] = piv[j]
             A[:k + l, m:] = 0.0
-            A[k + l:, m:] = other[j]
+            A[k + l:k + l + r1, m:] = other[j]
+            if r2:
+                A[k + l + r1:] = 0.0
+                A[drows, dcols] = dpiv[j]
+                A[drows, m + dcols] = dother[j]
             lu, ipiv, info = dgetrf(A, overwrite_a=1)
             if info > 0 and info <= m:
                 raise _ZeroPivot(j)
@@ -638,7 +686,10 @@ class Staircase:
     The matrix (columns y_0 .. y_K, m each) has, in this row order: ``top`` (k0, m)
     on y_0; per node s the ``local`` rows (K+1, l, m) on y_s, and for s < K the
     coupling rows ``cond[s]`` (r, 2m) on [y_s, y_{s+1}]; ``bot`` (kf, m) on y_K
-    after the local rows of node K. Square when l + r = m and k0 + l + kf = m.
+    after the local rows of node K. Square when l + r = m and k0 + l + kf = m. With
+    ``diag`` = (vals (K, r2, 2, s), cols (r2, s)) the last r2 of the r coupling rows of
+    each interval are sparse: value vals[s, a, side] at the columns cols[a] of y_s
+    (side 0) and of y_{s+1} (side 1); ``cond`` holds the first r1 = r - r2 densely.
 
     Two sweeps meet at the node ``split`` (default K // 2 from TWO_SIDED_MIN nodes
     on, else K): the forward sweep eliminates y_0 .. y_{split-1}, starting from
@@ -654,8 +705,8 @@ class Staircase:
     ends). The backward sweep runs in a second thread (getrf releases the GIL).
     """
 
-    def __init__(self, top, local, cond, bot, split=None):
-        K, m, k0, l, r, kf = _staircase_shape(top, local, cond, bot)
+    def __init__(self, top, local, cond, bot, split=None, diag=None):
+        K, m, k0, l, r, kf = _staircase_shape(top, local, cond, bot, diag)
         self.K, self.m, self.k0, self.l, self.r, self.kf = K, m, k0, l, r, kf
         if split is None:
             split = K // 2 if K >= TWO_SIDED_MIN else K
@@ -666,17 +717,23 @@ class Staircase:
             cond = np.ascontiguousarray(cond)
         self.amax = max(float(np.abs(a).max(initial=0.0)) for a in (top, local, bot))
         back_nodes = np.arange(K, s0, -1)                       # K .. split+1
+        if diag is None:
+            fdiag = bdiag = None
+        else:
+            vals, cols = diag
+            fdiag = (vals[:s0, :, 0], vals[:s0, :, 1], cols)
+            bdiag = (vals[back_nodes - 1, :, 1], vals[back_nodes - 1, :, 0], cols)
 
         def forward():
             try:
-                return _Sweep(top, local[:s0], cond[:s0, :, :m], cond[:s0, :, m:])
+                return _Sweep(top, local[:s0], cond[:s0, :, :m], cond[:s0, :, m:], fdiag)
             except _ZeroPivot as exc:
                 raise _singular(exc.j, K) from None
 
         def backward():
             try:
                 return _Sweep(bot, local[back_nodes], cond[back_nodes - 1, :, m:],
-                              cond[back_nodes - 1, :, :m])
+                              cond[back_nodes - 1, :, :m], bdiag)
             except _ZeroPivot as exc:
                 raise _singular(int(back_nodes[exc.j]), K) from None
 
