@@ -271,7 +271,12 @@ def _swap_rows(X, idx, a, b):
 
 
 class StructuredLU:
-    """Factor of the row-scaled collocation Jacobian; see the module docstring."""
+    """Factor of the row-scaled collocation Jacobian; see the module docstring.
+
+    ``buf``: the scattered blocks (``BlockStructure._layout``), an array, or a list
+    holding the only reference to it: the factor then takes it over and frees the
+    midpoint blocks once they are condensed (``factor`` does so).
+    """
 
     transpose_solve = True
 
