@@ -50,6 +50,16 @@ def scaled_system(problem, seed=0):
     return disc, J, D
 
 
+def scattered_blocks(st, J, D):
+    """The block buffer ``structured.factor`` builds from diag(D) J (CSC), and max |DJ|."""
+    _, total = st._layout()
+    dest = st.destinations(J.indices, J.indptr)
+    vals = J.data * D[J.indices]
+    buf = np.zeros(max(total, int(dest.max()) + 1))
+    buf[dest] = vals
+    return buf, float(np.abs(vals).max())
+
+
 @pytest.mark.parametrize('case', list(CASES))
 def test_structured_factor_solves_like_superlu(case):
     disc, J, D = scaled_system(CASES[case]())
@@ -97,8 +107,7 @@ def test_undetermined_midpoint_reactions_name_their_interval_in_either_half(monk
     off, total = st._layout()
     monkeypatch.setattr(structured, 'CONDENSE_SPLIT_MIN', 1)
     for k in (3, st.K - 5):                      # one interval in each half
-        buf = np.zeros(total + 1 + int(st.destinations(J.indices, J.indptr).max()))
-        buf[st.destinations(J.indices, J.indptr)] = J.data * D[J.indices]
+        buf, _ = scattered_blocks(st, J, D)
         mid = buf[off['mid']:off['mid'] + st.K * (st.n + st.p) * st.nx].reshape(
             st.K, st.n + st.p, st.nx)
         mid[k, :, 3 * st.n:] = 0.0               # the reactions' columns of its rows
@@ -132,10 +141,8 @@ def test_the_block_buffer_is_freed_before_the_staircase(monkeypatch):
     assert alive == [False]
     # the same factor from a buffer the caller keeps (a plain array, not handed over)
     _, total = st._layout()
-    dest = st.destinations(J.indices, J.indptr)
-    buf = np.zeros(max(total, int(dest.max()) + 1))
-    buf[dest] = J.data * D[J.indices]
-    kept = structured.StructuredLU(st, buf[:total], float(np.abs(J.data * D[J.indices]).max()))
+    buf, amax = scattered_blocks(st, J, D)
+    kept = structured.StructuredLU(st, buf[:total], amax)
     assert alive == [False, True]
     b = np.random.default_rng(4).normal(size=(disc.size, 2))
     for trans in ('N', 'T'):
