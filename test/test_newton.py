@@ -45,6 +45,43 @@ def test_a_loose_xtol_leaves_the_error_the_estimate_promised():
     assert err <= rep.error_estimate
 
 
+def floor_system(n=40, ny=200, noise=1e-12, seed=3):
+    """The cubic system for x (weighted) and y = c (weight 1e-300: out of the step
+    norm) whose residual carries noise of ``noise`` on every call -- the round-off of
+    a quantity the error is measured on (u_ffw on the ANCF arm), not the step norm."""
+    rng = np.random.default_rng(seed)
+    F0, J0, x_star = cubic_system(n, seed)
+    c = rng.uniform(-1.0, 1.0, ny)
+
+    def F(X):
+        return np.concatenate([F0(X[:n]), X[n:] - c + noise * rng.standard_normal(ny)])
+
+    def J(X):
+        return sp.block_diag([J0(X[:n]), sp.identity(ny)], format='csc')
+    weights = np.concatenate([np.ones(n), np.full(ny, 1e-300)])
+
+    def error_of(X, dX):
+        return float(np.max(np.abs(dX[n:]) / (1.0 + np.abs(X[n:]))))
+    return F, J, weights, error_of, x_star, c
+
+
+def test_chord_steps_stop_at_the_round_off_floor_without_a_new_factor():
+    """When a chord step halves neither the error estimate nor the residual, both sit
+    at the round-off floor: Newton stops there (one factor) instead of factorising
+    again to find the same floor (two factors before; ANCF N = 20: 1.3 s). The error
+    left is within the estimate it reports."""
+    F, J, w, error_of, x_star, c = floor_system()
+    X0 = np.concatenate([0.95 * x_star, np.zeros(c.size)])
+    X, rep, _, _ = newton(F, J, X0, tol=1e-8, xtol=1e-14, weights=w, error_of=error_of)
+    err_x = np.max(np.abs(X[:x_star.size] - x_star))
+    err_y = np.max(np.abs(X[x_star.size:] - c) / (1.0 + np.abs(c)))
+    print(f'\n{rep.iterations} steps, {rep.factorisations} factors, estimate '
+          f'{rep.error_estimate:.1e}, error in x {err_x:.1e}, in y {err_y:.1e}')
+    assert rep.reason == 'converged' and rep.factorisations == 1
+    assert 1e-14 < rep.error_estimate < 1e-10          # the floor, reported as such
+    assert err_x <= rep.error_estimate and err_y <= 10 * rep.error_estimate
+
+
 def test_chord_steps_give_the_same_u_ffw_as_full_newton(monkeypatch):
     """ANCF N = 4 (32 085 unknowns): the default (2 factors, chord steps) against a
     fresh factor on every step. The residual-only stop left them 1e-9 apart at

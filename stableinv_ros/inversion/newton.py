@@ -10,7 +10,8 @@ Convergence is residual- and error-based: the scaled residual below ``tol`` and 
 simplified Newton correction -- the error estimate of the last iterate, measured by
 ``error_of`` (default: max over the weighted unknowns relative to 1 + |x|) -- at
 most ``xtol`` (default XTOL_PER_TOL * tol: 1e-9 for the default tol); that correction
-is then added (Deuflhard's NLEQ-ERR). A Newton step that does not halve the estimate marks the
+is then added (Deuflhard's NLEQ-ERR). A Newton step that does not halve the estimate, or a
+chord step that halves neither it nor the residual, marks the
 round-off floor and ends the iteration there (``NewtonReport.error_estimate``
 says how far it got). The residual test alone stopped where u_ffw still
 depended on the iteration path (README "Newton").
@@ -311,12 +312,14 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
         # Error-based stop (Deuflhard's NLEQ-ERR): the simplified correction dbar
         # estimates the error left in X; at or below xtol it is added (it is already
         # computed), leaving an error of ~theta xtol. The residual test alone stops
-        # where u_ffw still depends on the iteration path. A Newton step (new factor)
-        # that does not halve the estimate marks the round-off floor: stop there.
+        # where u_ffw still depends on the iteration path. A step that halves neither
+        # the estimate nor (chord steps) the residual marks the round-off floor: stop
+        # there (N = 20: the u_ffw estimate levels off at 1.1e-9 and the residual at
+        # 4.6e-13; a new factor there cost 1.3 s and gained nothing).
         err = error_of(X, dbar) if np.isfinite(theta) else np.inf
         if fnorm < tol:
-            floor = (newton_step and rep.error_estimate is not None
-                     and err > 0.5 * rep.error_estimate)
+            floor = (rep.error_estimate is not None and err > 0.5 * rep.error_estimate
+                     and (newton_step or fnorm > 0.5 * rep.residual[-2]))
             rep.error_estimate = err
             if err <= xtol:
                 X_fin = X + dbar
