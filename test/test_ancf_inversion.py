@@ -540,6 +540,35 @@ def test_the_coarse_guess_is_solved_at_twice_the_step_and_resampled():
     assert res.meta['newton']['factorisations'] == 1
 
 
+def test_the_quasi_static_sweep_brings_the_coarse_guess_to_the_fine_mesh(monkeypatch):
+    """The interpolated 2-element solution lacks the fine mesh's own deflection; one
+    quasi-static sweep under the coarse motion's loads (guesses.quasi_static, at every
+    COARSE_SWEEP_STRIDE-th point) adds it: max |q0 - q*| against the converged fine
+    solution falls ~20x (measured 3.1e-3 -> 1.4e-4 m at N = 8), and the strided
+    correction is the full sweep's to ~1 % (measured 3.8e-5 of 3.1e-3 m)."""
+    from stableinv_ros.inversion import guesses
+    problem = Problem(model=AncfManipulator(elements=8), z_d=Z_D, step=0.02)
+    res = solve(problem)
+    inv, _, grid, _, info = prepare(problem)
+    n = inv.n
+
+    def guess_q():
+        X0, note = guesses.initial_guess(problem, inv, grid, info)
+        assert note['guess'] == 'coarse'
+        return X0.reshape(grid.npts, inv.nx)[:, :n]
+    strided = guess_q()
+    monkeypatch.setattr(guesses, 'COARSE_SWEEP_STRIDE', 1)
+    full = guess_q()
+    monkeypatch.setattr(guesses, 'quasi_static', lambda inv, t, X, **kw: X)
+    plain = guess_q()
+    e_plain, e_swept = (float(np.abs(q - res.q).max()) for q in (plain, strided))
+    corr = float(np.abs(full - plain).max())
+    print(f'\nmax |q0 - q*|: interpolated {e_plain:.2e} m, swept {e_swept:.2e} m; strided '
+          f'vs full sweep {np.abs(strided - full).max():.1e} of {corr:.1e} m')
+    assert e_swept < e_plain / 10
+    assert np.abs(strided - full).max() < 0.03 * corr
+
+
 def test_resample_is_the_cubic_spline_with_end_values_outside():
     """spline.resample: fourth order on smooth data (error ratio ~16-21 per halving),
     exact on cubics, the end values outside the knots."""

@@ -44,6 +44,10 @@ QUASI_STATIC_SWEEPS = 2
 #: At 10 % some requests took more factorisations (0 -> 60 deg in 1 s, 0.080 m: 5
 #: instead of 3); below 5 % none on N = 4 and 6 in the sweeps of README "Initial guess".
 QUASI_STATIC_MAX_DEFLECTION = 0.05
+#: 'coarse': one quasi-static sweep corrects the interpolated coarse solution on the
+#: fine mesh, at every COARSE_SWEEP_STRIDE-th grid point (the correction is
+#: interpolated between them)
+COARSE_SWEEP_STRIDE = 4
 
 
 class GuessNotUsed(ConvergenceError):
@@ -51,29 +55,36 @@ class GuessNotUsed(ConvergenceError):
 
 
 def quasi_static(inv: InverseModel, t: np.ndarray, X: np.ndarray,
-                 sweeps: int = QUASI_STATIC_SWEEPS) -> np.ndarray:
+                 sweeps: int = QUASI_STATIC_SWEEPS, stride: int = 1) -> np.ndarray:
     """X (K, nx) with q and mu corrected by ``sweeps`` Newton steps on the point
     equations (eq. 6 and the position-level constraint and servo rows, eqs. 7-8) at
     every point at once, v and w held; after each sweep v, w = q', q'' by the
     not-a-knot spline along t (``spline.knot_derivatives``). From the rigid motion the
     first sweep adds the deflection under its inertia loads with the reactions and
-    the holding effort that keep the output on z_d. Raises ConvergenceError where a
-    point system is singular or the result is not finite.
+    the holding effort that keep the output on z_d. With ``stride`` > 1 the point
+    equations are solved at every stride-th point (and the last) and the correction
+    is interpolated between them by ``spline.resample``. Raises ConvergenceError
+    where a point system is singular or the result is not finite.
     """
     n, p = inv.n, inv.p
     X = np.array(X, dtype=float)
-    ref = inv.servo_reference(t)
+    at = np.unique(np.r_[np.arange(0, t.size, stride), t.size - 1]) if stride > 1 else None
+    ts = t if at is None else t[at]
+    ref = inv.servo_reference(ts)
     for _ in range(sweeps):
-        pj = inv.jacobian(t, X)
-        A = np.zeros((t.size, n + p, n + p))
+        Xs = X if at is None else X[at]
+        pj = inv.jacobian(ts, Xs)
+        A = np.zeros((ts.size, n + p, n + p))
         A[:, :n, :n] = pj.dyn_q
         A[:, :n, n:] = pj.dyn_mu
         A[:, n:, :n] = pj.alg_q
-        rhs = np.concatenate([inv.dynamics(t, X), inv.algebraic(t, X, ref)], axis=1)
+        rhs = np.concatenate([inv.dynamics(ts, Xs), inv.algebraic(ts, Xs, ref)], axis=1)
         try:
             d = np.linalg.solve(A, -rhs[..., None])[..., 0]
         except np.linalg.LinAlgError:
             raise ConvergenceError('quasi-static guess: singular point equations') from None
+        if at is not None:
+            d = resample(ts, d, t)
         X[:, :n] += d[:, :n]
         X[:, 3 * n:] += d[:, n:]
         X[:, n:2 * n], X[:, 2 * n:3 * n] = knot_derivatives(t, X[:, :n])
@@ -109,9 +120,10 @@ def initial_guess(problem: Problem, inv: InverseModel, grid: SimpsonGrid, info: 
     'paper': the paper's guess -- u_rigid = z_d' applied to the arm with E = 1.2e9 Pa
              in a forward simulation, its states sampled on the grid.
     'coarse': mesh continuation for ANCF meshes finer than COARSE_ELEMENTS: solve on
-             the coarse mesh (from the rigid motion, at twice the step up to
-             COARSE_STEP_MAX) and interpolate the solution with the element shape
-             functions in space and ``spline.resample`` in time.
+             the coarse mesh (guess 'auto', at twice the step up to COARSE_STEP_MAX),
+             interpolate the solution with the element shape functions in space and
+             ``spline.resample`` in time, then one ``quasi_static`` sweep on the fine
+             mesh at every COARSE_SWEEP_STRIDE-th point (position-level servo rows).
     'auto': 'coarse' from COARSE_FIRST_MIN elements on, else 'rigid' (``solve`` itself
             tries 'quasi-static' first below COARSE_FIRST_MIN, ``quasi_static_first``,
             and falls back along ``solve._strategies``).
@@ -153,8 +165,10 @@ def initial_guess(problem: Problem, inv: InverseModel, grid: SimpsonGrid, info: 
         pre, post = (np.ceil(info[k] / hc - 1e-9) * hc for k in ('pre', 'post'))
         try:
             # no actuator limit here: it holds for the fine u_ffw, not for the guess
+            # guess 'auto': the 2-element arm starts from its quasi-static guess (one
+            # factorisation where the rigid motion took two)
             coarse = solve(replace(problem, model=coarse_model, step=hc, pre=pre, post=post,
-                                   guess='rigid', progress=None, estimate_condition=False,
+                                   guess='auto', progress=None, estimate_condition=False,
                                    initial_guess=None, u_max=0.0))
         except StableInvError as exc:   # a failed guess, not a verdict on the request
             raise ConvergenceError(f'the {COARSE_ELEMENTS}-element problem of the coarse '
@@ -165,6 +179,10 @@ def initial_guess(problem: Problem, inv: InverseModel, grid: SimpsonGrid, info: 
         if coarse.t.size != grid.t.size or not np.allclose(coarse.t, grid.t, rtol=0,
                                                             atol=1e-9):
             X = resample(coarse.t, X, grid.t)
+        if inv.level == 'position':
+            # the fine mesh's deflection under the coarse motion's loads: the chord
+            # steps then contract ~0.02 a step instead of 0.1-0.3 (N = 10: 7 -> 4)
+            X = quasi_static(inv, grid.t, X, sweeps=1, stride=COARSE_SWEEP_STRIDE)
         return X.ravel(), {'guess': 'coarse', 'coarse_elements': COARSE_ELEMENTS,
                            'coarse_step': float(coarse.meta['step']),
                            'coarse_newton': coarse.meta['newton'],
