@@ -210,7 +210,9 @@ def main(argv=None) -> int:
               f"{'<= %.2f s: ' % tgt + ('met' if r['wall_s'] <= tgt else 'NOT met'):>12}")
         print(f"    later solves in the same process, memory kept (as the solver node): "
               f"structured {min(r['later_s']):.3f} s, SuperLU {min(q['later_s']):.3f} s "
-              f"(best of {LATER} x {a.repeat})")
+              f"(best of {LATER} x {a.repeat}): target <= {tgt:.2f} s "
+              f"{'met' if min(r['later_s']) <= tgt else 'NOT met'} there, "
+              f"{'met' if r['wall_s'] <= tgt else 'NOT met'} in a fresh process")
         if (r['iterations'], r['factorisations']) != (q['iterations'], q['factorisations']):
             print(f"    note: SuperLU path took {q['iterations']} it, {q['factorisations']} fact")
         note_attempts(r)
