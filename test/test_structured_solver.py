@@ -187,6 +187,52 @@ def test_full_solve_same_as_superlu(case, monkeypatch):
         assert 0.5 < ratio < 2.0
 
 
+@pytest.mark.parametrize('case', sorted(CASES))
+def test_tiled_block_destinations_are_the_entry_by_entry_map(case, monkeypatch):
+    """``BlockStructure.destinations`` tiles the map of one interior interval where the
+    pattern repeats: it must be the entry-by-entry map exactly, and give way to it where
+    an entry breaks the repetition (an extra entry in an interior interval, in or out
+    of the layout)."""
+    disc, J, _ = scaled_system(CASES[case]())
+    st = disc.block_structure()
+
+    def both(A):
+        A = A.tocsc()
+        st._cache = None
+        structured._DEST_CACHE.clear()
+        tiled = st.destinations(A.indices, A.indptr).copy()
+        out_t = st._outside
+        calls = []
+        monkeypatch.setattr(structured.BlockStructure, '_periodic_destinations',
+                            lambda self, *a: calls.append(1))
+        st._cache = None
+        structured._DEST_CACHE.clear()
+        full = st.destinations(A.indices, A.indptr).copy()
+        monkeypatch.undo()
+        assert calls                          # the full map really ran
+        np.testing.assert_array_equal(tiled, full)
+        for a, b in zip(out_t, st._outside):
+            np.testing.assert_array_equal(a, b)
+        return tiled
+    dest = both(J)
+    assert st._periodic_destinations(J.indices, J.indptr, st._tables()) is not None
+    assert np.unique(dest).size == dest.size
+    # one entry more on a row of interval K // 2: within the layout (a zero of its
+    # midpoint's point block) and outside it (a column two intervals on)
+    mid = (2 * (st.K // 2) + 1) * st.nx
+    row = st.row0 + (st.K // 2) * st.per
+    tried = 0
+    for col in (mid + st.nx - 1, mid + 4 * st.nx):
+        if J[row, col] != 0.0:
+            continue
+        tried += 1
+        extra = sp.csc_matrix(([1.0], ([row], [col])), shape=J.shape)
+        A = (J + extra).tocsc()
+        assert st._periodic_destinations(A.indices, A.indptr, st._tables()) is None
+        both(A)
+    assert tried >= 1
+
+
 def test_jacobian_outside_the_layout_falls_back_to_superlu():
     problem = CASES['two_arm-approx']()
     inv, _, grid, bc, _ = prepare(problem)

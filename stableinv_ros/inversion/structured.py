@@ -168,16 +168,40 @@ class BlockStructure:
         return dest
 
     def _destinations(self, indices, indptr):
-        K, n, p, nx, k0, kf = self.K, self.n, self.p, self.nx, self.k0, self.kf
-        size, npp = self.size, n + p
+        """Buffer position of every stored entry (CSC order); entries outside the layout
+        get positions past its end (``factor`` checks that they hold zeros), listed in
+        ``_outside``. Where the columns of the interior intervals repeat one pattern (the
+        collocation Jacobian does), one interval's map is computed and tiled
+        (``_periodic_destinations``), otherwise every entry is mapped."""
+        size = self.size
         if indptr.size != size + 1:
             raise StructureError(f'matrix of size {indptr.size - 1}, layout {size}')
+        tables = self._tables()
+        dest = self._periodic_destinations(indices, indptr, tables)
+        if dest is None:
+            dest = self._map_entries(tables, indices, np.repeat(np.arange(size), np.diff(indptr)))
+        # entries outside the layout (a Jacobian of another pattern) must hold exact
+        # zeros: they go to a scratch region that ``factor`` checks
+        bad = np.flatnonzero(dest < 0)
+        _, total = self._layout()
+        dest[bad] = total + np.arange(bad.size)
+        if bad.size:
+            col = np.repeat(np.arange(size), np.diff(indptr))
+            self._outside = (indices[bad].astype(np.int64), col[bad])
+        else:
+            self._outside = (np.zeros(0, np.int64), np.zeros(0, np.int64))
+        return dest
+
+    def _tables(self):
+        """Per row: the point its block starts at (jref), for the points jref .. jref + 2
+        the buffer offset of its entries (tab, -1: none) and, for collocation rows, the
+        component k (kcol, else -1); per column: point, local column, section, component."""
+        K, n, p, nx, k0, kf = self.K, self.n, self.p, self.nx, self.k0, self.kf
+        size, npp = self.size, n + p
         off, _ = self._layout()
-        # per row: the point its block starts at (jref) and, for the three points
-        # jref, jref + 1, jref + 2, the buffer offset of its entries (-1: none)
         jref = np.zeros(size, dtype=np.int64)
         tab = np.full((size, 3), -1, dtype=np.int64)
-        kcol = np.full(size, -1, dtype=np.int64)       # collocation rows: component k
+        kcol = np.full(size, -1, dtype=np.int64)
         r = np.arange(k0)
         tab[r, 0] = off['top'] + r * nx
         r = np.arange(kf)
@@ -203,16 +227,18 @@ class BlockStructure:
         tab[rows[m], 1] = off['cm'] + cb * 3
         tab[rows[m], 2] = off['cn'] + (cb * 2 + 1) * 3
         kcol[rows[m]] = k
-        # per column: point, local column, section and component
-        cols = np.arange(size, dtype=np.int64)
-        jc_c, lc_c = np.divmod(cols, nx)
+        jc_c, lc_c = np.divmod(np.arange(size, dtype=np.int64), nx)
         sec_c, comp_c = np.divmod(lc_c, n)
-        # per stored entry
-        row = indices.astype(np.int64)
-        col = np.repeat(cols, np.diff(indptr))
+        return jref, tab.ravel(), kcol, jc_c, lc_c, sec_c, comp_c
+
+    @staticmethod
+    def _map_entries(tables, row, col):
+        """Buffer position of the entries (row, col), -1 where the layout has none."""
+        jref, tab, kcol, jc_c, lc_c, sec_c, comp_c = tables
+        row = row.astype(np.int64)
         delta = jc_c[col] - jref[row]
         ok = (delta >= 0) & (delta <= 2)
-        dest = tab.ravel()[row * 3 + np.clip(delta, 0, 2)]
+        dest = tab[row * 3 + np.clip(delta, 0, 2)]
         ok &= dest >= 0
         kc = kcol[row]
         iscol = kc >= 0
@@ -220,12 +246,44 @@ class BlockStructure:
         dest += np.where(iscol, sec, lc_c[col])
         ok &= ~iscol | ((comp_c[col] == kc) & (sec < 3))
         dest[~ok] = -1
-        # entries outside the layout (a Jacobian of another pattern) must hold exact
-        # zeros: they go to a scratch region that ``factor`` checks
-        bad = np.flatnonzero(dest < 0)
-        _, total = self._layout()
-        dest[bad] = total + np.arange(bad.size)
-        self._outside = (row[bad], col[bad])
+        return dest
+
+    def _periodic_destinations(self, indices, indptr, tables):
+        """The map with the interior intervals tiled, or None where the pattern does not
+        repeat. Interval i's columns (its midpoint and right node, i < K - 1) reach the
+        rows of intervals i and i + 1 only, where every table is linear in i; so where
+        their pattern is interval 0's shifted by ``per`` rows, their map is interval
+        0's plus i times (interval 1's - interval 0's), exactly. Checked entry by entry
+        against the pattern; an entry outside the layout falls back to the full map."""
+        K, nx, per, size = self.K, self.nx, self.per, self.size
+        if K < 3:
+            return None
+        c0, w = nx, 2 * nx                    # interval 0's columns: points 1 and 2
+        starts = indptr[c0:c0 + (K - 1) * w + 1:w]          # K entries: pairs 0 .. K-1
+        a, P = int(indptr[c0]), int(indptr[c0 + w] - indptr[c0])
+        i = np.arange(K - 1)
+        if not np.array_equal(starts, a + P * np.arange(K)):
+            return None
+        inner = indptr[c0:c0 + (K - 1) * w].reshape(K - 1, w) - starts[:-1, None]
+        if not (inner == inner[0]).all():
+            return None
+        body = indices[a:a + (K - 1) * P].reshape(K - 1, P)
+        if not np.array_equal(body, body[0] + (per * i)[:, None]):
+            return None
+        cols = np.repeat(np.arange(c0, c0 + 2 * w), np.diff(indptr[c0:c0 + 2 * w + 1]))
+        d01 = self._map_entries(tables, indices[a:a + 2 * P], cols)
+        d0, d1 = d01[:P], d01[P:]
+        if (d01 < 0).any():
+            return None
+        dest = np.empty(indices.size, dtype=np.int64)
+        head = slice(0, a)
+        dest[head] = self._map_entries(tables, indices[head],
+                                       np.repeat(np.arange(c0), np.diff(indptr[:c0 + 1])))
+        dest[a:a + (K - 1) * P].reshape(K - 1, P)[...] = d0 + i[:, None] * (d1 - d0)
+        t0 = a + (K - 1) * P
+        ct = c0 + (K - 1) * w
+        dest[t0:] = self._map_entries(tables, indices[t0:],
+                                      np.repeat(np.arange(ct, size), np.diff(indptr[ct:])))
         return dest
 
 
