@@ -24,7 +24,7 @@ own; the import-only baseline of such a subprocess is printed for comparison.
 3. Mesh: N = 2, 4, 6, 8, 10, 20 (and 40 with --big) at dT = 0.36 s: time vs unknowns
    and vs the per-point size nx, fitted exponents, ru_maxrss. (N = 40, --big: double
    precision does not resolve its zero dynamics, which the approximated conditions
-   at a given dT do not need; about 25 s and 4.3 GiB a solve.)
+   at a given dT do not need; about 10 s and 3.5 GiB a solve.)
 4. Where the time of one N = 4 and one N = 10 solve goes (structured solver).
 
 Figures only, no asserts. Wall times are best of --repeat subprocess runs.
