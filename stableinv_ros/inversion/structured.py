@@ -179,15 +179,15 @@ class BlockStructure:
         tables = self._tables()
         dest = self._periodic_destinations(indices, indptr, tables)
         if dest is None:
-            dest = self._map_entries(tables, indices, np.repeat(np.arange(size), np.diff(indptr)))
+            dest = self._map_entries(tables, indices, _entry_columns(indptr, 0, size))
         # entries outside the layout (a Jacobian of another pattern) must hold exact
         # zeros: they go to a scratch region that ``factor`` checks
         bad = np.flatnonzero(dest < 0)
         _, total = self._layout()
         dest[bad] = total + np.arange(bad.size)
         if bad.size:
-            col = np.repeat(np.arange(size), np.diff(indptr))
-            self._outside = (indices[bad].astype(np.int64), col[bad])
+            self._outside = (indices[bad].astype(np.int64),
+                             _entry_columns(indptr, 0, size)[bad])
         else:
             self._outside = (np.zeros(0, np.int64), np.zeros(0, np.int64))
         return dest
@@ -270,21 +270,24 @@ class BlockStructure:
         body = indices[a:a + (K - 1) * P].reshape(K - 1, P)
         if not np.array_equal(body, body[0] + (per * i)[:, None]):
             return None
-        cols = np.repeat(np.arange(c0, c0 + 2 * w), np.diff(indptr[c0:c0 + 2 * w + 1]))
-        d01 = self._map_entries(tables, indices[a:a + 2 * P], cols)
+        d01 = self._map_entries(tables, indices[a:a + 2 * P],
+                                _entry_columns(indptr, c0, c0 + 2 * w))
         d0, d1 = d01[:P], d01[P:]
         if (d01 < 0).any():
             return None
         dest = np.empty(indices.size, dtype=np.int64)
         head = slice(0, a)
-        dest[head] = self._map_entries(tables, indices[head],
-                                       np.repeat(np.arange(c0), np.diff(indptr[:c0 + 1])))
+        dest[head] = self._map_entries(tables, indices[head], _entry_columns(indptr, 0, c0))
         dest[a:a + (K - 1) * P].reshape(K - 1, P)[...] = d0 + i[:, None] * (d1 - d0)
         t0 = a + (K - 1) * P
         ct = c0 + (K - 1) * w
-        dest[t0:] = self._map_entries(tables, indices[t0:],
-                                      np.repeat(np.arange(ct, size), np.diff(indptr[ct:])))
+        dest[t0:] = self._map_entries(tables, indices[t0:], _entry_columns(indptr, ct, size))
         return dest
+
+
+def _entry_columns(indptr, start, stop):
+    """Column of every stored entry of the CSC columns start .. stop - 1."""
+    return np.repeat(np.arange(start, stop), np.diff(indptr[start:stop + 1]))
 
 
 def _in_threads(tasks, parallel=True):
