@@ -3,7 +3,7 @@ requests: Newton steps, factorisations, wall time and u_ffw of this tree against
 older one, each in its own subprocess, alternating.
 
     .venv/bin/python benchmarks/coarse_guess.py --before OLD_TREE [--elements 8,10,20]
-        [--repeat 1] [--bc approx,original]
+        [--repeat 1] [--bc approx,original] [--requests NAME,NAME]
 
 (OLD_TREE: ``git worktree add /tmp/old <commit>``.) Requests: 0 -> 30 deg in 1 s,
 90 deg in 1 s, 30 deg in 0.6 s, -20 -> 40 deg in 2 s, waypoints 0 -> 20 -> -10 deg,
