@@ -254,6 +254,98 @@ def test_jacobian_outside_the_layout_falls_back_to_superlu():
         newton(disc.residual, disc.jacobian, X0, linear_solver='structured')
 
 
+@pytest.mark.parametrize('case', list(CASES))
+def test_block_jacobian_is_the_sparse_jacobian_entry_by_entry(case):
+    """``Discretisation.block_jacobian`` places the stored entries of ``jacobian`` in the
+    blocks from the block structure alone (no CSC layout): its row maxima, its
+    row-scaled block buffer and that buffer's largest entry are bitwise those of the
+    CSC route (``newton._row_max``, ``BlockStructure.destinations``), its column sums
+    those of abs(diag(D) J)."""
+    disc, J, D = scaled_system(CASES[case]())
+    problem = CASES[case]()
+    inv, _, grid, _, _ = prepare(problem)
+    rng = np.random.default_rng(0)        # the X of scaled_system
+    n, p = inv.n, inv.p
+    scale = np.r_[np.full(n, 1e-3), np.full(n, 1e-2), np.full(n, 1e-1), np.full(p, 1e-2)]
+    X = (inv.rigid_guess(grid.t) + scale * rng.normal(size=(grid.npts, inv.nx))).ravel()
+    fresh = Discretisation(inv, grid, disc.bc)
+    st = fresh.block_structure()
+    bj = fresh.block_jacobian(X)
+    assert not fresh._laid_out                     # no CSC layout was built
+    assert bj.vals.size + (st.k0 + st.kf) * st.nx == J.nnz
+    assert np.array_equal(bj.row_max(), newton_module._row_max(J))
+    buf, amax = bj.scaled_blocks(D)
+    ref, amax_ref = scattered_blocks(st, J, D)
+    _, total = st._layout()
+    assert np.array_equal(buf, ref[:total]) and amax == amax_ref
+    sums = st.column_abs_sums(buf)
+    sums_ref = np.asarray(abs(sp.diags(D) @ J).sum(axis=0)).ravel()
+    assert np.abs(sums - sums_ref).max() <= 1e-14 * sums_ref.max()
+
+
+def test_a_solve_factors_the_block_jacobian_and_never_lays_out_the_csc(monkeypatch):
+    """The default structured path: no CSC layout, and u_ffw bitwise that of the same
+    solve through the sparse Jacobian (block_jacobian switched off)."""
+    problem = CASES['ancf4-approx']()
+    built = []
+    lay_out = Discretisation._build_structure
+    monkeypatch.setattr(Discretisation, '_build_structure',
+                        lambda self: (built.append(self.grid.K), lay_out(self))[1])
+    res = solve(problem)
+    assert res.meta['newton']['linear_solver'] == 'structured' and built == []
+    monkeypatch.setattr(Discretisation, 'block_jacobian', None)
+    ref = solve(CASES['ancf4-approx']())
+    assert built                                   # the sparse route lays it out
+    assert np.array_equal(res.u, ref.u)
+    assert res.meta['newton']['residual'] == ref.meta['newton']['residual']
+
+
+def test_newton_hands_the_block_buffer_over_to_the_factor(monkeypatch):
+    """In the block path Newton keeps no reference to the scaled blocks: the factor
+    frees them once the midpoints are condensed, before the staircase (as
+    ``factor`` does for the scattered CSC blocks)."""
+    import weakref
+    problem = CASES['ancf2-approx']()
+    inv, _, grid, bc, _ = prepare(problem)
+    disc = Discretisation(inv, grid, bc)
+    refs, alive = [], []
+    init, stair = structured.StructuredLU.__init__, structured.Staircase.__init__
+
+    def spy_init(self, st_, buf, amax=1.0):
+        refs.append(weakref.ref(buf[0]))
+        init(self, st_, buf, amax)
+
+    def spy_stair(self, *a, **k):
+        alive.append(refs[-1]() is not None)
+        stair(self, *a, **k)
+
+    monkeypatch.setattr(structured.StructuredLU, '__init__', spy_init)
+    monkeypatch.setattr(structured.Staircase, '__init__', spy_stair)
+    newton(disc.residual, disc.jacobian, inv.rigid_guess(grid.t).ravel(),
+           weights=step_weights(inv, grid), structure=disc.block_structure(),
+           block_jacobian=disc.block_jacobian)
+    assert alive and not any(alive)
+
+
+def test_growth_above_the_limit_falls_back_from_the_block_jacobian_to_superlu(monkeypatch):
+    """A refused structured factor (growth above GROWTH_LIMIT) in the block path: Newton
+    forms the sparse Jacobian at the same iterate and goes on with SuperLU."""
+    problem = CASES['ancf2-approx']()
+    inv, _, grid, bc, _ = prepare(problem)
+    disc = Discretisation(inv, grid, bc)
+    X0 = inv.rigid_guess(grid.t).ravel()
+    args = dict(weights=step_weights(inv, grid), structure=disc.block_structure())
+    monkeypatch.setattr(structured, 'GROWTH_LIMIT', 1e-3)
+    X, rep, lu, _ = newton(disc.residual, disc.jacobian, X0, block_jacobian=disc.block_jacobian,
+                           **args)
+    assert rep.linear_solver.startswith('superlu (fallback: growth factor')
+    assert not isinstance(lu, structured.StructuredLU)
+    X_ref, rep_ref, _, _ = newton(disc.residual, disc.jacobian, X0, linear_solver='superlu',
+                                  **args)
+    assert rep.iterations == rep_ref.iterations
+    np.testing.assert_allclose(X, X_ref, rtol=0, atol=1e-9 * np.abs(X_ref).max())
+
+
 # -- a random ABD matrix with a dichotomy ----------------------------------------------
 def dichotomic_abd(K=40, d=3, h=0.1, lam=25.0, seed=3):
     """Trapezoidal rule for y' = A(t) y with d growing and d decaying modes (|lam| h = 2.5-3.75,

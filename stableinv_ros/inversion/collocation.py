@@ -19,8 +19,11 @@ Rows are then stored in time order (``_time_ordered_rows``) so that the Jacobian
 block-banded.
 
 The Jacobian is assembled from its block structure: the collocation part is
-constant and built once, the point blocks are scattered from dense per-point
-arrays through the model's sparsity patterns, into a fixed CSC layout.
+constant and built once, the point blocks are gathered from dense per-point
+arrays through the model's sparsity patterns. For SuperLU they go into a fixed CSC
+layout (``jacobian``, built on its first call); for the structured solver straight
+into its blocks (``block_jacobian``: each entry's place follows from the block
+structure, no sparse layout or sort).
 """
 from __future__ import annotations
 
@@ -32,16 +35,32 @@ from .inverse_model import InverseModel
 from .structured import BlockStructure
 
 
-#: layouts kept across Discretisations (``_build_structure``), the newest last: the
+#: CSC layouts kept across Discretisations (``_build_structure``), the newest last: the
 #: solver node's later requests with the same model, grid and boundary rows skip the
-#: build (ANCF N = 4: 10-19 ms of a 0.17-0.2 s solve; two-link 1 ms of 8). Layouts
+#: build (two-link 1 ms of 8; the ANCF arm's structured path builds none). Layouts
 #: of more than STRUCTURE_CACHE_MAX_NNZ stored entries (N >~ 15) are not kept: there
 #: the build is a small part of the solve and the index arrays are 40 MB and more.
 STRUCTURE_CACHE_SIZE = 2
 STRUCTURE_CACHE_MAX_NNZ = 2_000_000
 _STRUCTURE_CACHE: dict = {}
-_STRUCTURE_FIELDS = ('_row_position', '_blocks', '_n_var', '_const_vals', '_n_const',
-                     '_perm', '_indices', '_indptr')
+_STRUCTURE_FIELDS = ('_n_var', '_const_vals', '_n_const', '_perm', '_indices', '_indptr')
+
+
+def collocation_entries(h: float, n: int):
+    """The constant entries of the 4n collocation rows of an interval (eqs. of step 2
+    of the module docstring): (block, point, section, value) with block 0..3 = Simpson
+    q, Hermite q, Simpson v, Hermite v (rows block * n + k), point 'left', 'mid' or
+    'right' and section 0..2 = q, v, w (column section * n + k of that point's x)."""
+    out = []
+    for blk, (ys, gs) in enumerate(((0, 1), (0, 1), (1, 2), (1, 2))):
+        if blk % 2 == 0:   # Simpson
+            out += [(blk, 'right', ys, 1.0), (blk, 'left', ys, -1.0),
+                    (blk, 'left', gs, -h / 6.0), (blk, 'mid', gs, -4.0 * h / 6.0),
+                    (blk, 'right', gs, -h / 6.0)]
+        else:              # Hermite midpoint
+            out += [(blk, 'mid', ys, 1.0), (blk, 'left', ys, -0.5), (blk, 'right', ys, -0.5),
+                    (blk, 'left', gs, -h / 8.0), (blk, 'right', gs, h / 8.0)]
+    return out
 
 
 class SimpsonGrid:
@@ -83,7 +102,14 @@ class Discretisation:
                              f'{self.size - self.bc_row0} needed)')
         self.position_level = inv.level == 'position'
         self._ref = inv.servo_reference(grid.t)
-        self._build_structure()
+        self._patterns = inv.patterns()
+        self._row_position = self._time_ordered_rows()
+        # the CSC layout is built on the first ``jacobian`` call: the structured solver
+        # takes ``block_jacobian`` and never needs it (ANCF N = 10: 35 ms a fresh layout)
+        self._laid_out = False
+        self._structure = None
+        self._block_map = None
+        self._point_blocks = self._point_block_list()
 
     # -- residual ------------------------------------------------------------
     def residual(self, X: np.ndarray) -> np.ndarray:
@@ -119,13 +145,6 @@ class Discretisation:
         return y[1::2] - 0.5 * (y[0:-1:2] + y[2::2]) - h / 8.0 * (g[0:-1:2] - g[2::2])
 
     # -- Jacobian structure -------------------------------------------------------
-    def _scatter_index(self, points, row_off, col_off, pattern):
-        """Global (rows, cols) of a per-point block with boolean ``pattern``."""
-        ii, jj = np.nonzero(pattern)
-        rows = points[:, None] * (self.n + self.p) + row_off + ii[None, :]
-        cols = points[:, None] * self.nx + col_off + jj[None, :]
-        return rows.ravel(), cols.ravel(), (ii, jj)
-
     def _time_ordered_rows(self) -> np.ndarray:
         """Position of every equation in time order: T0 rows, then per point its point
         equations followed (after each node j > 0) by the collocation rows of the
@@ -148,12 +167,13 @@ class Discretisation:
     def _build_structure(self):
         """The fixed CSC layout of the Jacobian, from ``_STRUCTURE_CACHE`` where the same
         sizes, step, level, boundary rows and model sparsity were laid out before."""
-        pat = self.inv.patterns()
+        pat = self._patterns
+        self._laid_out = True
         key = (self.n, self.p, self.grid.K, self.grid.h, self.position_level, self.bc.k0,
                self.bc.kf, tuple((name, a.shape, a.tobytes()) for name, a in vars(pat).items()))
         hit = _STRUCTURE_CACHE.pop(key, None)
         if hit is None:
-            self._lay_out(pat)
+            self._lay_out()
             hit = tuple(getattr(self, name) for name in _STRUCTURE_FIELDS)
             for a in hit:       # shared by every Discretisation of the layout: read-only
                 if isinstance(a, np.ndarray):
@@ -166,24 +186,30 @@ class Discretisation:
             while len(_STRUCTURE_CACHE) > STRUCTURE_CACHE_SIZE:
                 _STRUCTURE_CACHE.pop(next(iter(_STRUCTURE_CACHE)))
 
-    def _lay_out(self, pat):
-        n, p, nx, K, h = self.n, self.p, self.nx, self.grid.K, self.grid.h
-        self._row_position = self._time_ordered_rows()
+    def _point_block_list(self):
+        """(name, points, (ii, jj) pattern entries, row offset, column offset) of the
+        per-point blocks with stored entries: the point equations (dyn rows 0..n-1, alg
+        rows n..n+p-1) on the point's own unknowns [q, v, w, mu]."""
+        n, pat = self.n, self._patterns
         all_pts = np.arange(self.npts)
         alg_pts = all_pts[0::2] if self.position_level else all_pts
-        # (name, points, row offset, column offset, pattern) of the varying blocks
-        spec = [('dyn_q', all_pts, 0, 0, pat.dyn_q), ('dyn_v', all_pts, 0, n, pat.dyn_v),
-                ('dyn_w', all_pts, 0, 2 * n, pat.dyn_w), ('dyn_mu', all_pts, 0, 3 * n, pat.dyn_mu),
-                ('alg_q', alg_pts, n, 0, pat.alg_q), ('alg_v', alg_pts, n, n, pat.alg_v),
-                ('alg_w', alg_pts, n, 2 * n, pat.alg_w)]
-        self._blocks = []
+        spec = [('dyn_q', all_pts, 0, 0), ('dyn_v', all_pts, 0, n), ('dyn_w', all_pts, 0, 2 * n),
+                ('dyn_mu', all_pts, 0, 3 * n), ('alg_q', alg_pts, n, 0),
+                ('alg_v', alg_pts, n, n), ('alg_w', alg_pts, n, 2 * n)]
+        out = []
+        for name, pts, ro, co in spec:
+            ij = np.nonzero(getattr(pat, name))
+            if ij[0].size:
+                out.append((name, pts, ij, ro, co))
+        return out
+
+    def _lay_out(self):
+        n, p, nx, K, h = self.n, self.p, self.nx, self.grid.K, self.grid.h
+        all_pts = np.arange(self.npts)
         rows, cols = [], []
-        for name, pts, ro, co, pattern in spec:
-            r, c, ij = self._scatter_index(pts, ro, co, pattern)
-            if r.size:
-                self._blocks.append((name, pts, ij))
-                rows.append(r)
-                cols.append(c)
+        for name, pts, (ii, jj), ro, co in self._point_blocks:
+            rows.append((pts[:, None] * (n + p) + ro + ii[None, :]).ravel())
+            cols.append((pts[:, None] * nx + co + jj[None, :]).ravel())
         self._n_var = sum(r.size for r in rows)
         # constant entries: midpoint mean rows (position level) and collocation
         crow, ccol, cval = [], [], []
@@ -199,19 +225,12 @@ class Discretisation:
         # Hermite v) holds rows r0_i + b n + (0..n-1); entries (point, offset, value)
         eye = np.arange(n)[None, :]
         r0 = self.n_point_rows + 4 * n * np.arange(K)[:, None]
-        jn, jm, jn1 = (2 * np.arange(K))[:, None], (2 * np.arange(K) + 1)[:, None], \
-            (2 * np.arange(K) + 2)[:, None]
-        for blk, (yo, go) in enumerate(((0, n), (0, n), (n, 2 * n), (n, 2 * n))):
-            if blk % 2 == 0:   # Simpson
-                entries = ((jn1, yo, 1.0), (jn, yo, -1.0), (jn, go, -h / 6.0),
-                           (jm, go, -4.0 * h / 6.0), (jn1, go, -h / 6.0))
-            else:              # Hermite midpoint
-                entries = ((jm, yo, 1.0), (jn, yo, -0.5), (jn1, yo, -0.5),
-                           (jn, go, -h / 8.0), (jn1, go, h / 8.0))
-            for j, off, val in entries:
-                crow.append((r0 + blk * n + eye).ravel())
-                ccol.append((j * nx + off + eye).ravel())
-                cval.append(np.full(K * n, val))
+        point = {'left': (2 * np.arange(K))[:, None], 'mid': (2 * np.arange(K) + 1)[:, None],
+                 'right': (2 * np.arange(K) + 2)[:, None]}
+        for blk, where, sec, val in collocation_entries(h, n):
+            crow.append((r0 + blk * n + eye).ravel())
+            ccol.append((point[where] * nx + sec * n + eye).ravel())
+            cval.append(np.full(K * n, val))
         crow = np.concatenate(crow)
         ccol = np.concatenate(ccol)
         self._const_vals = np.concatenate(cval)
@@ -235,11 +254,17 @@ class Discretisation:
         self._indices, self._indptr = order.indices, order.indptr
 
     def block_structure(self) -> BlockStructure:
-        """The time-ordered row layout, for the structured linear solver (``structured``).
+        """The time-ordered row layout, for the structured linear solver (``structured``);
+        one per Discretisation (it holds the factorisations' work arrays).
 
         Checked against ``_time_ordered_rows``: a change of the row order here must
         show up as an error, not as a wrong factor.
         """
+        if self._structure is None:
+            self._structure = self._checked_block_structure()
+        return self._structure
+
+    def _checked_block_structure(self) -> BlockStructure:
         st = BlockStructure(self.grid.K, self.n, self.p, self.bc.k0, self.bc.kf)
         n, p, K = self.n, self.p, self.grid.K
         pos = self._row_position
@@ -258,18 +283,127 @@ class Discretisation:
         return st
 
     # -- Jacobian values ---------------------------------------------------------
-    def jacobian(self, X: np.ndarray) -> sp.csc_matrix:
+    def _block_entries(self):
+        """Where the stored entries of ``jacobian`` sit in the structured solver's block
+        buffer, computed from the block structure alone (no CSC layout, no sorting):
+        (time-ordered row, buffer position) of every entry -- the point blocks' in the
+        order ``block_jacobian`` gathers them, then the constant ones -- and the
+        constant values. The boundary rows are dense blocks of their own (top, bot)."""
+        if self._block_map is not None:
+            return self._block_map
+        st = self.block_structure()
+        n, p, nx, K = self.n, self.p, self.nx, self.grid.K
+        npp, per, row0, k0 = n + p, st.per, st.row0, self.bc.k0
+        off, _ = st._layout()
+        i_node, i_mid = np.arange(K + 1), np.arange(K)
+        # first time-ordered row and buffer position of each point's n + p point rows
+        first_row = np.empty(self.npts, dtype=np.int64)
+        first_row[0::2] = np.r_[k0, row0 + i_node[1:] * per - per + npp]
+        first_row[1::2] = row0 + i_mid * per
+        first_buf = np.empty(self.npts, dtype=np.int64)
+        first_buf[0::2] = off['node'] + i_node * npp * nx
+        first_buf[1::2] = off['mid'] + i_mid * npp * nx
+        rows, dest = [], []
+        for name, pts, (ii, jj), row, col in self._point_blocks:
+            rows.append((first_row[pts][:, None] + (row + ii)[None, :]).ravel())
+            dest.append((first_buf[pts][:, None] + ((row + ii) * nx + col + jj)[None, :]).ravel())
+        crow, cdest, cval = [], [], []
+        if self.position_level:      # mean rows mu_m - (mu_i + mu_i+1) / 2
+            for k in range(p):
+                r = row0 + i_mid * per + n + k
+                own = off['mid'] + (i_mid * npp + n + k) * nx + 3 * n + k
+                side = off['midn'] + ((i_mid * npp + n + k) * 2) * nx + 3 * n + k
+                crow += [r, r, r]
+                cdest += [own, side, side + nx]
+                cval += [np.ones(K), np.full(K, -0.5), np.full(K, -0.5)]
+        eye = np.arange(n)[None, :]
+        cb = (4 * i_mid[:, None]) * n                     # (interval, block 0, k 0)
+        for blk, where, sec, val in collocation_entries(self.grid.h, n):
+            crow.append((row0 + i_mid[:, None] * per + 2 * npp + blk * n + eye).ravel())
+            e = cb + blk * n + eye                         # index of row (i, blk, k)
+            if where == 'mid':
+                cdest.append((off['cm'] + e * 3 + sec).ravel())
+            else:
+                cdest.append((off['cn'] + (e * 2 + (where == 'right')) * 3 + sec).ravel())
+            cval.append(np.full(K * n, val))
+        self._block_map = (np.concatenate(rows + crow), np.concatenate(dest + cdest),
+                           np.concatenate(cval))
+        return self._block_map
+
+    def block_jacobian(self, X: np.ndarray) -> 'BlockJacobian':
+        """dF/dX at X for the structured solver (``BlockJacobian``): the stored entries of
+        ``jacobian(X)``, with their rows and places in the block buffer; no CSC layout
+        is built."""
+        rows, dest, cval = self._block_entries()
         P = X.reshape(self.npts, self.nx)
         pj = self.inv.jacobian(self.grid.t, P)
-        vals = []
-        for name, pts, (ii, jj) in self._blocks:
-            block = getattr(pj, name)
-            # one gather of the pattern entries (block[pts] first would copy the
-            # whole dense (points, n, n) block: 12 MB a block at N = 10)
-            sel = slice(None) if pts.size == block.shape[0] else pts[:, None]
-            vals.append(block[sel, ii, jj].ravel())
+        vals = [self._point_values(pj, name, pts, ij)
+                for name, pts, ij, _, _ in self._point_blocks]
+        J0, Jf = self.bc.jacobian(P[0], P[-1])
+        k0 = self.bc.k0
+        return BlockJacobian(self.block_structure(), rows, dest,
+                             np.concatenate(vals + [cval]), J0[:k0], Jf[k0:])
+
+    def _point_values(self, pj, name, pts, ij):
+        """The pattern entries of one per-point block at the points ``pts``, (pts, nnz)
+        flattened: one gather (block[pts] first would copy the whole dense (points, n,
+        n) block: 12 MB a block at N = 10)."""
+        block = getattr(pj, name)
+        ii, jj = ij
+        sel = slice(None) if pts.size == block.shape[0] else pts[:, None]
+        return block[sel, ii, jj].ravel()
+
+    def jacobian(self, X: np.ndarray) -> sp.csc_matrix:
+        if not self._laid_out:
+            self._build_structure()
+        P = X.reshape(self.npts, self.nx)
+        pj = self.inv.jacobian(self.grid.t, P)
+        vals = [self._point_values(pj, name, pts, ij)
+                for name, pts, ij, _, _ in self._point_blocks]
         J0, Jf = self.bc.jacobian(P[0], P[-1])
         k0 = self.bc.k0
         data = np.concatenate(vals + [self._const_vals, J0[:k0].ravel(), Jf[k0:].ravel()])
         return sp.csc_matrix((data[self._perm], self._indices, self._indptr),
                              shape=(self.size, self.size))
+
+
+class BlockJacobian:
+    """dF/dX at one X for the structured solver: the stored entries of
+    ``Discretisation.jacobian`` (values ``vals``, time-ordered ``rows``, places ``dest``
+    in the block buffer of ``st``) and the dense boundary rows ``top`` (k0, nx) and
+    ``bot`` (kf, nx). The same matrix as the CSC one, entry by entry."""
+
+    def __init__(self, st: BlockStructure, rows, dest, vals, top, bot):
+        self.st, self.rows, self.dest, self.vals = st, rows, dest, vals
+        self.top, self.bot = top, bot
+
+    def row_max(self) -> np.ndarray:
+        """max_j |J_ij| of every row (time order), (size,): Newton's row equilibration,
+        as ``newton._row_max`` of the CSC matrix."""
+        st = self.st
+        out = np.zeros(st.size)
+        np.maximum.at(out, self.rows, np.abs(self.vals))
+        if st.k0:
+            out[:st.k0] = np.maximum(out[:st.k0], np.abs(self.top).max(axis=1))
+        if st.kf:
+            out[st.size - st.kf:] = np.maximum(out[st.size - st.kf:],
+                                               np.abs(self.bot).max(axis=1))
+        return out
+
+    def scaled_blocks(self, D):
+        """(block buffer of diag(D) J, max |entry|): what ``structured.factor_blocks``
+        factors."""
+        st = self.st
+        _, total = st._layout()
+        # written zeros, not calloc's unmapped pages (see structured._factor)
+        buf = np.empty(total)
+        buf.fill(0.0)
+        vals = self.vals * D[self.rows]
+        buf[self.dest] = vals
+        R = st.regions(buf)
+        R['top'][...] = self.top * D[:st.k0, None]
+        R['bot'][...] = self.bot * D[st.size - st.kf:, None]
+        amax = max(float(np.abs(vals).max(initial=0.0)),
+                   float(np.abs(R['top']).max(initial=0.0)),
+                   float(np.abs(R['bot']).max(initial=0.0)))
+        return buf, amax

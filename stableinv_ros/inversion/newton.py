@@ -158,7 +158,8 @@ def _factor(J):
 
 
 def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='BVP',
-           weights=None, structure=None, linear_solver=None, xtol=None, error_of=None):
+           weights=None, structure=None, linear_solver=None, xtol=None, error_of=None,
+           block_jacobian=None):
     """Solve residual(X) = 0 from X0. Returns (X, NewtonReport, last LU factor, row scale).
 
     ``structure``: the ``structured.BlockStructure`` of the Jacobian
@@ -168,7 +169,10 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
     'superlu' factors with SuperLU. Where the structured factor
     cannot be used (a Jacobian outside the layout, growth above
     structured.GROWTH_LIMIT) Newton falls back to SuperLU and says why in
-    ``NewtonReport.linear_solver``.
+    ``NewtonReport.linear_solver``. ``block_jacobian(X)``: the same Jacobian as a
+    ``collocation.BlockJacobian`` (its entries with their places in the blocks of
+    ``structure``); the structured factor then takes it instead of the sparse
+    ``jacobian(X)``, which is formed only for SuperLU.
 
     ``xtol``: the error-based stop (module docstring; default XTOL_PER_TOL * tol).
     ``error_of(X, dX)`` measures a
@@ -189,8 +193,16 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
     F = residual(X)
     if not np.all(np.isfinite(F)):
         raise ConvergenceError(f'{name}: the initial guess gives a non-finite residual')
-    J = jacobian(X)
-    row_max = _row_max(J)
+    solver = DEFAULT_LINEAR_SOLVER if linear_solver is None else linear_solver
+    if solver not in LINEAR_SOLVERS:
+        raise ValueError(f'linear_solver must be one of {LINEAR_SOLVERS}, got {solver!r}')
+    if solver == 'structured' and structure is None:
+        raise ValueError("linear_solver='structured' needs the block structure")
+    structured = structure is not None and (
+        solver == 'structured' or (solver == 'auto' and structure.nx >= AUTO_MIN_NX))
+    blocks = structured and block_jacobian is not None     # J: a BlockJacobian
+    J = block_jacobian(X) if blocks else jacobian(X)
+    row_max = J.row_max() if blocks else _row_max(J)
     if np.any(row_max == 0.0):
         raise SingularInverseError(f'{name}: {int((row_max == 0).sum())} Jacobian rows are zero')
     D = 1.0 / row_max
@@ -207,13 +219,6 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
     first = None         # RMS size of the first correction (EARLY_STOP_CORRECTION)
     fnorm = np.linalg.norm(D * F)
     rep.residual.append(float(fnorm))
-    solver = DEFAULT_LINEAR_SOLVER if linear_solver is None else linear_solver
-    if solver not in LINEAR_SOLVERS:
-        raise ValueError(f'linear_solver must be one of {LINEAR_SOLVERS}, got {solver!r}')
-    if solver == 'structured' and structure is None:
-        raise ValueError("linear_solver='structured' needs the block structure")
-    structured = structure is not None and (
-        solver == 'structured' or (solver == 'auto' and structure.nx >= AUTO_MIN_NX))
     rep.linear_solver = 'structured' if structured else 'superlu'
     lu = None
     fresh = True        # factorise a new Jacobian before the next step
@@ -225,15 +230,23 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
                 # the old factor goes before the new one is built: one factor's
                 # memory less at the peak (0.15 GB at N = 10), faulted in once less
                 lu = None
-                J = jacobian(X)
+                J = block_jacobian(X) if blocks else jacobian(X)
             tf0 = time.perf_counter()
             if structured:
                 from . import structured as _st
                 try:
-                    lu = _st.factor(J, D, structure)
+                    if blocks:
+                        # the factor gets the only reference to the blocks: it frees
+                        # the condensed ones before the staircase
+                        buf, amax = J.scaled_blocks(D)
+                        holder, J, buf = [buf], None, None
+                        lu = _st.factor_blocks(holder, amax, structure)
+                    else:
+                        lu = _st.factor(J, D, structure)
                 except _st.StructureError as exc:
-                    structured = False
+                    structured = blocks = False
                     rep.linear_solver = f'superlu (fallback: {exc})'
+                    J = jacobian(X)
             if not structured:
                 lu = _factor(_row_scaled(J, D))
             rep.factor_time_s += time.perf_counter() - tf0

@@ -279,7 +279,8 @@ def _solve(problem: Problem) -> Result:
                                name=f'stable inversion of {problem.model.name}',
                                weights=step_weights(inv, grid),
                                error_of=newton_error(inv, grid),
-                               structure=disc.block_structure())
+                               structure=disc.block_structure(),
+                               block_jacobian=disc.block_jacobian)
     except ConvergenceError as exc:
         # Best diagnostic: does the last iterate run into the singular inverse?
         if exc.last is not None and np.all(np.isfinite(exc.last)):
@@ -387,10 +388,15 @@ def condition_estimate(lu, D, disc, X) -> float:
     import scipy.sparse.linalg as spla
 
     from .newton import _row_scaled
+    from .structured import StructuredLU
 
-    J = _row_scaled(disc.jacobian(X), D)
-    inv = spla.LinearOperator(J.shape, matvec=lu.solve, rmatvec=lambda b: lu.solve(b, 'T'),
-                              dtype=float)
-    return float(abs(J).sum(axis=0).max() * spla.onenormest(inv, t=1))
+    if isinstance(lu, StructuredLU):     # ||J||_1 from the blocks: no CSC layout needed
+        buf, _ = disc.block_jacobian(X).scaled_blocks(D)
+        norm1 = float(disc.block_structure().column_abs_sums(buf).max())
+    else:
+        norm1 = float(abs(_row_scaled(disc.jacobian(X), D)).sum(axis=0).max())
+    inv = spla.LinearOperator((disc.size, disc.size), matvec=lu.solve,
+                              rmatvec=lambda b: lu.solve(b, 'T'), dtype=float)
+    return norm1 * float(spla.onenormest(inv, t=1))
 
 

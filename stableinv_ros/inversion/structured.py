@@ -60,9 +60,11 @@ yet at their asymptotic rate), with memory ~(2 nx + k0) nx doubles per node. Sup
 in the natural order fills the same band and scales alike (README "Linear algebra");
 in our runs the structured factor was 1.1-1.8x faster per factorisation after the
 first of a solve, and about as fast in the first (benchmarks/linear_solver.py).
-The first factorisation of a solve also builds the map from the sparse pattern to
-the blocks (``BlockStructure.destinations``, cached per layout). The dense work runs
-with OpenBLAS single-threaded (``single_blas_thread``).
+Newton hands the blocks over directly (``factor_blocks``: the stored entries placed
+by ``collocation.Discretisation.block_jacobian`` from the block structure alone);
+``factor`` takes a CSC matrix instead and maps its pattern to the blocks
+(``BlockStructure.destinations``, cached per layout). The dense work runs with
+OpenBLAS single-threaded (``single_blas_thread``).
 
 ``factor`` returns a ``StructuredLU`` with ``solve(b, trans='N'|'T')``, ``nnz``
 (stored factor entries, dense blocks, the counterpart of SuperLU's L.nnz + U.nnz)
@@ -143,6 +145,41 @@ class BlockStructure:
             off[name] = o
             o += s
         return off, o
+
+    def regions(self, buf) -> dict:
+        """Views of a block buffer (``_layout``) by name: top (k0, nx), bot (kf, nx), node
+        (K+1, n+p, nx), mid (K, n+p, nx), midn (K, n+p, 2, nx) [interval, row, side,
+        column], cn (K, 4, n, 2, 3) [interval, block, k, side, section], cm (K, 4, n, 3)
+        [interval, block, k, section] (the row groups of the class docstring)."""
+        K, n, p, nx = self.K, self.n, self.p, self.nx
+        npp = n + p
+        shapes = {'top': (self.k0, nx), 'bot': (self.kf, nx), 'node': (K + 1, npp, nx),
+                  'mid': (K, npp, nx), 'midn': (K, npp, 2, nx), 'cn': (K, 4, n, 2, 3),
+                  'cm': (K, 4, n, 3)}
+        off, _ = self._layout()
+        return {name: buf[off[name]:off[name] + int(np.prod(shape))].reshape(shape)
+                for name, shape in shapes.items()}
+
+    def column_abs_sums(self, buf) -> np.ndarray:
+        """sum_i |A_ij| of every column j (point by point, as the unknowns X) of the
+        matrix in the block buffer, (size,): its 1-norm is the largest."""
+        n, nx = self.n, self.nx
+        R = self.regions(buf)
+        cs = np.zeros((2 * self.K + 1, nx))
+        absum = lambda a, axis: np.abs(a).sum(axis=axis)
+        cs[0::2] += absum(R['node'], 1)
+        cs[1::2] += absum(R['mid'], 1)
+        cs[0:-1:2] += absum(R['midn'][:, :, 0], 1)        # left node of interval i
+        cs[2::2] += absum(R['midn'][:, :, 1], 1)          # right node
+        a, b = absum(R['cn'], 1), absum(R['cm'], 1)       # (K, n, 2, 3), (K, n, 3)
+        for sec in range(3):
+            cols = slice(sec * n, (sec + 1) * n)
+            cs[0:-1:2, cols] += a[:, :, 0, sec]
+            cs[2::2, cols] += a[:, :, 1, sec]
+            cs[1::2, cols] += b[:, :, sec]
+        cs[0] += absum(R['top'], 0)
+        cs[-1] += absum(R['bot'], 0)
+        return cs.ravel()
 
     def destinations(self, indices, indptr):
         """Position in the block buffer of every stored entry of a CSC matrix.
@@ -347,15 +384,10 @@ class StructuredLU:
             buf = buf.pop()
         K, n, p, nx = st.K, st.n, st.p, st.nx
         npp = n + p
-        off, _ = st._layout()
-        view = lambda name, shape: buf[off[name]:off[name] + int(np.prod(shape))].reshape(shape)
-        top = view('top', (st.k0, nx))
-        bot = view('bot', (st.kf, nx))
-        node = view('node', (K + 1, npp, nx))
-        mid = view('mid', (K, npp, nx))
-        midn = view('midn', (K, npp, 2, nx))
-        cn = view('cn', (K, 4, n, 2, 3))       # [interval, block, k, side, section]
-        cm = view('cm', (K, 4, n, 3))          # [interval, block, k, section]
+        R = st.regions(buf)
+        top, bot, node, mid, midn = R['top'], R['bot'], R['node'], R['mid'], R['midn']
+        cn, cm = R['cn'], R['cm']
+        del R
         # -- 1.-2. condensing, interval by interval (independent): from CONDENSE_SPLIT_MIN
         # entries on in two halves, in two threads (numpy releases the GIL in them)
         self.piv = np.empty((K, 3, n))
@@ -978,6 +1010,14 @@ def factor(J, D, st: BlockStructure) -> StructuredLU:
     """Structured factor of diag(D) J (J sparse in the ``st`` layout)."""
     with no_huge_pages():
         return _factor(J, D, st)
+
+
+def factor_blocks(holder: list, amax: float, st: BlockStructure) -> StructuredLU:
+    """Structured factor of the row-scaled Jacobian held in the block buffer
+    ``holder[0]`` (``collocation.BlockJacobian.scaled_blocks``; ``amax`` its largest
+    |entry|), handed over: the factor frees the midpoint blocks once condensed."""
+    with no_huge_pages(), single_blas_thread():
+        return StructuredLU(st, holder, amax)
 
 
 def _factor(J, D, st):
