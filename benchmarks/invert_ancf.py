@@ -74,6 +74,8 @@ def run_case(elements: int, dT: float, trace: bool, solver: str = 'auto',
             return g
         Discretisation.residual = timed('residual', Discretisation.residual)
         Discretisation.jacobian = timed('jacobian', Discretisation.jacobian)
+        if hasattr(Discretisation, 'block_jacobian'):   # the structured path's Jacobian
+            Discretisation.block_jacobian = timed('jacobian', Discretisation.block_jacobian)
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     problem = Problem(model=AncfManipulator(elements=elements),
                       z_d=RestToRest.from_degrees(0.0, 30.0, 1.0),

@@ -69,3 +69,35 @@ def test_a_kept_layout_gives_the_jacobian_of_a_fresh_one(monkeypatch):
         np.testing.assert_array_equal(J1.data, J0.data)
         np.testing.assert_array_equal(F1, F0)
     assert len(kept) == collocation.STRUCTURE_CACHE_SIZE
+
+
+def test_a_kept_block_map_gives_the_block_jacobian_of_a_fresh_one(monkeypatch):
+    """The structured path's block maps are kept like the CSC layouts: a later
+    Discretisation of the same layout takes them (the same arrays), its block Jacobian
+    is that of a map built afresh, and another step or mesh has a map of its own."""
+    kept = {}
+    monkeypatch.setattr(collocation, '_BLOCK_MAP_CACHE', kept)
+    cases = [Problem(AncfManipulator(2), Z_D, pre=0.2, post=0.2, step=0.02, bc='approx'),
+             Problem(AncfManipulator(2), Z_D, pre=0.2, post=0.2, step=0.025, bc='approx'),
+             Problem(AncfManipulator(3), Z_D, pre=0.2, post=0.2, step=0.02, bc='original')]
+    maps = []
+
+    def blocks(problem):
+        inv, _, grid, bcs, _ = prepare(problem)
+        disc = Discretisation(inv, grid, bcs)
+        bj = disc.block_jacobian(inv.rigid_guess(grid.t).ravel())
+        return disc, bj.scaled_blocks(1.0 / bj.row_max())[0]
+
+    for problem in cases:
+        first, _ = blocks(problem)
+        cached, B1 = blocks(problem)
+        assert cached._block_map[1] is first._block_map[1]
+        assert all(cached._block_map[1] is not other for other in maps)
+        maps.append(cached._block_map[1])
+        with monkeypatch.context() as m:
+            m.setattr(collocation, '_BLOCK_MAP_CACHE', {})
+            fresh, B0 = blocks(problem)
+        assert fresh._block_map[1] is not cached._block_map[1]
+        np.testing.assert_array_equal(B1, B0)
+        assert not cached._block_map[1].flags.writeable
+    assert len(kept) == collocation.STRUCTURE_CACHE_SIZE

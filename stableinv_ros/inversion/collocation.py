@@ -44,6 +44,22 @@ STRUCTURE_CACHE_SIZE = 2
 STRUCTURE_CACHE_MAX_NNZ = 2_000_000
 _STRUCTURE_CACHE: dict = {}
 _STRUCTURE_FIELDS = ('_n_var', '_const_vals', '_n_const', '_perm', '_indices', '_indptr')
+#: the block maps of the structured path (``Discretisation._block_entries``), kept alike:
+#: a later solve of the same layout skips their build (N = 10: 5 ms)
+_BLOCK_MAP_CACHE: dict = {}
+
+
+def _keep(cache: dict, key, arrays: tuple, entries: int) -> None:
+    """Keep ``arrays`` (made read-only: shared by every Discretisation of the layout)
+    under ``key`` as the newest of STRUCTURE_CACHE_SIZE, if of at most
+    STRUCTURE_CACHE_MAX_NNZ entries."""
+    for a in arrays:
+        if isinstance(a, np.ndarray):
+            a.flags.writeable = False
+    if entries <= STRUCTURE_CACHE_MAX_NNZ:
+        cache[key] = arrays
+        while len(cache) > STRUCTURE_CACHE_SIZE:
+            cache.pop(next(iter(cache)))
 
 
 def collocation_entries(h: float, n: int):
@@ -164,27 +180,25 @@ class Discretisation:
         position[order] = np.arange(order.size)
         return position
 
+    def _layout_key(self):
+        """What a layout depends on: sizes, step, level, boundary rows, model sparsity."""
+        return (self.n, self.p, self.grid.K, self.grid.h, self.position_level, self.bc.k0,
+                self.bc.kf, tuple((name, a.shape, a.tobytes())
+                                  for name, a in vars(self._patterns).items()))
+
     def _build_structure(self):
         """The fixed CSC layout of the Jacobian, from ``_STRUCTURE_CACHE`` where the same
         sizes, step, level, boundary rows and model sparsity were laid out before."""
-        pat = self._patterns
         self._laid_out = True
-        key = (self.n, self.p, self.grid.K, self.grid.h, self.position_level, self.bc.k0,
-               self.bc.kf, tuple((name, a.shape, a.tobytes()) for name, a in vars(pat).items()))
+        key = self._layout_key()
         hit = _STRUCTURE_CACHE.pop(key, None)
         if hit is None:
             self._lay_out()
             hit = tuple(getattr(self, name) for name in _STRUCTURE_FIELDS)
-            for a in hit:       # shared by every Discretisation of the layout: read-only
-                if isinstance(a, np.ndarray):
-                    a.flags.writeable = False
         else:
             for name, value in zip(_STRUCTURE_FIELDS, hit):
                 setattr(self, name, value)
-        if self._perm.size <= STRUCTURE_CACHE_MAX_NNZ:
-            _STRUCTURE_CACHE[key] = hit
-            while len(_STRUCTURE_CACHE) > STRUCTURE_CACHE_SIZE:
-                _STRUCTURE_CACHE.pop(next(iter(_STRUCTURE_CACHE)))
+        _keep(_STRUCTURE_CACHE, key, hit, self._perm.size)
 
     def _point_block_list(self):
         """(name, points, (ii, jj) pattern entries, row offset, column offset) of the
@@ -291,6 +305,15 @@ class Discretisation:
         constant values. The boundary rows are dense blocks of their own (top, bot)."""
         if self._block_map is not None:
             return self._block_map
+        key = self._layout_key()
+        hit = _BLOCK_MAP_CACHE.pop(key, None)
+        if hit is None:
+            hit = self._map_block_entries()
+        _keep(_BLOCK_MAP_CACHE, key, hit, hit[0].size)
+        self._block_map = hit
+        return hit
+
+    def _map_block_entries(self):
         st = self.block_structure()
         n, p, nx, K = self.n, self.p, self.nx, self.grid.K
         npp, per, row0, k0 = n + p, st.per, st.row0, self.bc.k0
@@ -326,9 +349,8 @@ class Discretisation:
             else:
                 cdest.append((off['cn'] + (e * 2 + (where == 'right')) * 3 + sec).ravel())
             cval.append(np.full(K * n, val))
-        self._block_map = (np.concatenate(rows + crow), np.concatenate(dest + cdest),
-                           np.concatenate(cval))
-        return self._block_map
+        return (np.concatenate(rows + crow), np.concatenate(dest + cdest),
+                np.concatenate(cval))
 
     def block_jacobian(self, X: np.ndarray) -> 'BlockJacobian':
         """dF/dX at X for the structured solver (``BlockJacobian``): the stored entries of
