@@ -705,3 +705,27 @@ def test_a_failed_quasi_static_start_falls_back_to_the_rigid_motion(monkeypatch)
     assert first.startswith('quasi-static: quasi-static guess: singular')
     assert second == 'rigid: converged'
     assert res.meta['newton']['factorisations'] == 2
+
+
+def test_zero_dynamics_are_kept_by_their_linearisation(monkeypatch):
+    """``zero_dynamics`` is a function of the linearisation: a later call with the same
+    arm (another model object) gets the kept result, read-only; another stiffness gets
+    its own; the kept result is bitwise a fresh computation, eigenspace rows included."""
+    from stableinv_ros.inversion import zero_dynamics as zdm
+    monkeypatch.setattr(zdm, '_ZERO_DYNAMICS_CACHE', {})
+    z_d = RestToRest.from_degrees(0.0, 30.0, 1.0)
+    inv = lambda **kw: InverseModel(AncfManipulator(elements=3, **kw), z_d, 'position')
+    first = zero_dynamics(inv(), 0.0)
+    rows = first.annihilator('unstable')
+    again = zero_dynamics(inv(), 0.0)
+    assert again is first and again.annihilator('unstable') is rows
+    assert not first.eigenvalues.flags.writeable and not rows.flags.writeable
+    stiffer = zero_dynamics(inv(E=2.4e7), 0.0)
+    assert stiffer is not first
+    assert np.allclose(np.sort(np.abs(stiffer.eigenvalues)),       # undamped, no gravity:
+                       np.sqrt(2.0) * np.sort(np.abs(first.eigenvalues)), rtol=1e-6)  # ~ sqrt(E)
+    monkeypatch.setattr(zdm, '_ZERO_DYNAMICS_CACHE', {})
+    fresh = zero_dynamics(inv(), 0.0)
+    assert fresh is not first
+    assert np.array_equal(fresh.eigenvalues, first.eigenvalues)
+    assert np.array_equal(fresh.annihilator('unstable'), rows)

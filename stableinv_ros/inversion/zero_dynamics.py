@@ -27,7 +27,7 @@ and unstable eigenspaces for the "original" boundary conditions (eqs. 21-22).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as sla
@@ -77,6 +77,8 @@ class ZeroDynamics:
     #: and |Re lambda| below this fraction of |lambda| (a mode with a damping ratio
     #: below it is a centre mode: round-off of the stiff fine-mesh spectra)
     relative_tol: float = 0.0
+    #: ``annihilator`` rows already computed, by ``keep``
+    _annihilators: dict = field(default_factory=dict, repr=False, compare=False)
 
     def _band(self, ev):
         return np.maximum(self.hyperbolic_tol, self.relative_tol * np.abs(ev))
@@ -108,6 +110,9 @@ class ZeroDynamics:
         orthonormal columns give the rows (no eigenvectors: robust when they are
         nearly parallel). Paper eqs. 21-22 in the servo-constraint coordinates.
         """
+        hit = self._annihilators.get(keep)
+        if hit is not None:
+            return hit
         band = lambda re, im: self._band(np.hypot(re, im))  # noqa: E731
         if keep == 'unstable':
             select = lambda re, im: re > band(re, im)
@@ -116,7 +121,10 @@ class ZeroDynamics:
         else:
             raise ValueError(keep)
         _, Q, k = sla.schur(self.A_z, output='real', sort=select)
-        return Q[:, k:].T @ self.to_z
+        rows = Q[:, k:].T @ self.to_z
+        rows.flags.writeable = False
+        self._annihilators[keep] = rows
+        return rows
 
     def summary(self) -> dict:
         ev = self.eigenvalues
@@ -250,16 +258,42 @@ CENTRE_BAND = 1e3
 CENTRE_RELATIVE = 1e-5
 
 
+#: zero dynamics kept by their linearisation (``zero_dynamics``), the newest last: the
+#: solver node's later requests for the same arm skip the eigen-analysis (N = 10: 11
+#: ms, and 9 ms for each eigenspace condition's Schur form; two-link 0.34 ms of 7)
+ZERO_DYNAMICS_CACHE_SIZE = 8
+_ZERO_DYNAMICS_CACHE: dict = {}
+
+
 # single-threaded BLAS, as inside solve: at N = 20 the slowest hyperbolic rate moves by
 # 0.013 (4e-4 relative) between 1 and 2 OpenBLAS threads; the same answer for every caller
 @single_blas_thread()
 def zero_dynamics(inv: InverseModel, z_eq, hyperbolic_tol: float = 1e-6) -> ZeroDynamics:
     """Zero-dynamics eigenvalues/eigenvectors at rest with output z_eq (see module doc).
 
+    A function of the linearisation alone: kept for the last ZERO_DYNAMICS_CACHE_SIZE
+    linearisations (compared bit by bit) and shared, read-only, by their callers.
     Raises SingularInverseError if the input never reaches the output (no finite
     relative degree) or the zero dynamics are not well defined.
     """
     lin = linearise(inv, z_eq)
+    key = (float(hyperbolic_tol),) + tuple(
+        (a.shape, np.ascontiguousarray(a, dtype=float).tobytes())
+        for a in (lin.M, lin.Kq, lin.Dv, lin.C, lin.B, lin.H))
+    zd = _ZERO_DYNAMICS_CACHE.pop(key, None)
+    if zd is None:
+        zd = _zero_dynamics_of(lin, hyperbolic_tol)
+        for a in vars(zd).values():
+            if isinstance(a, np.ndarray):
+                a.flags.writeable = False
+    _ZERO_DYNAMICS_CACHE[key] = zd
+    while len(_ZERO_DYNAMICS_CACHE) > ZERO_DYNAMICS_CACHE_SIZE:
+        _ZERO_DYNAMICS_CACHE.pop(next(iter(_ZERO_DYNAMICS_CACHE)))
+    return zd
+
+
+def _zero_dynamics_of(lin: Linearisation, hyperbolic_tol: float) -> ZeroDynamics:
+    """``zero_dynamics`` of a linearisation, computed."""
     n = lin.M.shape[0]
     m = lin.B.shape[1]
     if m != 1:
