@@ -115,20 +115,16 @@ def test_undetermined_midpoint_reactions_name_their_interval_in_either_half(monk
             structured.StructuredLU(st, buf[:total])
 
 
-def test_the_block_buffer_is_freed_before_the_staircase(monkeypatch):
-    """``factor`` hands the scattered Jacobian blocks to the factor, which drops them
-    once the midpoints are condensed: the staircase's factor then reuses their pages
-    (ANCF N = 10: peak RSS 463 -> 423 MiB, N = 20: 1400 -> 1284 MiB). The solves are
-    those of a factor whose caller keeps the buffer alive."""
+def spy_on_the_block_buffer(monkeypatch, buffer_of):
+    """List that gets, at every staircase, whether the block buffer of the factor being
+    built is still alive; ``buffer_of(buf)`` is the array to watch of the ``buf``
+    argument of StructuredLU."""
     import weakref
-    disc, J, D = scaled_system(CASES['ancf4-approx']())
-    st = disc.block_structure()
-    J = J.tocsc()
     refs, alive = [], []
     init, stair = structured.StructuredLU.__init__, structured.Staircase.__init__
 
     def spy_init(self, st_, buf, amax=1.0):
-        refs.append(weakref.ref(buf[0].base if isinstance(buf, list) else buf.base))
+        refs.append(weakref.ref(buffer_of(buf)))
         init(self, st_, buf, amax)
 
     def spy_stair(self, *a, **k):
@@ -137,6 +133,19 @@ def test_the_block_buffer_is_freed_before_the_staircase(monkeypatch):
 
     monkeypatch.setattr(structured.StructuredLU, '__init__', spy_init)
     monkeypatch.setattr(structured.Staircase, '__init__', spy_stair)
+    return alive
+
+
+def test_the_block_buffer_is_freed_before_the_staircase(monkeypatch):
+    """``factor`` hands the scattered Jacobian blocks to the factor, which drops them
+    once the midpoints are condensed: the staircase's factor then reuses their pages
+    (ANCF N = 10: peak RSS 463 -> 423 MiB, N = 20: 1400 -> 1284 MiB). The solves are
+    those of a factor whose caller keeps the buffer alive."""
+    disc, J, D = scaled_system(CASES['ancf4-approx']())
+    st = disc.block_structure()
+    J = J.tocsc()
+    alive = spy_on_the_block_buffer(
+        monkeypatch, lambda buf: buf[0].base if isinstance(buf, list) else buf.base)
     lu = structured.factor(J, D, st)
     assert alive == [False]
     # the same factor from a buffer the caller keeps (a plain array, not handed over)
@@ -304,23 +313,10 @@ def test_newton_hands_the_block_buffer_over_to_the_factor(monkeypatch):
     """In the block path Newton keeps no reference to the scaled blocks: the factor
     frees them once the midpoints are condensed, before the staircase (as
     ``factor`` does for the scattered CSC blocks)."""
-    import weakref
     problem = CASES['ancf2-approx']()
     inv, _, grid, bc, _ = prepare(problem)
     disc = Discretisation(inv, grid, bc)
-    refs, alive = [], []
-    init, stair = structured.StructuredLU.__init__, structured.Staircase.__init__
-
-    def spy_init(self, st_, buf, amax=1.0):
-        refs.append(weakref.ref(buf[0]))
-        init(self, st_, buf, amax)
-
-    def spy_stair(self, *a, **k):
-        alive.append(refs[-1]() is not None)
-        stair(self, *a, **k)
-
-    monkeypatch.setattr(structured.StructuredLU, '__init__', spy_init)
-    monkeypatch.setattr(structured.Staircase, '__init__', spy_stair)
+    alive = spy_on_the_block_buffer(monkeypatch, lambda buf: buf[0])
     newton(disc.residual, disc.jacobian, inv.rigid_guess(grid.t).ravel(),
            weights=step_weights(inv, grid), structure=disc.block_structure(),
            block_jacobian=disc.block_jacobian)

@@ -357,34 +357,30 @@ class Discretisation:
         ``jacobian(X)``, with their rows and places in the block buffer; no CSC layout
         is built."""
         rows, dest, cval = self._block_entries()
+        vals, top, bot = self._varying_entries(X)
+        return BlockJacobian(self.block_structure(), rows, dest,
+                             np.concatenate(vals + [cval]), top, bot)
+
+    def _varying_entries(self, X):
+        """The entries that depend on X: per point block its pattern entries at its
+        points, (points * nnz,) each, in ``_point_blocks`` order, and the boundary rows
+        at T0 (k0, nx) and Tf (kf, nx). One gather a block (block[pts] first would copy
+        the whole dense (points, n, n) block: 12 MB a block at N = 10)."""
         P = X.reshape(self.npts, self.nx)
         pj = self.inv.jacobian(self.grid.t, P)
-        vals = [self._point_values(pj, name, pts, ij)
-                for name, pts, ij, _, _ in self._point_blocks]
+        vals = []
+        for name, pts, (ii, jj), _, _ in self._point_blocks:
+            block = getattr(pj, name)
+            sel = slice(None) if pts.size == block.shape[0] else pts[:, None]
+            vals.append(block[sel, ii, jj].ravel())
         J0, Jf = self.bc.jacobian(P[0], P[-1])
-        k0 = self.bc.k0
-        return BlockJacobian(self.block_structure(), rows, dest,
-                             np.concatenate(vals + [cval]), J0[:k0], Jf[k0:])
-
-    def _point_values(self, pj, name, pts, ij):
-        """The pattern entries of one per-point block at the points ``pts``, (pts, nnz)
-        flattened: one gather (block[pts] first would copy the whole dense (points, n,
-        n) block: 12 MB a block at N = 10)."""
-        block = getattr(pj, name)
-        ii, jj = ij
-        sel = slice(None) if pts.size == block.shape[0] else pts[:, None]
-        return block[sel, ii, jj].ravel()
+        return vals, J0[:self.bc.k0], Jf[self.bc.k0:]
 
     def jacobian(self, X: np.ndarray) -> sp.csc_matrix:
         if not self._laid_out:
             self._build_structure()
-        P = X.reshape(self.npts, self.nx)
-        pj = self.inv.jacobian(self.grid.t, P)
-        vals = [self._point_values(pj, name, pts, ij)
-                for name, pts, ij, _, _ in self._point_blocks]
-        J0, Jf = self.bc.jacobian(P[0], P[-1])
-        k0 = self.bc.k0
-        data = np.concatenate(vals + [self._const_vals, J0[:k0].ravel(), Jf[k0:].ravel()])
+        vals, top, bot = self._varying_entries(X)
+        data = np.concatenate(vals + [self._const_vals, top.ravel(), bot.ravel()])
         return sp.csc_matrix((data[self._perm], self._indices, self._indptr),
                              shape=(self.size, self.size))
 
