@@ -729,3 +729,51 @@ def test_zero_dynamics_are_kept_by_their_linearisation(monkeypatch):
     assert fresh is not first
     assert np.array_equal(fresh.eigenvalues, first.eigenvalues)
     assert np.array_equal(fresh.annihilator('unstable'), rows)
+
+
+def test_lightly_damped_vibrations_do_not_set_the_automatic_horizon():
+    """Rayleigh damping moves the undamped arm's centre modes off the imaginary axis
+    (alpha_M = 0.1: Re lambda = -alpha / 2 = -0.05 1/s). Those lightly damped vibrations
+    do not set the automatic horizon (it took 230 s, 46 k intervals and 8.7 GB at N = 2):
+    it is the undamped one, and u_ffw on [t0, tf] is as close to a 2 s horizon's as the
+    undamped arm's is."""
+    z_d = RestToRest.from_degrees(0.0, 30.0, 1.0)
+    undamped = zero_dynamics(InverseModel(AncfManipulator(elements=2), z_d, 'position'), 0.0)
+    damped = zero_dynamics(InverseModel(AncfManipulator(elements=2, alpha_M=0.1), z_d,
+                                        'position'), 0.0)
+    assert damped.slowest_hyperbolic_rate == pytest.approx(0.05, rel=1e-6)
+    assert damped.horizon_rate == pytest.approx(undamped.slowest_hyperbolic_rate, rel=5e-3)
+    assert damped.summary()['n_lightly_damped'] == undamped.summary()['n_centre']
+    # a genuine hyperbolic quartet as flat as that (N = 8: +-26.12 +- 3113.94i, |Re| =
+    # 0.0084 |lambda|) keeps its unstable pair and still sets the horizon
+    quartet = zero_dynamics(InverseModel(AncfManipulator(elements=8), z_d, 'position'), 0.0)
+    assert not quartet.lightly_damped.any()
+    assert quartet.horizon_rate == quartet.slowest_hyperbolic_rate == pytest.approx(26.125,
+                                                                                   abs=1e-3)
+
+    def gap(**kw):
+        auto = solve(Problem(AncfManipulator(elements=2, **kw), z_d))
+        long = solve(Problem(AncfManipulator(elements=2, **kw), z_d, pre=2.0, post=2.0))
+        on = lambda r: r.u[(r.t >= -1e-9) & (r.t <= 1.0 + 1e-9), 0]
+        return auto.meta['pre'], float(np.abs(on(auto) - on(long)).max() / np.abs(on(long)).max())
+
+    (pre, d), (pre0, d0) = gap(alpha_M=0.1), gap()
+    print(f'\npre {pre} s (undamped {pre0} s), |du_ffw| against a 2 s horizon {d:.1e} '
+          f'(undamped {d0:.1e})')
+    assert pre == pytest.approx(pre0) and d <= 1.5 * d0 + 1e-12
+
+
+def test_an_automatic_horizon_beyond_the_pre_range_is_refused_before_any_grid(monkeypatch):
+    """A genuinely slow hyperbolic zero (a very soft arm, E = 1e3 Pa: 0.27 1/s) would need
+    42 s of pre-actuation: refused at once, naming pre, its range and the rate, before a
+    grid is built."""
+    from stableinv_ros.inversion import solve as solve_module
+
+    def no_grid(*a, **k):
+        raise AssertionError('a grid was built')
+
+    monkeypatch.setattr(solve_module, 'Discretisation', no_grid)
+    z_d = RestToRest.from_degrees(0.0, 30.0, 1.0)
+    with pytest.raises(ParameterError, match=r'automatic pre would be 4\d\.\d+ s, above the 20 s '
+                                             r'that pre allows.*0\.27\d* 1/s.*give pre and post'):
+        solve(Problem(AncfManipulator(elements=2, E=1e3), z_d))

@@ -44,6 +44,9 @@ def summary(res) -> dict:
         'newton_xtol': m['newton'].get('xtol'),
         'solve_time_s': m['solve_time_s'],
         'slowest_hyperbolic_rate': zd['slowest_hyperbolic_rate'],
+        # the rate that set the automatic horizon: the slowest hyperbolic one that is not a
+        # lightly damped vibration (README "Horizon")
+        'horizon_rate': zd.get('horizon_rate'), 'n_lightly_damped': zd.get('n_lightly_damped'),
         # the slowest hyperbolic pair sets the horizon (two-link: the only pair)
         'lambda_u': zd['lambda_u'], 'lambda_s': zd['lambda_s'],
         'n_stable': zd['n_stable'], 'n_unstable': zd['n_unstable'], 'n_centre': zd['n_centre'],
@@ -79,6 +82,9 @@ def run(args) -> int:
             print(f"  zero dynamics: {s['n_unstable']} unstable, {s['n_stable']} stable, "
                   f"{s['n_centre']} centre eigenvalues; slowest hyperbolic lambda_u = "
                   f"{s['lambda_u']:.4f} 1/s, lambda_s = {s['lambda_s']:.4f} 1/s")
+            if s['n_lightly_damped']:
+                print(f"  {s['n_lightly_damped']} of them lightly damped vibrations; the "
+                      f"automatic horizon follows the rate {s['horizon_rate']:.4f} 1/s")
         else:
             print('  zero dynamics: not resolved in double precision; not needed by '
                   'bc=approx with pre and post given')

@@ -62,6 +62,20 @@ def horizon_from_rate(sigma: float, h: float, eps: float = AUTO_HORIZON_EPS) -> 
     return math.ceil(math.log(1.0 / eps) / (2.0 * sigma) / h - 1e-9) * h
 
 
+def _automatic_horizon(name: str, sigma: float, h: float) -> float:
+    """``horizon_from_rate``, refused (ParameterError, before any grid is built) above
+    the range of the parameter ``name`` ('pre' or 'post') that it stands in for."""
+    dt = horizon_from_rate(sigma, h)
+    spec = P.get(name)
+    if dt > spec.max:
+        raise ParameterError(
+            f'the automatic {name} would be {dt:.4g} s, above the {spec.max:g} s that {name} '
+            f'allows: the slowest hyperbolic zero-dynamics rate that sets it is {sigma:.4g} 1/s '
+            f'(dT = ln(1/{AUTO_HORIZON_EPS:g}) / (2 rate)); give pre and post (0 to '
+            f'{spec.max:g} s)')
+    return dt
+
+
 def _round_to_steps(dt: float, h: float) -> float:
     return round(dt / h) * h
 
@@ -113,10 +127,10 @@ def prepare(problem: Problem):
         pre, post = _round_to_steps(problem.pre, h), _round_to_steps(problem.post, h)
     else:
         zd_info, zd_end_info = zd.summary(), zd_end.summary()
-        sigma = min(zd.slowest_hyperbolic_rate, zd_end.slowest_hyperbolic_rate)
-        pre = (horizon_from_rate(sigma, h) if problem.pre < 0
+        sigma = min(zd.horizon_rate, zd_end.horizon_rate)
+        pre = (_automatic_horizon('pre', sigma, h) if problem.pre < 0
                else _round_to_steps(problem.pre, h))
-        post = (horizon_from_rate(sigma, h) if problem.post < 0
+        post = (_automatic_horizon('post', sigma, h) if problem.post < 0
                 else _round_to_steps(problem.post, h))
     T0, Tf = z_d.t0 - pre, z_d.tf + post
     K = int(round((Tf - T0) / h))

@@ -101,6 +101,33 @@ class ZeroDynamics:
         hyp = ~self.centre
         return float(np.min(np.abs(self.eigenvalues.real[hyp]))) if np.any(hyp) else np.inf
 
+    @property
+    def lightly_damped(self) -> np.ndarray:
+        """Hyperbolic eigenvalues of a lightly damped vibration: stable, complex, with
+        |Re lambda| < LIGHT_DAMPING_RATIO |lambda|, and without an unstable partner of the
+        same |Im lambda| (to PARTNER_TOL |lambda|). With Rayleigh damping the undamped
+        arm's centre modes move off the imaginary axis (by alpha / 2 + beta omega^2 / 2)
+        on their own; a genuine hyperbolic quartet (N = 8: +-26.12 +- 3113.94i) keeps its
+        unstable pair."""
+        ev = self.eigenvalues
+        cand = (self.stable & (np.abs(ev.imag) > 0.0)
+                & (np.abs(ev.real) < LIGHT_DAMPING_RATIO * np.abs(ev)))
+        up = np.abs(ev.imag[self.unstable])
+        for i in np.flatnonzero(cand):
+            if np.any(np.abs(up - abs(ev[i].imag)) <= PARTNER_TOL * abs(ev[i])):
+                cand[i] = False
+        return cand
+
+    @property
+    def horizon_rate(self) -> float:
+        """The rate that sets the automatic horizon [1/s]: min |Re lambda| over the
+        hyperbolic eigenvalues that are not ``lightly_damped`` (inf if none). Those decay
+        with the arm's own vibration, like the undamped arm's centre modes, which no
+        horizon waits for either (README "Horizon")."""
+        keep = ~self.centre & ~self.lightly_damped
+        ev = self.eigenvalues
+        return float(np.min(np.abs(ev.real[keep]))) if np.any(keep) else np.inf
+
     def annihilator(self, keep: str) -> np.ndarray:
         """Rows R (k, 2n) with R x = 0 exactly for x in an invariant subspace of Z.
 
@@ -133,6 +160,8 @@ class ZeroDynamics:
                 'n_stable': int(self.stable.sum()), 'n_unstable': int(self.unstable.sum()),
                 'n_centre': int(self.centre.sum()),
                 'slowest_hyperbolic_rate': self.slowest_hyperbolic_rate,
+                'horizon_rate': self.horizon_rate,
+                'n_lightly_damped': int(self.lightly_damped.sum()),
                 # the slowest unstable and stable real parts, by the classification above
                 # (a fixed threshold counted round-off centre modes at N = 20)
                 'lambda_u': float(re[self.unstable].min()) if self.unstable.any() else None,
@@ -145,7 +174,8 @@ def unresolved_summary(reason: str) -> dict:
     summary, None and empty, and ``reason`` (the UnresolvedZeroDynamicsError's text)."""
     return {'resolved': False, 'reason': reason, 'relative_degree': None,
             'n_stable': None, 'n_unstable': None, 'n_centre': None,
-            'slowest_hyperbolic_rate': None, 'lambda_u': None, 'lambda_s': None,
+            'slowest_hyperbolic_rate': None, 'horizon_rate': None, 'n_lightly_damped': None,
+            'lambda_u': None, 'lambda_s': None,
             'eigenvalues_real': [], 'eigenvalues_imag': []}
 
 
@@ -252,6 +282,13 @@ def mechanical_zero_dynamics(lin: Linearisation, rtol: float = 1e-10):
 RELATIVE_DEGREE_TOL = 1e-8
 #: |Re lambda| <= CENTRE_BAND eps ||A_z|| counts as a centre mode (see zero_dynamics)
 CENTRE_BAND = 1e3
+#: a stable complex eigenvalue with |Re lambda| below this fraction of |lambda| and no
+#: unstable partner of the same |Im lambda| (to PARTNER_TOL |lambda|) is a lightly damped
+#: vibration (``ZeroDynamics.lightly_damped``): it does not set the automatic horizon.
+#: (The undamped arm's genuine hyperbolic quartets can be as flat, |Re| = 0.0084 |lambda|
+#: at N = 8; their partners tell them apart.)
+LIGHT_DAMPING_RATIO = 0.01
+PARTNER_TOL = 1e-3
 #: |Re lambda| <= CENTRE_RELATIVE |lambda| counts as a centre mode: the undamped
 #: fine-mesh spectra carry round-off real parts up to 2e-6 |lambda| (N = 40; genuine
 #: hyperbolic zeros have |Re| >= 0.01 |lambda|)
