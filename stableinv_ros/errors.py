@@ -13,6 +13,11 @@ class ParameterError(StableInvError, ValueError):
     exit_code = 2
 
 
+class MemoryLimitError(ParameterError):
+    """The request's grid needs more memory than the machine has (or a solve ran out of
+    it): a larger step, fewer elements or a shorter horizon fit."""
+
+
 class SingularInverseError(StableInvError):
     """The inverse model is singular along the requested trajectory."""
 

@@ -142,3 +142,42 @@ def test_hard_feasible_request_still_converges_after_a_long_damped_phase():
     assert newton['error_estimate'] <= 1e-9
     assert newton['correction'][0] < EARLY_STOP_CORRECTION
     assert sum(1 for a in newton['damping'] if a <= 0.25) >= 8
+
+
+def test_a_grid_beyond_the_free_memory_is_refused_before_it_is_built(monkeypatch, capsys):
+    """A request whose factor would not fit in the free memory (here: 50 MiB free for the
+    N = 4 arm's ~0.1 GiB) ends in MemoryLimitError with the estimate and what to change,
+    before a grid is built; the CLI exits 2 with it, no traceback."""
+    from stableinv_ros.errors import MemoryLimitError
+    from stableinv_ros.inversion import checks
+
+    monkeypatch.setattr(checks, 'available_memory', lambda: 50 << 20)
+
+    def no_grid(*a, **k):
+        raise AssertionError('a grid was built')
+
+    monkeypatch.setattr(solve_module, 'Discretisation', no_grid)
+    with pytest.raises(MemoryLimitError, match=r'needs about 0\.\d+ GiB \(172 intervals of step '
+                                               r'0\.01 s.*93 unknowns a point, 4 elements\), '
+                                               r'more than the 0\.0488 GiB free: give a larger '
+                                               r'step'):
+        solve(Problem(AncfManipulator(elements=4), Z_D))
+    rc = cli_main(['solve', 'ancf', '--elements', '4', '--out', '/dev/null'])
+    err = capsys.readouterr().err
+    assert rc == 2 and 'GiB free' in err and 'Traceback' not in err
+
+
+def test_a_solve_that_runs_out_of_memory_says_so(monkeypatch):
+    """A MemoryError inside a solve (what check_memory did not foresee) is a
+    MemoryLimitError with the same advice, not a traceback."""
+    from stableinv_ros.errors import MemoryLimitError, ParameterError
+    from stableinv_ros.inversion.collocation import Discretisation
+
+    def out_of_memory(self, X):
+        raise MemoryError('Unable to allocate 1.1 GiB')
+
+    monkeypatch.setattr(Discretisation, 'block_jacobian', out_of_memory)
+    with pytest.raises(MemoryLimitError, match=r'ran out of memory \(Unable to allocate 1\.1 '
+                                               r'GiB\): give a larger step') as info:
+        solve(Problem(AncfManipulator(elements=2), Z_D))
+    assert isinstance(info.value, ParameterError)

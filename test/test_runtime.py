@@ -182,9 +182,9 @@ def test_the_runtime_settings_change_no_number(monkeypatch):
     with_settings = solve(problem())
     # the attempt without its three decorators (single_blas_thread, keep_freed_memory,
     # no_huge_pages)
-    bare = inspect.unwrap(solve_module._solve)
-    assert bare is not solve_module._solve and not hasattr(bare, '__wrapped__')
-    monkeypatch.setattr(solve_module, '_solve', bare)
+    bare = inspect.unwrap(solve_module._attempt)
+    assert bare is not solve_module._attempt and not hasattr(bare, '__wrapped__')
+    monkeypatch.setattr(solve_module, '_attempt', bare)
     without = solve(problem())
     assert np.array_equal(with_settings.u, without.u)
     assert with_settings.meta['newton']['iterations'] == without.meta['newton']['iterations']

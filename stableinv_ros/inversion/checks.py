@@ -1,6 +1,7 @@
 """Checks on a stable-inversion request and its solution, and the explanations of failures.
 
-* before Newton: ``check_rate_bound`` refuses an actuator limit no feedforward can meet;
+* before Newton: ``check_rate_bound`` refuses an actuator limit no feedforward can meet,
+  ``check_memory`` a grid whose factor would not fit in the machine's free memory;
 * after Newton: ``check_regular`` (the inverse model stays away from its singularity),
   ``check_smooth`` (no spurious zig-zag solution, ``SpuriousSolutionError``);
 * ``explain_divergence``: the cause of a divergence and what to change (README
@@ -12,7 +13,8 @@ import numpy as np
 
 from typing import TYPE_CHECKING
 
-from ..errors import ActuatorLimitError, DivergenceError, SingularInverseError, SpuriousSolutionError
+from ..errors import (ActuatorLimitError, DivergenceError, MemoryLimitError,
+                      SingularInverseError, SpuriousSolutionError)
 from .collocation import SimpsonGrid
 from .inverse_model import InverseModel
 from .newton import EARLY_STOP_CORRECTION
@@ -67,6 +69,47 @@ def explain_divergence(exc: DivergenceError, problem: Problem, start: str) -> Di
         infeasible = False
     return DivergenceError(msg, exc.history, exc.last, reason=exc.reason, report=rep,
                            infeasible=infeasible)
+
+
+#: peak memory of a solve per interval, in doubles: PEAK_NX2 nx^2 + PEAK_NX nx (the
+#: structured factor's staircase blocks, the block buffer and the condensed rows; measured
+#: peak RSS over the import baseline per interval: N = 4 0.46 MB, N = 10 1.65 MB, N = 20
+#: 5.8 MB, against 0.57, 2.1 and 6.3 MB from this)
+PEAK_NX2 = 5
+PEAK_NX = 300
+#: refuse above this fraction of the free memory
+MEMORY_FRACTION = 0.9
+
+
+def available_memory() -> int | None:
+    """Bytes of memory free for a new allocation (Linux MemAvailable), or None."""
+    try:
+        with open('/proc/meminfo') as f:
+            for line in f:
+                if line.startswith('MemAvailable:'):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def check_memory(problem: Problem, inv: InverseModel, grid: SimpsonGrid):
+    """Refuse a grid whose solve would not fit in the free memory (MemoryLimitError),
+    before anything of its size is built: a larger step, fewer elements or a shorter
+    horizon are named with the estimate."""
+    free = available_memory()
+    if free is None:
+        return
+    need = 8 * (grid.K + 1) * (PEAK_NX2 * inv.nx ** 2 + PEAK_NX * inv.nx)
+    if need <= MEMORY_FRACTION * free:
+        return
+    elements = getattr(problem.model, 'N', None)
+    mesh = f', {elements} elements' if elements is not None else ''
+    raise MemoryLimitError(
+        f'this request needs about {need / 2 ** 30:.3g} GiB ({grid.K} intervals of step '
+        f'{grid.h:g} s over T0..Tf = {grid.T0:.3f}..{grid.Tf:.3f} s, {inv.nx} unknowns a '
+        f'point{mesh}), more than the {free / 2 ** 30:.3g} GiB free: give a larger step, '
+        'fewer elements, or a shorter duration or pre/post')
 
 
 def check_rate_bound(problem: Problem, inv: InverseModel, grid: SimpsonGrid):

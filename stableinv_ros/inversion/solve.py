@@ -3,7 +3,8 @@
 The concerns live in their own modules: the request and the parameter mapping in
 ``problem``, the boundary rows in ``boundary``, the initial guesses in ``guesses``,
 the checks on a request and on a solution in ``checks``; here are the horizon, the
-strategy driver of guess='auto' (``_strategies``) and one attempt (``_solve``).
+strategy driver of guess='auto' (``_strategies``) and one attempt (``_solve``; under
+the process settings of ``runtime`` in ``_attempt``).
 
 ``solve`` builds the servo-constraint inverse model, computes its zero dynamics,
 chooses the horizon and the boundary conditions, discretises with Simpson and
@@ -31,7 +32,8 @@ from dataclasses import replace
 import numpy as np
 
 from .. import params as P
-from ..errors import (ActuatorLimitError, ConvergenceError, DivergenceError, ParameterError,
+from ..errors import (ActuatorLimitError, ConvergenceError, DivergenceError, MemoryLimitError,
+                      ParameterError,
                       SingularInverseError, SpuriousSolutionError,
                       UnresolvedZeroDynamicsError)
 from ..models.base import MultibodyModel
@@ -39,8 +41,8 @@ from ..results import Result
 from .boundary import build_boundary_conditions
 from .spline import knot_derivatives
 from .runtime import keep_freed_memory, no_huge_pages, single_blas_thread
-from .checks import (check_rate_bound, check_regular, check_smooth,  # noqa: F401
-                     explain_divergence)
+from .checks import (check_memory, check_rate_bound, check_regular,  # noqa: F401
+                     check_smooth, explain_divergence)
 from .collocation import Discretisation, SimpsonGrid
 from .guesses import (COARSE_ELEMENTS, GUESSES, GuessNotUsed, coarse_first,  # noqa: F401
                       initial_guess, quasi_static_first)
@@ -254,16 +256,28 @@ def solve(problem: Problem) -> Result:
 # gain). Around Newton alone they left the setup's arrays (N = 10: 0.1 GB of grid
 # index arrays, the coarse solve) to fault in page by page: N = 10 0.90-1.02 ->
 # 0.84-0.89 s, N = 20 2.88-2.93 -> 2.67-2.71 s.
+def _solve(problem: Problem) -> Result:
+    """One attempt with the initial guess the problem names (``_attempt``); a solve that
+    runs out of memory ends in MemoryLimitError (check_memory refuses most before)."""
+    try:
+        return _attempt(problem)
+    except MemoryError as exc:
+        raise MemoryLimitError(
+            f'the solve ran out of memory ({exc or "MemoryError"}): give a larger step, '
+            'fewer elements, or a shorter duration or pre/post') from None
+
+
 @single_blas_thread()
 @keep_freed_memory()
 @no_huge_pages()
-def _solve(problem: Problem) -> Result:
+def _attempt(problem: Problem) -> Result:
     """One attempt with the initial guess the problem names."""
     t_start = time.perf_counter()
     report = problem.progress or (lambda stage, frac: None)
     report('setup', 0.0)
     inv, zd, grid, bc, info = prepare(problem)
     check_rate_bound(problem, inv, grid)
+    check_memory(problem, inv, grid)
     disc = Discretisation(inv, grid, bc)
     continuation = None
     if problem.initial_guess is not None:
