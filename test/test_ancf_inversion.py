@@ -750,6 +750,15 @@ def test_lightly_damped_vibrations_do_not_set_the_automatic_horizon():
     assert not quartet.lightly_damped.any()
     assert quartet.horizon_rate == quartet.slowest_hyperbolic_rate == pytest.approx(26.125,
                                                                                    abs=1e-3)
+    # damped, the quartet moves by -alpha / 2 with its pair and still sets it; and a
+    # vibration whose |Im| happens to match an unrelated unstable eigenvalue (gravity,
+    # alpha = 1: -0.5 +- 1636.91i beside 619.6 - 1636.30i) is still a vibration
+    damped8 = zero_dynamics(InverseModel(AncfManipulator(elements=8, alpha_M=0.1), z_d,
+                                         'position'), 0.0)
+    assert damped8.horizon_rate == pytest.approx(26.125 - 0.05, abs=1e-3)
+    loaded = zero_dynamics(InverseModel(AncfManipulator(elements=4, alpha_M=1.0, gravity=9.81),
+                                        z_d, 'position'), 0.0)
+    assert loaded.horizon_rate == pytest.approx(32.387, abs=1e-3)
 
     def gap(**kw):
         auto = solve(Problem(AncfManipulator(elements=2, **kw), z_d))

@@ -104,17 +104,20 @@ class ZeroDynamics:
     @property
     def lightly_damped(self) -> np.ndarray:
         """Hyperbolic eigenvalues of a lightly damped vibration: stable, complex, with
-        |Re lambda| < LIGHT_DAMPING_RATIO |lambda|, and without an unstable partner of the
-        same |Im lambda| (to PARTNER_TOL |lambda|). With Rayleigh damping the undamped
-        arm's centre modes move off the imaginary axis (by alpha / 2 + beta omega^2 / 2)
-        on their own; a genuine hyperbolic quartet (N = 8: +-26.12 +- 3113.94i) keeps its
-        unstable pair."""
+        |Re lambda| < LIGHT_DAMPING_RATIO |lambda|, and without an unstable partner
+        within |Re lambda| of their mirror image -conj(lambda). With Rayleigh damping the
+        undamped arm's centre modes move off the imaginary axis on their own (by alpha / 2
+        + beta omega^2 / 2); the members of a genuine hyperbolic quartet (N = 8: +-26.12
+        +- 3113.94i) move together and keep their unstable pair (alpha shifts both by
+        -alpha / 2: the pair stays alpha from the mirror, less than |Re lambda|)."""
         ev = self.eigenvalues
         cand = (self.stable & (np.abs(ev.imag) > 0.0)
                 & (np.abs(ev.real) < LIGHT_DAMPING_RATIO * np.abs(ev)))
-        up = np.abs(ev.imag[self.unstable])
+        up = ev[self.unstable]
+        up = np.concatenate([up, up.conj()])
         for i in np.flatnonzero(cand):
-            if np.any(np.abs(up - abs(ev[i].imag)) <= PARTNER_TOL * abs(ev[i])):
+            mirror = -ev[i].real + 1j * ev[i].imag
+            if up.size and np.min(np.abs(up - mirror)) <= abs(ev[i].real):
                 cand[i] = False
         return cand
 
@@ -283,12 +286,11 @@ RELATIVE_DEGREE_TOL = 1e-8
 #: |Re lambda| <= CENTRE_BAND eps ||A_z|| counts as a centre mode (see zero_dynamics)
 CENTRE_BAND = 1e3
 #: a stable complex eigenvalue with |Re lambda| below this fraction of |lambda| and no
-#: unstable partner of the same |Im lambda| (to PARTNER_TOL |lambda|) is a lightly damped
-#: vibration (``ZeroDynamics.lightly_damped``): it does not set the automatic horizon.
-#: (The undamped arm's genuine hyperbolic quartets can be as flat, |Re| = 0.0084 |lambda|
-#: at N = 8; their partners tell them apart.)
+#: unstable partner near its mirror image is a lightly damped vibration
+#: (``ZeroDynamics.lightly_damped``): it does not set the automatic horizon. (The
+#: undamped arm's genuine hyperbolic quartets can be as flat, |Re| = 0.0084 |lambda| at
+#: N = 8; their partners tell them apart.)
 LIGHT_DAMPING_RATIO = 0.01
-PARTNER_TOL = 1e-3
 #: |Re lambda| <= CENTRE_RELATIVE |lambda| counts as a centre mode: the undamped
 #: fine-mesh spectra carry round-off real parts up to 2e-6 |lambda| (N = 40; genuine
 #: hyperbolic zeros have |Re| >= 0.01 |lambda|)
