@@ -125,3 +125,16 @@ def test_rest_to_rest_samples_reproduce_the_polynomial_inversion():
     ua = np.interp(b.t, a.t, a.u[:, 0])
     inside = (b.t > a.t[0]) & (b.t < a.t[-1])
     assert np.abs(ua[inside] - b.u[inside, 0]).max() < 2e-3 * np.abs(a.u).max()
+
+
+@pytest.mark.parametrize('values', [{'elements': 4}, {'elements': 4, 'gravity': 9.81},
+                                    {'elements': 4, 'bc': 'original'}])
+def test_holding_still_is_a_zero_feedforward(values):
+    """z_start = z_end: the arm is held at its rest, u_ffw = 0. Newton ends at round-off
+    (|u_ffw| ~1e-12 rad/s), which the zig-zag test took for a spurious solution (its
+    second differences relative to that peak are ~1): every guess was refused."""
+    res, tr = _track({**values, 'z_start_deg': 10.0, 'z_end_deg': 10.0})
+    print(f"\n{values}: max |u_ffw| {np.abs(res.u).max():.1e} rad/s, max |z - z_d| "
+          f"{tr.max_abs_error_deg:.1e} deg, attempts {res.meta.get('attempts')}")
+    assert np.abs(res.u).max() < 1e-9
+    assert tr.max_abs_error_deg < 1e-6

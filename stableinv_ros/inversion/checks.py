@@ -148,6 +148,11 @@ def check_rate_bound(problem: Problem, inv: InverseModel, grid: SimpsonGrid):
 #: good solutions measured 0.002-0.008 at h = 0.01 s, a spurious one ~2
 ZIGZAG_RATIO = 0.1
 ZIGZAG_FACTOR = 5.0
+#: a u_ffw whose peak is below this (in the input's SI unit: rad/s or N m) commands
+#: nothing: it is not tested for zig-zag, and Newton measures changes of u_ffw against
+#: it, not against the peak (the arm held at rest, z_start = z_end, has u_ffw = 0 up to
+#: Newton's round-off, whose relative changes and second differences are ~1)
+INPUT_FLOOR = 1e-9
 
 
 def check_smooth(u: np.ndarray, t: np.ndarray, z_d):
@@ -159,13 +164,14 @@ def check_smooth(u: np.ndarray, t: np.ndarray, z_d):
     feedforward a real actuator should get. The measure is the largest second
     difference of u relative to its peak; on coarse grids a smooth signal has a
     large one too, so the limit is the larger of ZIGZAG_RATIO and ZIGZAG_FACTOR
-    times the same measure for the desired velocity z_d' on the grid.
+    times the same measure for the desired velocity z_d' on the grid. A u_ffw of at
+    most INPUT_FLOOR is no command and passes.
     """
     def roughness(x):
         peak = np.abs(x).max()
         return float(np.abs(np.diff(x, 2, axis=0)).max() / peak) if peak > 0 else 0.0
 
-    if u.shape[0] < 3:
+    if u.shape[0] < 3 or np.abs(u).max() <= INPUT_FLOOR:
         return
     ratio = roughness(u)
     limit = max(ZIGZAG_RATIO, ZIGZAG_FACTOR * roughness(z_d(t, 1)))

@@ -41,8 +41,8 @@ from ..results import Result
 from .boundary import build_boundary_conditions
 from .spline import knot_derivatives
 from .runtime import keep_freed_memory, no_huge_pages, single_blas_thread
-from .checks import (check_memory, check_rate_bound, check_regular,  # noqa: F401
-                     check_smooth, explain_divergence)
+from .checks import (INPUT_FLOOR, check_memory, check_rate_bound,  # noqa: F401
+                     check_regular, check_smooth, explain_divergence)
 from .collocation import Discretisation, SimpsonGrid
 from .guesses import (COARSE_ELEMENTS, GUESSES, GuessNotUsed, coarse_first,  # noqa: F401
                       initial_guess, quasi_static_first)
@@ -374,7 +374,8 @@ def step_weights(inv: InverseModel, grid: SimpsonGrid) -> np.ndarray:
 
 def newton_error(inv: InverseModel, grid: SimpsonGrid):
     """Newton's error measure of a correction dX at X: the larger of the change of
-    u_ffw (max, relative to max |u_ffw|) and of q (max, relative to 1 + |q|).
+    u_ffw (max, relative to max |u_ffw|, at least INPUT_FLOOR) and of q (max, relative
+    to 1 + |q|).
 
     What the result is for: u_ffw and the output h(q). u_ffw is a derivative of
     Gamma(q) (or the effort itself), so it is ~1/h more sensitive than q; the
@@ -394,7 +395,7 @@ def newton_error(inv: InverseModel, grid: SimpsonGrid):
             g1 = np.unwrap(inv.model.actuated_coordinate(P0[:, :n] + dP[:, :n])[0], axis=0)
             u0 = knot_derivatives(grid.t, g0)[0]
             du = knot_derivatives(grid.t, g1 - g0)[0]
-        eu = np.abs(du).max() / max(np.abs(u0).max(), 1e-12)
+        eu = np.abs(du).max() / max(np.abs(u0).max(), INPUT_FLOOR)
         eq = np.max(np.abs(dP[:, :n]) / (1.0 + np.abs(P0[:, :n])))
         return float(max(eu, eq))
     return error_of
