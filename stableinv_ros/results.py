@@ -24,6 +24,15 @@ from .errors import ParameterError
 CORE_KEYS = ('t', 'u', 'q', 'v', 'z', 'z_d')
 
 
+def output_error(z, z_d):
+    """z - z_d [rad] wrapped to [-pi, pi): the outputs are angles (the ANCF tip angle
+    and the two-link output are atan2 values in (-pi, pi], z_d may reach +-pi), so a
+    motion to 180 deg read 360 deg of error where the measured angle had wrapped."""
+    d = np.asarray(z, dtype=float) - np.asarray(z_d, dtype=float)
+    # only where it wrapped: elsewhere the difference keeps its bits
+    return np.where(np.abs(d) > np.pi, (d + np.pi) % (2.0 * np.pi) - np.pi, d)
+
+
 def _jsonable(obj):
     """Convert numpy scalars/arrays inside ``obj`` for json.dumps."""
     if isinstance(obj, dict):
@@ -66,8 +75,8 @@ class Result:
 
     @property
     def tracking_error(self) -> np.ndarray:
-        """z - z_d, shape (K, m) [rad]."""
-        return self.z - self.z_d
+        """z - z_d, shape (K, m) [rad], wrapped (``output_error``)."""
+        return output_error(self.z, self.z_d)
 
     def save_npz(self, path) -> Path:
         path = Path(path)

@@ -138,3 +138,21 @@ def test_holding_still_is_a_zero_feedforward(values):
           f"{tr.max_abs_error_deg:.1e} deg, attempts {res.meta.get('attempts')}")
     assert np.abs(res.u).max() < 1e-9
     assert tr.max_abs_error_deg < 1e-6
+
+
+def test_a_motion_to_180_deg_is_measured_across_the_wrap():
+    """The outputs are atan2 angles in (-180, 180] deg: a motion to 180 deg read 360 deg
+    of servo and tracking error where the measured tip angle had wrapped to -180.
+    Errors are wrapped differences now (``results.output_error``)."""
+    from stableinv_ros.results import output_error
+    assert np.allclose(output_error(np.array([-np.pi + 1e-3, np.pi - 1e-3, 0.2]),
+                                   np.array([np.pi - 1e-3, -np.pi + 1e-3, 0.1])),
+                       [2e-3, -2e-3, 0.1])
+    res, tr = _track({'elements': 2, 'z_end_deg': 180.0, 'duration': 4.0})
+    z = np.degrees(res.z[:, 0])
+    print(f"\nmidpoint servo error {res.meta['midpoint_servo_error_deg']:.1e} deg, tracking "
+          f"{tr.max_abs_error_deg:.3f} deg; output spans {z.min():.1f} .. {z.max():.1f} deg")
+    assert z.min() < -179.0 < 179.0 < z.max()       # the output did wrap
+    assert res.meta['midpoint_servo_error_deg'] < 1e-2
+    assert np.abs(np.degrees(res.tracking_error)).max() < 1e-2
+    assert tr.max_abs_error_deg < 0.5

@@ -83,7 +83,7 @@ def summary(res, tf):
     """Max |z - z_d| and residual oscillation after tf, both in degrees."""
     e = np.degrees(res.tracking_error[:, 0])
     after = res.t >= tf
-    z_after = np.degrees(res.z[after, 0])
+    z_after = np.degrees(np.unwrap(res.z[after, 0]))
     return {'max_abs_error_deg': float(np.abs(e).max()),
             'residual_amplitude_deg': float(np.abs(e[after]).max()) if after.any() else 0.0,
             'residual_half_peak_to_peak_deg':

@@ -37,7 +37,7 @@ from ..errors import (ActuatorLimitError, ConvergenceError, DivergenceError, Mem
                       SingularInverseError, SpuriousSolutionError,
                       UnresolvedZeroDynamicsError)
 from ..models.base import MultibodyModel
-from ..results import Result
+from ..results import Result, output_error
 from .boundary import build_boundary_conditions
 from .spline import knot_derivatives
 from .runtime import keep_freed_memory, no_huge_pages, single_blas_thread
@@ -351,8 +351,8 @@ def _attempt(problem: Problem) -> Result:
     # The servo constraint holds exactly at the nodes (position level) or along
     # the grid (acceleration level); its size at the midpoints measures the
     # discretisation error and flags a spurious discrete solution.
-    meta['midpoint_servo_error_deg'] = float(np.degrees(
-        np.abs(problem.model.output(q[1::2]) - problem.z_d(grid.t[1::2])).max()))
+    meta['midpoint_servo_error_deg'] = float(np.degrees(np.abs(output_error(
+        problem.model.output(q[1::2]), problem.z_d(grid.t[1::2]))).max()))
     gamma, gamma_rate = problem.model.joint_motion(q, v)
     extras = {'w': Pts[:, 2 * inv.n:3 * inv.n], 'effort': Pts[:, 3 * inv.n + inv.nc:],
               'lam': Pts[:, 3 * inv.n:3 * inv.n + inv.nc], 'u_dot': du,

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..results import output_error
 from .convert import Feedforward, feedforward_from_msg
 from .reader import Recording, RecordingError, read_recording
 from .stream import command_sample_time
@@ -178,7 +179,7 @@ def tracking_error(run: RunData):
         raise RecordingError('the recording holds no plant output (plant output topic)')
     keep = run.t_z >= run.t_zd[0]
     t = run.t_z[keep]
-    return t, run.z[keep] - desired_at(run, t)
+    return t, output_error(run.z[keep], desired_at(run, t))
 
 
 def completeness(run: RunData) -> list[str]:

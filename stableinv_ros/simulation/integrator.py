@@ -288,7 +288,11 @@ class Simulator:
             G[:nc] = m.constraint_jacobian(qk)[0]
         if self.velocity:
             gam, dgam = m.actuated_coordinate(qk)
-            g[nc:] = gam[0] - gref
+            # gamma(q) is an atan2 angle, gref the integrated input: their difference
+            # wrapped, so that a joint turning through +-180 deg is no 2 pi jump (only
+            # where it jumped: elsewhere the residual keeps its bits)
+            d = gam[0] - gref
+            g[nc:] = np.where(np.abs(d) > np.pi, (d + np.pi) % (2.0 * np.pi) - np.pi, d)
             G[nc:] = dgam[0]
         return g, G
 
