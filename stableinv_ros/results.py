@@ -25,9 +25,10 @@ CORE_KEYS = ('t', 'u', 'q', 'v', 'z', 'z_d')
 
 
 def output_error(z, z_d):
-    """z - z_d [rad] wrapped to [-pi, pi): the outputs are angles (the ANCF tip angle
-    and the two-link output are atan2 values in (-pi, pi], z_d may reach +-pi), so a
-    motion to 180 deg read 360 deg of error where the measured angle had wrapped."""
+    """z - z_d [rad], wrapped to [-pi, pi) where it left [-pi, pi]: the outputs are
+    angles (the ANCF tip angle and the two-link output are atan2 values in (-pi, pi],
+    z_d may reach +-pi), so a motion to 180 deg read 360 deg of error where the
+    measured angle had wrapped."""
     d = np.asarray(z, dtype=float) - np.asarray(z_d, dtype=float)
     # only where it wrapped: elsewhere the difference keeps its bits
     return np.where(np.abs(d) > np.pi, (d + np.pi) % (2.0 * np.pi) - np.pi, d)

@@ -314,26 +314,25 @@ class Discretisation:
         return hit
 
     def _map_block_entries(self):
+        # rows: the equations' own numbering (as in _lay_out) through _row_position, the
+        # one record of the time order; places: the regions of BlockStructure._layout
         st = self.block_structure()
         n, p, nx, K = self.n, self.p, self.nx, self.grid.K
-        npp, per, row0, k0 = n + p, st.per, st.row0, self.bc.k0
+        npp = n + p
         off, _ = st._layout()
         i_node, i_mid = np.arange(K + 1), np.arange(K)
-        # first time-ordered row and buffer position of each point's n + p point rows
-        first_row = np.empty(self.npts, dtype=np.int64)
-        first_row[0::2] = np.r_[k0, row0 + i_node[1:] * per - per + npp]
-        first_row[1::2] = row0 + i_mid * per
+        # buffer position of each point's first point row: nodes in 'node', midpoints in 'mid'
         first_buf = np.empty(self.npts, dtype=np.int64)
         first_buf[0::2] = off['node'] + i_node * npp * nx
         first_buf[1::2] = off['mid'] + i_mid * npp * nx
         rows, dest = [], []
         for name, pts, (ii, jj), row, col in self._point_blocks:
-            rows.append((first_row[pts][:, None] + (row + ii)[None, :]).ravel())
+            rows.append((pts[:, None] * npp + (row + ii)[None, :]).ravel())
             dest.append((first_buf[pts][:, None] + ((row + ii) * nx + col + jj)[None, :]).ravel())
         crow, cdest, cval = [], [], []
         if self.position_level:      # mean rows mu_m - (mu_i + mu_i+1) / 2
             for k in range(p):
-                r = row0 + i_mid * per + n + k
+                r = (2 * i_mid + 1) * npp + n + k
                 own = off['mid'] + (i_mid * npp + n + k) * nx + 3 * n + k
                 side = off['midn'] + ((i_mid * npp + n + k) * 2) * nx + 3 * n + k
                 crow += [r, r, r]
@@ -342,15 +341,15 @@ class Discretisation:
         eye = np.arange(n)[None, :]
         cb = (4 * i_mid[:, None]) * n                     # (interval, block 0, k 0)
         for blk, where, sec, val in collocation_entries(self.grid.h, n):
-            crow.append((row0 + i_mid[:, None] * per + 2 * npp + blk * n + eye).ravel())
+            crow.append((self.n_point_rows + cb + blk * n + eye).ravel())
             e = cb + blk * n + eye                         # index of row (i, blk, k)
             if where == 'mid':
                 cdest.append((off['cm'] + e * 3 + sec).ravel())
             else:
                 cdest.append((off['cn'] + (e * 2 + (where == 'right')) * 3 + sec).ravel())
             cval.append(np.full(K * n, val))
-        return (np.concatenate(rows + crow), np.concatenate(dest + cdest),
-                np.concatenate(cval))
+        return (self._row_position[np.concatenate(rows + crow)],
+                np.concatenate(dest + cdest), np.concatenate(cval))
 
     def block_jacobian(self, X: np.ndarray) -> 'BlockJacobian':
         """dF/dX at X for the structured solver (``BlockJacobian``): the stored entries of

@@ -65,6 +65,7 @@ import scipy.sparse.linalg
 
 from ..errors import ParameterError, SimulationError
 from ..models.base import MultibodyModel
+from ..results import output_error
 
 #: systems up to this size use dense LU, larger ones sparse LU (SuperLU, COLAMD)
 DENSE_MAX = 400
@@ -289,10 +290,8 @@ class Simulator:
         if self.velocity:
             gam, dgam = m.actuated_coordinate(qk)
             # gamma(q) is an atan2 angle, gref the integrated input: their difference
-            # wrapped, so that a joint turning through +-180 deg is no 2 pi jump (only
-            # where it jumped: elsewhere the residual keeps its bits)
-            d = gam[0] - gref
-            g[nc:] = np.where(np.abs(d) > np.pi, (d + np.pi) % (2.0 * np.pi) - np.pi, d)
+            # wrapped, so that a joint turning through +-180 deg is no 2 pi jump
+            g[nc:] = output_error(gam[0], gref)
             G[nc:] = dgam[0]
         return g, G
 
