@@ -33,8 +33,7 @@ import numpy as np
 
 from .. import params as P
 from ..errors import (ActuatorLimitError, ConvergenceError, DivergenceError, MemoryLimitError,
-                      ParameterError,
-                      SingularInverseError, SpuriousSolutionError,
+                      ParameterError, SingularInverseError, SpuriousSolutionError,
                       UnresolvedZeroDynamicsError)
 from ..models.base import MultibodyModel
 from ..results import Result, output_error
@@ -250,12 +249,6 @@ def solve(problem: Problem) -> Result:
                            + '\n  '.join(errors))
 
 
-# The process settings of an attempt, setup and coarse guess included (runtime.py):
-# small dense blocks, so OpenBLAS threads only cost; freed blocks reused, not faulted
-# in again; no transparent huge pages (their direct compaction costs more than they
-# gain). Around Newton alone they left the setup's arrays (N = 10: 0.1 GB of grid
-# index arrays, the coarse solve) to fault in page by page: N = 10 0.90-1.02 ->
-# 0.84-0.89 s, N = 20 2.88-2.93 -> 2.67-2.71 s.
 def _solve(problem: Problem) -> Result:
     """One attempt with the initial guess the problem names (``_attempt``); a solve that
     runs out of memory ends in MemoryLimitError (check_memory refuses most before)."""
@@ -267,6 +260,12 @@ def _solve(problem: Problem) -> Result:
             'fewer elements, or a shorter duration or pre/post') from None
 
 
+# The process settings of an attempt, setup and coarse guess included (runtime.py):
+# small dense blocks, so OpenBLAS threads only cost; freed blocks reused, not faulted
+# in again; no transparent huge pages (their direct compaction costs more than they
+# gain). Around Newton alone they left the setup's arrays (N = 10: 0.1 GB of grid
+# index arrays, the coarse solve) to fault in page by page: N = 10 0.90-1.02 ->
+# 0.84-0.89 s, N = 20 2.88-2.93 -> 2.67-2.71 s.
 @single_blas_thread()
 @keep_freed_memory()
 @no_huge_pages()
