@@ -32,6 +32,7 @@ import scipy.sparse as sp
 
 from .boundary import BoundaryConditions
 from .inverse_model import InverseModel
+from .kept import keep_newest
 from .structured import BlockStructure
 
 
@@ -57,9 +58,7 @@ def _keep(cache: dict, key, arrays: tuple, entries: int) -> None:
         if isinstance(a, np.ndarray):
             a.flags.writeable = False
     if entries <= STRUCTURE_CACHE_MAX_NNZ:
-        cache[key] = arrays
-        while len(cache) > STRUCTURE_CACHE_SIZE:
-            cache.pop(next(iter(cache)))
+        keep_newest(cache, key, arrays, STRUCTURE_CACHE_SIZE)
 
 
 def collocation_entries(h: float, n: int):

@@ -80,6 +80,7 @@ from scipy.linalg.blas import dtrmm, dtrsm
 from scipy.linalg.lapack import dgetrf, dlaswp, dtrtrs
 
 from ..errors import SingularInverseError
+from .kept import keep_newest
 from .runtime import no_huge_pages, single_blas_thread
 
 #: growth factor (largest |entry| of the factors over the largest of the row-scaled
@@ -197,10 +198,8 @@ class BlockStructure:
             dest, self._outside = hit[2], hit[3]
         else:
             dest = self._destinations(indices, indptr)
-            _DEST_CACHE.pop(key, None)
-            _DEST_CACHE[key] = (indices.copy(), indptr.copy(), dest, self._outside)
-            while len(_DEST_CACHE) > DEST_CACHE_SIZE:
-                _DEST_CACHE.pop(next(iter(_DEST_CACHE)))
+            keep_newest(_DEST_CACHE, key, (indices.copy(), indptr.copy(), dest, self._outside),
+                        DEST_CACHE_SIZE)
         self._cache = (indices, indptr, dest)
         return dest
 

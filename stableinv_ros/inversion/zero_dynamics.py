@@ -34,6 +34,7 @@ import scipy.linalg as sla
 
 from ..errors import SingularInverseError, UnresolvedZeroDynamicsError
 from .inverse_model import InverseModel
+from .kept import keep_newest
 from .runtime import single_blas_thread
 
 
@@ -325,9 +326,7 @@ def zero_dynamics(inv: InverseModel, z_eq, hyperbolic_tol: float = 1e-6) -> Zero
         for a in vars(zd).values():
             if isinstance(a, np.ndarray):
                 a.flags.writeable = False
-    _ZERO_DYNAMICS_CACHE[key] = zd
-    while len(_ZERO_DYNAMICS_CACHE) > ZERO_DYNAMICS_CACHE_SIZE:
-        _ZERO_DYNAMICS_CACHE.pop(next(iter(_ZERO_DYNAMICS_CACHE)))
+    keep_newest(_ZERO_DYNAMICS_CACHE, key, zd, ZERO_DYNAMICS_CACHE_SIZE)
     return zd
 
 
