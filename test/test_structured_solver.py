@@ -158,14 +158,13 @@ def test_the_block_buffer_is_freed_before_the_staircase(monkeypatch):
         assert np.array_equal(lu.solve(b, trans), kept.solve(b, trans))
 
 
-#: u_ffw agreement of the two solvers. The eigenspace ('original') conditions on the
-#: ANCF arm give a row-scaled Jacobian with a condition estimate ~9e15 (both factors
-#: agree on it): its discrete solution is determined only to ~1e-8 relative, and two
-#: backward-stable LU orderings differ by that much (also with tol = 1e-12). There the
-#: last Newton corrections (1e-8 .. 4e-8) are that round-off, so whether one more chord
-#: step is taken is a coin flip of the last bits: the iteration counts may differ by 1.
-U_TOL = {'ancf2-original': 1e-7}
-ITERATION_SLACK = {'ancf2-original': 1}
+#: u_ffw agreement of the two solvers. While the eigenspace ('original') rows on the
+#: ANCF arm came from the continuous zero dynamics the row-scaled Jacobian had a
+#: condition estimate ~9e15, its solution was determined only to ~1e-8 and this case
+#: needed 1e-7 and one iteration of slack; with the grid's own rows
+#: (discrete_dichotomy) it needs neither.
+U_TOL: dict = {}
+ITERATION_SLACK: dict = {}
 
 
 @pytest.mark.parametrize('case', ['two_arm-approx', 'two_arm-original', 'ancf2-approx',

@@ -156,8 +156,14 @@ def _pinned_rows(inv: InverseModel, indices, x_eq, where):
 
 def build_boundary_conditions(inv: InverseModel, zd: ZeroDynamics, kind: str, T0, Tf,
                               select_start=None, select_end=None,
-                              zd_end: ZeroDynamics | None = None) -> BoundaryConditions:
+                              zd_end: ZeroDynamics | None = None,
+                              dichotomy=None) -> BoundaryConditions:
     """Boundary rows for the formulation of ``inv`` (see README "Boundary conditions").
+
+    ``dichotomy``: (start, end) ``discrete_dichotomy.DiscreteDichotomy`` of the rests at
+    T0 and Tf. Given, the original conditions are the discrete ones: its rows alone at
+    each end (the position-level formulation, whose interval map has modes the continuous
+    zero dynamics lack; README "Boundary conditions on the grid").
 
     ``zd`` are the zero dynamics at the rest at z_d(T0), ``zd_end`` those at the rest
     at z_d(Tf) (default: the same; they differ where the rest shape depends on the
@@ -172,6 +178,8 @@ def build_boundary_conditions(inv: InverseModel, zd: ZeroDynamics, kind: str, T0
     """
     z0, zf = inv.z_d(np.array([T0]))[0], inv.z_d(np.array([Tf]))[0]
     x0_eq, xf_eq = inv.equilibrium_point(z0), inv.equilibrium_point(zf)
+    if kind == 'original' and dichotomy is not None:
+        return _discrete_eigenspace_rows(*dichotomy, zd)
     bc = BoundaryConditions(kind=kind)
     if inv.level == 'acceleration':
         bc.start += [ServoConsistency(inv, T0, 'position'), ServoConsistency(inv, T0, 'velocity')]
@@ -219,4 +227,24 @@ def build_boundary_conditions(inv: InverseModel, zd: ZeroDynamics, kind: str, T0
                           'unstable_rows_Tf': int(zd.unstable.sum())}
     else:
         raise ParameterError(f"bc must be 'approx' or 'original', got {kind!r}")
+    return bc
+
+
+def _discrete_eigenspace_rows(start, end, zd: ZeroDynamics) -> BoundaryConditions:
+    """Paper eqs. 21-22 on the grid: at T0 no component on the interval map's
+    non-growing modes, at Tf none on its growing ones (``discrete_dichotomy``)."""
+    if start.growing != end.growing:
+        raise SingularInverseError(
+            'the discretised inverse model has different numbers of growing modes at the '
+            f'start and end rest states ({start.growing} and {end.growing}): the eigenspace '
+            "boundary conditions do not fit; use bc='approx'")
+    k0 = start.rows_start.shape[0]
+    bc = BoundaryConditions(kind='original')
+    bc.start.append(LinearRows(start.rows_start, start.x_eq,
+                               [f'non-growing{i}(T0)' for i in range(k0)]))
+    bc.end.append(LinearRows(end.rows_end, end.x_eq,
+                             [f'growing{i}(Tf)' for i in range(end.growing)]))
+    bc.description = {'rows_T0': k0, 'growing_rows_Tf': end.growing,
+                      'unstable_zero_dynamics': int(zd.unstable.sum()) if zd is not None else None,
+                      'centre_band': 'interval map |rho| within 1e-3 of 1: T0'}
     return bc

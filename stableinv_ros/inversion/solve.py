@@ -43,6 +43,7 @@ from .runtime import keep_freed_memory, no_huge_pages, single_blas_thread
 from .checks import (INPUT_FLOOR, check_memory, check_rate_bound,  # noqa: F401
                      check_regular, check_smooth, explain_divergence)
 from .collocation import Discretisation, SimpsonGrid
+from .discrete_dichotomy import discrete_dichotomy
 from .guesses import (COARSE_ELEMENTS, GUESSES, GuessNotUsed, coarse_first,  # noqa: F401
                       initial_guess, quasi_static_first)
 from .inverse_model import InverseModel
@@ -144,11 +145,17 @@ def prepare(problem: Problem):
         Tf = T0 + K * h
         post = Tf - z_d.tf
     grid = SimpsonGrid(T0, Tf, K)
+    dichotomy = None
+    if problem.bc == 'original' and level == 'position':
+        # the grid's own modes (README "Boundary conditions on the grid")
+        dichotomy = (discrete_dichotomy(inv, grid.h, z_d(np.array([T0]))[0]),
+                     discrete_dichotomy(inv, grid.h, z_d(np.array([Tf]))[0]))
     bc = build_boundary_conditions(inv, zd, problem.bc, T0, Tf,
                                    problem.select_start if problem.select_start is not None
                                    else d['select_start'],
                                    problem.select_end if problem.select_end is not None
-                                   else d['select_end'], zd_end=zd_end)
+                                   else d['select_end'], zd_end=zd_end,
+                                   dichotomy=dichotomy)
     info = {'pre': pre, 'post': post, 'T0': T0, 'Tf': Tf, 'step': grid.h, 'intervals': K,
             'level': level, 'bc': problem.bc, 'bc_rows': bc.description,
             'zero_dynamics': zd_info, 'zero_dynamics_end': zd_end_info}
