@@ -689,9 +689,11 @@ def test_coarser_meshes_start_from_the_quasi_static_guess_unless_it_deflects_too
     (note,) = fast.meta['guesses_not_used']
     assert 'deflects the arm by 0.44' in note
     assert f'more than {QUASI_STATIC_MAX_DEFLECTION * 1.0:g} m' in note
-    # the eigenspace conditions and the 2-element coarse problem are not affected
+    # the eigenspace conditions start there too (their rows come from the grid's modes,
+    # no continuation from the approximated solution): N = 2 with one factorisation
     orig = solve(Problem(model=AncfManipulator(elements=2), z_d=Z_D, bc='original'))
-    assert orig.meta['attempts'][-1].startswith('rigid')
+    assert orig.meta['attempts'] == ['quasi-static: converged']
+    assert orig.meta['newton']['factorisations'] == 1
 
 
 def test_a_failed_quasi_static_start_falls_back_to_the_rigid_motion(monkeypatch):

@@ -158,3 +158,31 @@ def test_eigenspace_conditions_solve_where_they_failed(N, kw):
     d = np.abs(orig.u[inside, 0] - ua).max() / np.abs(ua).max()
     print(f'\nN = {N} {kw}: u_ffw original vs approx {d:.1e}')
     assert d < 1e-3
+
+
+def test_eigenspace_conditions_start_from_the_guesses_of_approx():
+    """With the grid's rows the eigenspace problem needs no continuation from the
+    approximated solution (which it had with the singular rows): N = 4 starts from the
+    quasi-static guess and takes one factorisation (0.47 s and 2 before, 0.21 s now)."""
+    res = solve(Problem(AncfManipulator(elements=4), Z_D, bc='original'))
+    assert res.meta['continuation'] is None or res.meta['continuation'].get('from') != 'approx'
+    assert res.meta['attempts'] == ['quasi-static: converged']
+    assert res.meta['newton']['factorisations'] == 1
+
+
+def test_stiffness_proportional_damping_inverts_with_the_eigenspace_conditions():
+    """rayleigh_beta = 1e-4 s (relative degree 3): the approximated conditions end in
+    zig-zag solutions (u_ffw up to 13 rad/s at T0) and the error says to try
+    bc='original'; the eigenspace conditions invert it, and the u_ffw tracks on the
+    inverse model's own mesh to 0.0023 deg (rigid input: 6.5 deg on 10 elements)."""
+    from stableinv_ros.errors import ConvergenceError
+    from stableinv_ros.inversion.evaluate import simulate_feedforward
+    arm = lambda: AncfManipulator(elements=4, beta_K=1e-4)  # noqa: E731
+    with pytest.raises(ConvergenceError, match="bc='original'"):
+        solve(Problem(arm(), Z_D, bc='approx'))
+    res = solve(Problem(arm(), Z_D, bc='original'))
+    assert res.meta['newton']['reason'] == 'converged'
+    assert np.abs(res.u).max() == pytest.approx(0.8813, abs=1e-3)
+    _, tr = simulate_feedforward(res, arm())
+    print(f'\nrayleigh_beta 1e-4, own mesh: max |z - z_d| {tr.max_abs_error_deg:.4f} deg')
+    assert tr.max_abs_error_deg < 0.01

@@ -95,13 +95,13 @@ def quasi_static(inv: InverseModel, t: np.ndarray, X: np.ndarray,
 
 def quasi_static_first(problem: Problem) -> bool:
     """True where guess='auto' starts from the quasi-static guess: models that offer it,
-    below COARSE_FIRST_MIN elements, the approximated conditions at the position level
-    (the eigenspace conditions start from the approximated solution, whose own solve
-    starts here)."""
+    below COARSE_FIRST_MIN elements, at the position level (both kinds of boundary
+    conditions: the eigenspace rows come from the grid's modes there, and from this
+    guess N = 4 needs one factorisation)."""
     model = problem.model
     level = problem.level or problem.defaults()['level']
     return ('quasi-static' in getattr(model, 'initial_guesses', ())
-            and not coarse_first(model) and problem.bc == 'approx' and level == 'position')
+            and not coarse_first(model) and level == 'position')
 
 
 def coarse_first(model) -> bool:

@@ -236,6 +236,7 @@ def solve(problem: Problem) -> Result:
                         if rest else '')
                 msg = (f'{exc}.{note}' if len(errors) == 1 else
                        'stable inversion failed:\n  ' + '\n  '.join(errors) + '.' + note)
+                msg += _zigzag_hint(problem, errors)
                 raise DivergenceError(msg, exc.history, exc.last, reason=exc.reason,
                                       report=exc.report, infeasible=True,
                                       attempts=errors) from None
@@ -253,7 +254,20 @@ def solve(problem: Problem) -> Result:
         except StopIteration:
             break
     raise ConvergenceError('stable inversion failed from every initial guess:\n  '
-                           + '\n  '.join(errors))
+                           + '\n  '.join(errors) + _zigzag_hint(problem, errors))
+
+
+def _zigzag_hint(problem: Problem, errors) -> str:
+    """Advice where the approximated conditions met spurious zig-zag solutions at the
+    position level: the eigenspace conditions fix the grid's own modes (e.g. the ANCF
+    arm with rayleigh_beta >= 1e-4, README "Boundary conditions on the grid")."""
+    level = problem.level or problem.defaults()['level']
+    if problem.bc != 'approx' or level != 'position' \
+            or not any('spurious solution' in e for e in errors):
+        return ''
+    return ("\n  With bc='approx' (positions pinned) the grid's zig-zag modes are not all "
+            "fixed for this arm; bc='original' takes the boundary rows from the grid's own "
+            'modes and may solve it.')
 
 
 def _solve(problem: Problem) -> Result:
@@ -288,7 +302,11 @@ def _attempt(problem: Problem) -> Result:
     continuation = None
     if problem.initial_guess is not None:
         X0 = np.asarray(problem.initial_guess, dtype=float).ravel()
-    elif problem.bc == 'original' and (np.any(zd.centre) or zd.relative_degree > 2):
+    elif (problem.bc == 'original' and inv.level != 'position'
+          and (np.any(zd.centre) or zd.relative_degree > 2)):
+        # (the position level takes its eigenspace rows from the grid's modes and starts
+        # from the guesses of 'auto' like approx: the continuation below was there for
+        # rows from the continuous zero dynamics, which made that system singular)
         # Continuation: the approximated problem on the same grid converges from
         # the rigid motion; its solution starts the eigenspace problem, which from
         # the rigid motion stalls on the ANCF arm for some horizons (README).
