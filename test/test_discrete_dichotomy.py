@@ -186,3 +186,22 @@ def test_stiffness_proportional_damping_inverts_with_the_eigenspace_conditions()
     _, tr = simulate_feedforward(res, arm())
     print(f'\nrayleigh_beta 1e-4, own mesh: max |z - z_d| {tr.max_abs_error_deg:.4f} deg')
     assert tr.max_abs_error_deg < 0.01
+
+
+def test_eigenspace_conditions_make_u_ffw_independent_of_the_horizon():
+    """With the grid's rows the pre- and post-actuation are exact up to e^(-2 lambda dT):
+    N = 4, u_ffw on [t0, tf] with dT = 0.36 s (automatic) and 1.0 s agrees to 1e-11 of
+    its peak. The approximated conditions pin the vibrations at both ends, and their
+    u_ffw moves by 3e-3 between the same horizons (measured)."""
+    def u_inside(bc, dT=-1.0):
+        r = solve(Problem(AncfManipulator(elements=4), Z_D, bc=bc, pre=dT, post=dT))
+        t = np.linspace(0.0, 1.0, 101)
+        return np.interp(t, r.t, r.u[:, 0])
+    changes = {}
+    for bc in ('original', 'approx'):
+        a, b = u_inside(bc), u_inside(bc, 1.0)
+        changes[bc] = np.abs(a - b).max() / np.abs(a).max()
+    print(f"\nu_ffw, dT 0.36 -> 1.0 s: original {changes['original']:.1e}, "
+          f"approx {changes['approx']:.1e}")
+    assert changes['original'] < 1e-9
+    assert changes['approx'] > 1e-4
