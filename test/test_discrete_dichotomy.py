@@ -205,3 +205,21 @@ def test_eigenspace_conditions_make_u_ffw_independent_of_the_horizon():
           f"approx {changes['approx']:.1e}")
     assert changes['original'] < 1e-9
     assert changes['approx'] > 1e-4
+
+
+def test_dichotomy_is_kept_per_step_and_rest_jacobian():
+    """Another model object of the same arm gets the kept rows (the solver node's later
+    requests); another step or another stiffness its own, equal to a fresh computation."""
+    from stableinv_ros.inversion import discrete_dichotomy as dd_module
+    a = discrete_dichotomy(inverse_model(2), 0.01, 0.0)
+    b = discrete_dichotomy(inverse_model(2), 0.01, 0.0)
+    assert b is a
+    other_step = discrete_dichotomy(inverse_model(2), 0.02, 0.0)
+    stiffer = discrete_dichotomy(inverse_model(2, E=2.4e7), 0.01, 0.0)
+    assert other_step is not a and stiffer is not a
+    dd_module._DICHOTOMY_CACHE.clear()
+    fresh = discrete_dichotomy(inverse_model(2), 0.01, 0.0)
+    assert fresh is not a
+    np.testing.assert_array_equal(fresh.rows_start, a.rows_start)
+    np.testing.assert_array_equal(fresh.rows_end, a.rows_end)
+    assert not a.rows_start.flags.writeable

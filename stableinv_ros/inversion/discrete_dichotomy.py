@@ -104,14 +104,17 @@ def _real_span(vectors: np.ndarray, k: int) -> np.ndarray:
 def discrete_dichotomy(inv: InverseModel, step: float, z_eq) -> DiscreteDichotomy:
     """Boundary rows from the interval map at rest with output z_eq (module docstring).
 
-    Kept for the last DICHOTOMY_CACHE_SIZE (step, point Jacobian at rest) pairs.
+    Kept for the last DICHOTOMY_CACHE_SIZE (step, level, point Jacobian at rest)
+    keys: with the collocation constants of the step, the point Jacobian at rest fixes
+    the interval's rows (the solver node's later requests skip N = 10's 0.1 s).
     Raises SingularInverseError if the rows do not separate (no clear dichotomy)."""
     x_eq = inv.equilibrium_point(z_eq)
-    F, E, P = interval_pencil(inv, step, x_eq)
-    key = (float(step), F.tobytes(), E.tobytes(), P.tobytes())
+    pj = inv.jacobian(np.zeros(1), x_eq[None, :])
+    key = (float(step), inv.level, inv.n, inv.p, x_eq.tobytes(),
+           tuple(np.ascontiguousarray(a).tobytes() for a in vars(pj).values()))
     hit = _DICHOTOMY_CACHE.pop(key, None)
     if hit is None:
-        hit = _dichotomy_of(inv, F, E, P, x_eq)
+        hit = _dichotomy_of(inv, *interval_pencil(inv, step, x_eq), x_eq)
     keep_newest(_DICHOTOMY_CACHE, key, hit, DICHOTOMY_CACHE_SIZE)
     return hit
 
