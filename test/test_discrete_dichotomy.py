@@ -223,3 +223,32 @@ def test_dichotomy_is_kept_per_step_and_rest_jacobian():
     np.testing.assert_array_equal(fresh.rows_start, a.rows_start)
     np.testing.assert_array_equal(fresh.rows_end, a.rows_end)
     assert not a.rows_start.flags.writeable
+
+
+def test_grid_rows_on_the_two_link_arm_against_solve_bvp(monkeypatch):
+    """An independent check of the construction at the acceleration level: on the
+    two-link arm (where solve uses the continuous rows) the grid's rows give the same
+    error against solve_bvp on the hand-derived internal dynamics (7.2e-8 rad at
+    h = 0.01 s) and u_ffw within 1e-6 of the continuous rows' (measured 1.5e-7)."""
+    import stableinv_ros.inversion.solve as S
+    from stableinv_ros.models.two_arm import TwoArm
+    from stableinv_ros.reference.two_arm_internal import TwoArmInternalDynamics
+    fine = TwoArmInternalDynamics(Z_D).solve(-0.5, 1.5, tol=1e-10, nodes=2001, max_nodes=10 ** 6)
+    problem = Problem(TwoArm(), Z_D, pre=0.5, post=0.5, step=0.01, bc='original')
+    cont = solve(problem)
+    prepare_continuous = S.prepare
+
+    def prepare_with_grid_rows(p):
+        inv, zd, grid, bc, info = prepare_continuous(p)
+        ends = (discrete_dichotomy(inv, grid.h, Z_D(np.array([grid.T0]))[0]),
+                discrete_dichotomy(inv, grid.h, Z_D(np.array([grid.Tf]))[0]))
+        bc = build_boundary_conditions(inv, zd, 'original', grid.T0, grid.Tf, dichotomy=ends)
+        return inv, zd, grid, bc, {**info, 'bc_rows': bc.description}
+    monkeypatch.setattr(S, 'prepare', prepare_with_grid_rows)
+    grid_rows = solve(problem)
+    assert grid_rows.meta['bc_rows']['growing_rows_Tf'] == 1     # lambda_u = 21.9 1/s
+    err = lambda r: np.abs(r.q[:, 1] - fine.sol(r.t)[0]).max()  # noqa: E731
+    print(f'\ntwo-link vs solve_bvp: continuous rows {err(cont):.2e}, grid rows '
+          f'{err(grid_rows):.2e} rad')
+    assert err(grid_rows) < 8e-8 and abs(err(grid_rows) - err(cont)) < 1e-9
+    assert np.abs(grid_rows.u - cont.u).max() < 1e-6 * np.abs(cont.u).max()
