@@ -9,7 +9,9 @@ interval, with its midpoint eliminated, are a linear recurrence of the node stat
 
 whose multipliers rho (y_{i+1} = rho y_i) split into growing (|rho| > 1) and the rest.
 The discrete problem is well conditioned when the T0 rows fix every non-growing mode and
-the Tf rows every growing one (a discrete dichotomy). With the position-level servo
+the Tf rows every growing one (a discrete dichotomy; de Hoog & Mattheij 1987, and
+Ascher, Mattheij & Russell, Numerical Solution of BVPs for ODEs, on dichotomy and
+conditioning). With the position-level servo
 constraint the modes of the recurrence are not those of the continuous zero dynamics:
 the discretisation adds spurious hyperbolic modes (ANCF N = 2 ... 10, h = 0.01 s: 4 or
 6, among them two zig-zags, rho < 0) and puts the fast continuous ones (Re lambda h > 1,
@@ -126,8 +128,10 @@ def _dichotomy_of(inv, F, E, P, x_eq) -> DiscreteDichotomy:
     reordered QZ form (whose swaps LAPACK refuses for some steps)."""
     n, nx = inv.n, inv.nx
     rho, vl, vr = sla.eig(-F, E, left=True, right=True)
-    with np.errstate(invalid='ignore'):
-        grows = ~(np.abs(rho) <= 1.0 + DISCRETE_CENTRE_BAND)       # inf and nan grow
+    if np.any(np.isnan(rho)):
+        raise SingularInverseError('the interval map at rest is a singular pencil (an '
+                                   "undetermined mode); use bc='approx'")
+    grows = ~(np.abs(rho) <= 1.0 + DISCRETE_CENTRE_BAND)           # inf grows
     k = int(np.count_nonzero(grows))
     if k > 2 * n:
         raise SingularInverseError(f'the interval map at rest has {k} growing modes, more '
