@@ -252,3 +252,12 @@ def test_grid_rows_on_the_two_link_arm_against_solve_bvp(monkeypatch):
           f'{err(grid_rows):.2e} rad')
     assert err(grid_rows) < 8e-8 and abs(err(grid_rows) - err(cont)) < 1e-9
     assert np.abs(grid_rows.u - cont.u).max() < 1e-6 * np.abs(cont.u).max()
+
+
+def test_cli_says_where_the_eigenspace_rows_come_from(tmp_path, capsys):
+    from stableinv_ros.cli import main as cli_main
+    rc = cli_main(['solve', 'ancf', '--elements', '2', '--bc', 'original',
+                   '--out', str(tmp_path / 'r.npz')])
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert "eigenspace rows from the grid's modes: 6 growing fixed at Tf, 30 rows at T0" in out

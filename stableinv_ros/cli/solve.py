@@ -55,6 +55,7 @@ def summary(res) -> dict:
         'condition_estimate': m.get('condition_estimate'),
         'max_abs_u': float(np.abs(res.u).max()),
         'max_abs_servo_error_rad': float(np.abs(res.z - res.z_d).max()),
+        'bc_rows': m.get('bc_rows'),
     }
 
 
@@ -88,6 +89,11 @@ def run(args) -> int:
         else:
             print('  zero dynamics: not resolved in double precision; not needed by '
                   'bc=approx with pre and post given')
+        rows = s['bc_rows'] or {}
+        if 'growing_rows_Tf' in rows:
+            print(f"  eigenspace rows from the grid's modes: {rows['growing_rows_Tf']} growing "
+                  f"fixed at Tf, {rows['rows_T0']} rows at T0 (README \"Boundary conditions "
+                  'on the grid")')
         err, xtol = s['newton_error_estimate'], s['newton_xtol']
         floor = err is not None and xtol is not None and err > xtol
         print(f"  Newton: {s['newton_iterations']} iterations "
