@@ -73,10 +73,17 @@ def ancf_part(out: Path):
                     sim4 = sim
         if n_inv == 4:
             res4 = res
+    # the eigenspace conditions, rows from the grid's modes (README "Boundary conditions
+    # on the grid"): the same tracking, and u_ffw independent of the horizon
+    t = time.perf_counter()
+    orig = solve(Problem(AncfManipulator(elements=4), z_d, step=0.01, bc='original'))
+    t_orig = time.perf_counter() - t
+    _, otrk = simulate_feedforward(orig, plant10)
+    rows.insert(3, ('u_ffw (N=4,orig)', 10, 'simpson, all 200 Hz', otrk, t_orig))
     rig, rtrk = simulate_rigid(z_d, plant10, t_start=res4.t[0])
     rows.append(('u_rigid = z_d\'', 10, 'linear, 1 kHz', rtrk, 0.0))
-    print('ANCF arm (paper Sec. 4.2): 0 -> 30 deg in 1 s, h = 0.01 s, approximated BCs, '
-          f"automatic dT = {res4.meta['pre']:.2f} s")
+    print('ANCF arm (paper Sec. 4.2): 0 -> 30 deg in 1 s, h = 0.01 s, approximated BCs '
+          f"(orig: the eigenspace BCs), automatic dT = {res4.meta['pre']:.2f} s")
     print(f"  {'input':<16s} {'plant N':>7s} {'u(t) between samples':>22s} "
           f"{'max|z-z_d| [deg]':>17s} {'after tf [deg]':>15s} {'solve [s]':>10s}")
     for name, n_plant, interp, trk, ts in rows:
