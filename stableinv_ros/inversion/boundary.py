@@ -43,9 +43,11 @@ class ServoConsistency:
         if self.level == 'position':
             c, s = model.constraints(q)[0], model.output(q)[0] - self._ref
         else:
-            zero = np.zeros_like(v)
-            c = model.constraint_acceleration(q, zero, v)[0][0]  # = C(q) v
-            s = model.output_acceleration(q, zero, v)[0][0] - self._ref
+            # C(q) v and H(q) v: the acceleration terms at v -> 0, w -> v, without their
+            # Jacobians (a residual is asked for at every Newton trial)
+            c = model.constraint_jacobian(q)[0] @ v[0] if self.include_geometric \
+                else np.zeros(0)
+            s = model.output_jacobian(q)[0] @ v[0] - self._ref
         return np.concatenate([c, s]) if self.include_geometric else s
 
     def jacobian(self, x):

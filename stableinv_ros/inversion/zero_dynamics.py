@@ -78,8 +78,8 @@ class ZeroDynamics:
     #: and |Re lambda| below this fraction of |lambda| (a mode with a damping ratio
     #: below it is a centre mode: round-off of the stiff fine-mesh spectra)
     relative_tol: float = 0.0
-    #: ``annihilator`` rows already computed, by ``keep``
-    _annihilators: dict = field(default_factory=dict, repr=False, compare=False)
+    #: results computed once: ``annihilator`` rows by ``keep``, and 'summary'
+    _kept: dict = field(default_factory=dict, repr=False, compare=False)
 
     def _band(self, ev):
         return np.maximum(self.hyperbolic_tol, self.relative_tol * np.abs(ev))
@@ -141,7 +141,7 @@ class ZeroDynamics:
         orthonormal columns give the rows (no eigenvectors: robust when they are
         nearly parallel). Paper eqs. 21-22 in the servo-constraint coordinates.
         """
-        hit = self._annihilators.get(keep)
+        hit = self._kept.get(keep)
         if hit is not None:
             return hit
         band = lambda re, im: self._band(np.hypot(re, im))  # noqa: E731
@@ -154,10 +154,19 @@ class ZeroDynamics:
         _, Q, k = sla.schur(self.A_z, output='real', sort=select)
         rows = Q[:, k:].T @ self.to_z
         rows.flags.writeable = False
-        self._annihilators[keep] = rows
+        self._kept[keep] = rows
         return rows
 
     def summary(self) -> dict:
+        """Counts, rates and eigenvalues for meta (a new dict each call, computed once:
+        the object is shared read-only by the cache)."""
+        kept = self._kept.get('summary')
+        if kept is None:
+            kept = self._kept['summary'] = self._summary()
+        return {**kept, 'eigenvalues_real': list(kept['eigenvalues_real']),
+                'eigenvalues_imag': list(kept['eigenvalues_imag'])}
+
+    def _summary(self) -> dict:
         ev = self.eigenvalues
         re = ev.real
         return {'resolved': True, 'relative_degree': self.relative_degree,
