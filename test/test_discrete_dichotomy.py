@@ -18,7 +18,6 @@ import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from stableinv_ros.inversion.boundary import build_boundary_conditions
 from stableinv_ros.inversion.collocation import Discretisation
 from stableinv_ros.inversion.discrete_dichotomy import (DISCRETE_CENTRE_BAND,
                                                          discrete_dichotomy, interval_pencil)
@@ -122,6 +121,26 @@ def smallest_singular_value(disc, X):
     return 1.0 / np.sqrt(nz)
 
 
+def continuous_eigenspace_rows(inv, zd, grid):
+    """The rows the position level had before the grid's: velocity consistency at both
+    ends, the continuous eigenspace annihilators, and the linearised hidden servo rows
+    (z'', z''') at Tf."""
+    from stableinv_ros.inversion.boundary import (BoundaryConditions, LinearRows,
+                                                 ServoConsistency)
+    n, nx = inv.n, inv.nx
+
+    def rows(R):
+        out = np.zeros((R.shape[0], nx))
+        out[:, :2 * n] = R
+        return out
+    x0, xf = (inv.equilibrium_point(Z_D(np.array([t]))[0]) for t in (grid.T0, grid.Tf))
+    return BoundaryConditions(
+        start=[ServoConsistency(inv, grid.T0, 'velocity'),
+               LinearRows(rows(zd.annihilator('unstable')), x0)],
+        end=[ServoConsistency(inv, grid.Tf, 'velocity'), LinearRows(rows(zd.hidden_rows), xf),
+             LinearRows(rows(zd.annihilator('stable+centre')), xf)], kind='original')
+
+
 def test_continuous_eigenspace_rows_are_singular_on_the_grid_and_the_grid_rows_are_not():
     """N = 2, h = 0.01 s at the solution: with the rows from the continuous eigenspaces
     (and the hidden rows) the Jacobian is singular to round-off (smallest singular value
@@ -132,7 +151,7 @@ def test_continuous_eigenspace_rows_are_singular_on_the_grid_and_the_grid_rows_a
     r = solve(problem)
     X = np.concatenate([r.q, r.v, r.extras['w'], r.extras['lam'], r.extras['effort']],
                        axis=1).ravel()
-    continuous = build_boundary_conditions(inv, zd, 'original', grid.T0, grid.Tf)
+    continuous = continuous_eigenspace_rows(inv, zd, grid)
     s_cont = smallest_singular_value(Discretisation(inv, grid, continuous), X)
     s_grid = smallest_singular_value(Discretisation(inv, grid, bc), X)
     print(f'\nsmallest singular value: continuous rows {s_cont:.1e}, grid rows {s_grid:.1e}')
@@ -240,9 +259,10 @@ def test_grid_rows_on_the_two_link_arm_against_solve_bvp(monkeypatch):
 
     def prepare_with_grid_rows(p):
         inv, zd, grid, bc, info = prepare_continuous(p)
-        ends = (discrete_dichotomy(inv, grid.h, Z_D(np.array([grid.T0]))[0]),
-                discrete_dichotomy(inv, grid.h, Z_D(np.array([grid.Tf]))[0]))
-        bc = build_boundary_conditions(inv, zd, 'original', grid.T0, grid.Tf, dichotomy=ends)
+        from stableinv_ros.inversion.boundary import _discrete_eigenspace_rows
+        bc = _discrete_eigenspace_rows(
+            discrete_dichotomy(inv, grid.h, Z_D(np.array([grid.T0]))[0]),
+            discrete_dichotomy(inv, grid.h, Z_D(np.array([grid.Tf]))[0]), zd)
         return inv, zd, grid, bc, {**info, 'bc_rows': bc.description}
     monkeypatch.setattr(S, 'prepare', prepare_with_grid_rows)
     grid_rows = solve(problem)

@@ -159,13 +159,8 @@ def _pinned_rows(inv: InverseModel, indices, x_eq, where):
 def build_boundary_conditions(inv: InverseModel, zd: ZeroDynamics, kind: str, T0, Tf,
                               select_start=None, select_end=None,
                               zd_end: ZeroDynamics | None = None,
-                              dichotomy=None) -> BoundaryConditions:
+                              step: float | None = None) -> BoundaryConditions:
     """Boundary rows for the formulation of ``inv`` (see README "Boundary conditions").
-
-    ``dichotomy``: (start, end) ``discrete_dichotomy.DiscreteDichotomy`` of the rests at
-    T0 and Tf. Given, the original conditions are the discrete ones: its rows alone at
-    each end (the position-level formulation, whose interval map has modes the continuous
-    zero dynamics lack; README "Boundary conditions on the grid").
 
     ``zd`` are the zero dynamics at the rest at z_d(T0), ``zd_end`` those at the rest
     at z_d(Tf) (default: the same; they differ where the rest shape depends on the
@@ -174,14 +169,22 @@ def build_boundary_conditions(inv: InverseModel, zd: ZeroDynamics, kind: str, T0
 
     Acceleration level (index 1): position and velocity levels of all algebraic
     constraints at T0 (consistency), plus 2f - r dynamic rows.
-    Position level at the nodes: the velocity level of all algebraic constraints
-    at both ends (the Simpson scheme imposes it only on interval averages), plus
-    the dynamic rows.
+    Position level at the nodes: approximated, the velocity level of all algebraic
+    constraints at both ends (the Simpson scheme imposes it only on interval averages)
+    plus the pinned states; original, the rows of the grid's own modes
+    (``discrete_dichotomy``, which needs the ``step``; README "Boundary conditions on
+    the grid"): its interval map has modes the continuous zero dynamics lack.
     """
+    if kind not in ('approx', 'original'):
+        raise ParameterError(f"bc must be 'approx' or 'original', got {kind!r}")
     z0, zf = inv.z_d(np.array([T0]))[0], inv.z_d(np.array([Tf]))[0]
+    if kind == 'original' and inv.level == 'position':
+        from .discrete_dichotomy import discrete_dichotomy   # it builds on this module
+        if step is None:
+            raise ValueError('the eigenspace conditions at the position level need the step')
+        return _discrete_eigenspace_rows(discrete_dichotomy(inv, step, z0),
+                                         discrete_dichotomy(inv, step, zf), zd)
     x0_eq, xf_eq = inv.equilibrium_point(z0), inv.equilibrium_point(zf)
-    if kind == 'original' and dichotomy is not None:
-        return _discrete_eigenspace_rows(*dichotomy, zd)
     bc = BoundaryConditions(kind=kind)
     if inv.level == 'acceleration':
         bc.start += [ServoConsistency(inv, T0, 'position'), ServoConsistency(inv, T0, 'velocity')]
@@ -196,39 +199,30 @@ def build_boundary_conditions(inv: InverseModel, zd: ZeroDynamics, kind: str, T0
         bc.start.append(_pinned_rows(inv, select_start, x0_eq, 'T0'))
         bc.end.append(_pinned_rows(inv, select_end, xf_eq, 'Tf'))
         bc.description = {'pinned_T0': bc.start[-1].names, 'pinned_Tf': bc.end[-1].names}
-    elif kind == 'original':
-        zf_dyn = zd if zd_end is None else zd_end
-        if (int(zf_dyn.unstable.sum()), zf_dyn.hidden_rows.shape[0]) != \
-                (int(zd.unstable.sum()), zd.hidden_rows.shape[0]):
-            raise SingularInverseError(
-                'the zero dynamics at the start and end rest states have different numbers '
-                f'of unstable eigenvalues ({int(zd.unstable.sum())} and '
-                f'{int(zf_dyn.unstable.sum())}): the eigenspace boundary conditions do not '
-                "fit; use bc='approx'")
-        # Start on the unstable eigenspace: no stable component at T0 (eq. 21);
-        # end on the stable eigenspace: no unstable component at Tf (eq. 22).
-        # Centre modes (undamped ANCF arm): the eigenspace conditions do not fix
-        # them; we give them to T0 (at rest before the motion, causal), so the
-        # motion excites them and they ring on after Tf (README "Centre modes").
-        R0 = np.zeros((int((zd.stable | zd.centre).sum()), inv.nx))
-        R0[:, :2 * inv.n] = zd.annihilator('unstable')
-        bc.start.append(LinearRows(R0, x0_eq))
-        if zf_dyn.hidden_rows.shape[0]:
-            # Relative degree > 2: the linearised z'', ..., z^(r-1) = 0 complete the
-            # count. At Tf: imposed at T0 instead (beside the stable and centre
-            # rows) Newton stalls at a scaled residual ~1e-3 on the 4-element arm.
-            R = np.zeros((zf_dyn.hidden_rows.shape[0], inv.nx))
-            R[:, :2 * inv.n] = zf_dyn.hidden_rows
-            bc.end.append(LinearRows(R, xf_eq))
-        Rf = np.zeros((int(zf_dyn.unstable.sum()), inv.nx))
-        Rf[:, :2 * inv.n] = zf_dyn.annihilator('stable+centre')
-        bc.end.append(LinearRows(Rf, xf_eq))
-        bc.description = {'stable_rows_T0': int(zd.stable.sum()),
-                          'centre_rows_T0': int(zd.centre.sum()),
-                          'hidden_rows_Tf': int(zd.hidden_rows.shape[0]),
-                          'unstable_rows_Tf': int(zd.unstable.sum())}
-    else:
-        raise ParameterError(f"bc must be 'approx' or 'original', got {kind!r}")
+        return bc
+    # original, acceleration level: the continuous eigenspaces (two-link arm)
+    zf_dyn = zd if zd_end is None else zd_end
+    if zd.relative_degree > 2:
+        raise SingularInverseError(
+            f'relative degree {zd.relative_degree}: the acceleration-level formulation '
+            "covers relative degree 2 only; use level='position'")
+    if int(zf_dyn.unstable.sum()) != int(zd.unstable.sum()):
+        raise SingularInverseError(
+            'the zero dynamics at the start and end rest states have different numbers '
+            f'of unstable eigenvalues ({int(zd.unstable.sum())} and '
+            f'{int(zf_dyn.unstable.sum())}): the eigenspace boundary conditions do not '
+            "fit; use bc='approx'")
+    # Start on the unstable eigenspace: no stable (or centre) component at T0 (eq. 21);
+    # end on the stable eigenspace: no unstable component at Tf (eq. 22).
+    R0 = np.zeros((int((zd.stable | zd.centre).sum()), inv.nx))
+    R0[:, :2 * inv.n] = zd.annihilator('unstable')
+    bc.start.append(LinearRows(R0, x0_eq))
+    Rf = np.zeros((int(zf_dyn.unstable.sum()), inv.nx))
+    Rf[:, :2 * inv.n] = zf_dyn.annihilator('stable+centre')
+    bc.end.append(LinearRows(Rf, xf_eq))
+    bc.description = {'stable_rows_T0': int(zd.stable.sum()),
+                      'centre_rows_T0': int(zd.centre.sum()),
+                      'unstable_rows_Tf': int(zd.unstable.sum())}
     return bc
 
 

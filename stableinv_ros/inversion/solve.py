@@ -43,7 +43,6 @@ from .runtime import keep_freed_memory, no_huge_pages, single_blas_thread
 from .checks import (INPUT_FLOOR, check_memory, check_rate_bound,  # noqa: F401
                      check_regular, check_smooth, explain_divergence)
 from .collocation import Discretisation, SimpsonGrid
-from .discrete_dichotomy import discrete_dichotomy
 from .guesses import (COARSE_ELEMENTS, GUESSES, GuessNotUsed, coarse_first,  # noqa: F401
                       initial_guess, quasi_static_first)
 from .inverse_model import InverseModel
@@ -145,17 +144,11 @@ def prepare(problem: Problem):
         Tf = T0 + K * h
         post = Tf - z_d.tf
     grid = SimpsonGrid(T0, Tf, K)
-    dichotomy = None
-    if problem.bc == 'original' and level == 'position':
-        # the grid's own modes (README "Boundary conditions on the grid")
-        dichotomy = (discrete_dichotomy(inv, grid.h, z_d(np.array([T0]))[0]),
-                     discrete_dichotomy(inv, grid.h, z_d(np.array([Tf]))[0]))
     bc = build_boundary_conditions(inv, zd, problem.bc, T0, Tf,
                                    problem.select_start if problem.select_start is not None
                                    else d['select_start'],
                                    problem.select_end if problem.select_end is not None
-                                   else d['select_end'], zd_end=zd_end,
-                                   dichotomy=dichotomy)
+                                   else d['select_end'], zd_end=zd_end, step=grid.h)
     info = {'pre': pre, 'post': post, 'T0': T0, 'Tf': Tf, 'step': grid.h, 'intervals': K,
             'level': level, 'bc': problem.bc, 'bc_rows': bc.description,
             'zero_dynamics': zd_info, 'zero_dynamics_end': zd_end_info}
@@ -302,20 +295,6 @@ def _attempt(problem: Problem) -> Result:
     continuation = None
     if problem.initial_guess is not None:
         X0 = np.asarray(problem.initial_guess, dtype=float).ravel()
-    elif (problem.bc == 'original' and inv.level != 'position'
-          and (np.any(zd.centre) or zd.relative_degree > 2)):
-        # (the position level takes its eigenspace rows from the grid's modes and starts
-        # from the guesses of 'auto' like approx: the continuation below was there for
-        # rows from the continuous zero dynamics, which made that system singular)
-        # Continuation: the approximated problem on the same grid converges from
-        # the rigid motion; its solution starts the eigenspace problem, which from
-        # the rigid motion stalls on the ANCF arm for some horizons (README).
-        first = replace(problem, bc='approx', pre=info['pre'], post=info['post'],
-                        progress=None, estimate_condition=False)
-        approx = solve(first)
-        X0 = np.concatenate([approx.q, approx.v, approx.extras['w'], approx.extras['lam'],
-                             approx.extras['effort']], axis=1).ravel()
-        continuation = {'from': 'approx', 'newton': approx.meta['newton']}
     else:
         X0, continuation = initial_guess(problem, inv, grid, info)
     if X0.size != disc.size:
