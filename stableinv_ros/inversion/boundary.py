@@ -45,9 +45,10 @@ class ServoConsistency:
         else:
             # C(q) v and H(q) v: the acceleration terms at v -> 0, w -> v, without their
             # Jacobians (a residual is asked for at every Newton trial)
-            c = model.constraint_jacobian(q)[0] @ v[0] if self.include_geometric \
-                else np.zeros(0)
             s = model.output_jacobian(q)[0] @ v[0] - self._ref
+            if not self.include_geometric:
+                return s
+            c = model.constraint_jacobian(q)[0] @ v[0]
         return np.concatenate([c, s]) if self.include_geometric else s
 
     def jacobian(self, x):

@@ -99,9 +99,8 @@ def quasi_static_first(problem: Problem) -> bool:
     conditions: the eigenspace rows come from the grid's modes there, and from this
     guess N = 4 needs one factorisation)."""
     model = problem.model
-    level = problem.level or problem.defaults()['level']
     return ('quasi-static' in getattr(model, 'initial_guesses', ())
-            and not coarse_first(model) and level == 'position')
+            and not coarse_first(model) and problem.servo_level() == 'position')
 
 
 def coarse_first(model) -> bool:

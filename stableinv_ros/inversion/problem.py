@@ -39,6 +39,10 @@ class Problem:
     u_max: float = 0.0          # actuator limit on |u_ffw|; 0: none
     meta: dict = field(default_factory=dict)
 
+    def servo_level(self) -> str:
+        """The servo-constraint level in use: ``level``, else the model's default."""
+        return self.level or self.defaults()['level']
+
     def defaults(self) -> dict:
         d = getattr(self.model, 'inversion_defaults', lambda: {})()
         return {'level': d.get('level', 'position'),

@@ -109,7 +109,7 @@ def prepare(problem: Problem):
         P.get(name).check(getattr(problem, name))
     P.get('bc').check(problem.bc)
     d = problem.defaults()
-    level = problem.level or d['level']
+    level = problem.servo_level()
     inv = InverseModel(model, z_d, level)
     try:
         zd = zero_dynamics(inv, z_d.z0)
@@ -254,8 +254,7 @@ def _zigzag_hint(problem: Problem, errors) -> str:
     """Advice where the approximated conditions met spurious zig-zag solutions at the
     position level: the eigenspace conditions fix the grid's own modes (e.g. the ANCF
     arm with rayleigh_beta >= 1e-4, README "Boundary conditions on the grid")."""
-    level = problem.level or problem.defaults()['level']
-    if problem.bc != 'approx' or level != 'position' \
+    if problem.bc != 'approx' or problem.servo_level() != 'position' \
             or not any('spurious solution' in e for e in errors):
         return ''
     return ("\n  With bc='approx' (positions pinned) the grid's zig-zag modes are not all "
