@@ -79,6 +79,7 @@ def ancf_part(out: Path):
     orig = solve(Problem(AncfManipulator(elements=4), z_d, step=0.01, bc='original'))
     t_orig = time.perf_counter() - t
     _, otrk = simulate_feedforward(orig, plant10)
+    # after the three N = 4 rows
     rows.insert(3, ('u_ffw (N=4,orig)', 10, 'simpson, all 200 Hz', otrk, t_orig))
     rig, rtrk = simulate_rigid(z_d, plant10, t_start=res4.t[0])
     rows.append(('u_rigid = z_d\'', 10, 'linear, 1 kHz', rtrk, 0.0))
