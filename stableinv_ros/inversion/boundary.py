@@ -242,6 +242,5 @@ def _discrete_eigenspace_rows(start, end, zd: ZeroDynamics) -> BoundaryCondition
     bc.end.append(LinearRows(end.rows_end, end.x_eq,
                              [f'growing{i}(Tf)' for i in range(end.growing)]))
     bc.description = {'rows_T0': k0, 'growing_rows_Tf': end.growing,
-                      'unstable_zero_dynamics': int(zd.unstable.sum()) if zd is not None else None,
-                      'centre_band': 'interval map |rho| within 1e-3 of 1: T0'}
+                      'unstable_zero_dynamics': int(zd.unstable.sum())}
     return bc
