@@ -141,7 +141,7 @@ def _dichotomy_of(inv, F, E, P, x_eq) -> DiscreteDichotomy:
     # T0: annihilate the growing subspace; the first node's point rows (which every mode
     # with rho != 0 satisfies) are already in the system, so keep the complement of theirs
     Qp = sla.orth(P.T)
-    A0 = np.linalg.svd(Vg.T)[2][k:]                         # (nx - k, nx), A0 Vg = 0
+    A0 = sla.null_space(Vg.T).T                             # (nx - k, nx), A0 Vg = 0
     G = A0 - (A0 @ Qp) @ Qp.T
     _, s, Vt = np.linalg.svd(G)
     k0 = 2 * n - k
