@@ -54,7 +54,7 @@ class SpuriousSolutionError(ConvergenceError):
 class DivergenceError(ConvergenceError):
     """Newton was recognised early as diverging (README "Hopeless requests").
 
-    ``reason`` names the test that fired ('damping', 'non-finite' or 'stall'),
+    ``reason`` names the test that fired ('damping', 'non-finite', 'stall' or 'creep'),
     ``report`` holds the Newton report (iterations, factorisations, history).
     ``infeasible`` is set by ``solve`` when the divergence says the request itself
     is beyond the arm (no other initial guess is tried then); ``attempts`` holds

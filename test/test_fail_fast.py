@@ -20,6 +20,7 @@ import stableinv_ros.inversion.solve as solve_module
 from stableinv_ros.cli import main as cli_main
 from stableinv_ros.errors import (ActuatorLimitError, ConvergenceError, DivergenceError,
                                   SingularInverseError)
+from stableinv_ros.inversion import newton as newton_module
 from stableinv_ros.inversion.newton import EARLY_STOP_CORRECTION
 from stableinv_ros.inversion.solve import Problem, solve
 from stableinv_ros.models.ancf.manipulator import AncfManipulator
@@ -142,6 +143,38 @@ def test_hard_feasible_request_still_converges_after_a_long_damped_phase():
     assert newton['error_estimate'] <= 1e-9
     assert newton['correction'][0] < EARLY_STOP_CORRECTION
     assert sum(1 for a in newton['damping'] if a <= 0.25) >= 8
+
+
+def test_a_newton_that_creeps_on_a_soft_arm_ends_before_max_iter():
+    """An arm 12x softer than the paper's (E = 1e6 Pa), 30 deg in 0.3 s, from the rigid
+    motion: the first correction is moderate, so neither the damping collapse nor the
+    stall applies; Newton is damped to <= 1/256 step after step and the creep test
+    ends it (before it, all 30 iterations ran). The message says what to change."""
+    soft = AncfManipulator(elements=2).replace(E=1e6)
+    with pytest.raises(DivergenceError) as info:
+        solve(Problem(model=soft, z_d=RestToRest.from_degrees(0.0, 30.0, 0.3), guess='rigid'))
+    exc, w = info.value, newton_module.CREEP_WINDOW
+    assert exc.reason == 'creep' and not exc.infeasible
+    assert exc.report.correction[0] < EARLY_STOP_CORRECTION
+    assert exc.report.iterations < 30
+    assert max(exc.report.damping[-w:]) <= newton_module.CREEP_DAMPING
+    text = str(exc)
+    assert f'{w} steps in a row were damped' in text and 'creeps' in text
+    assert "guess='paper'" in text and 'slower or smaller motion' in text
+
+
+def test_the_advice_after_a_divergence_names_the_other_guesses_not_the_one_tried():
+    from stableinv_ros.inversion.checks import explain_divergence
+    from stableinv_ros.inversion.newton import NewtonReport
+
+    problem = Problem(model=AncfManipulator(elements=2), z_d=Z_D)
+    exc = DivergenceError('Newton creeps', reason='creep',
+                          report=NewtonReport(correction=[0.3]))
+    text = str(explain_divergence(exc, problem, 'paper'))
+    assert "from the paper's stiff-arm guess Newton cannot reach a solution" in text
+    assert "guess='quasi-static'" in text and "guess='coarse'" in text
+    assert "guess='paper'" not in text
+    assert "guess='paper'" in str(explain_divergence(exc, problem, 'rigid'))
 
 
 def test_a_grid_beyond_the_free_memory_is_refused_before_it_is_built(monkeypatch, capsys):

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
+from stableinv_ros.errors import ConvergenceError, DivergenceError
 from stableinv_ros.inversion import newton as newton_module
 from stableinv_ros.inversion.newton import newton
 from stableinv_ros.inversion.solve import Problem, solve
@@ -154,3 +155,36 @@ def test_row_max_and_row_scaling_match_scipys_sparse_products():
         np.testing.assert_array_equal(newton_module._row_scaled(J, D).toarray(),
                                       (sp.diags(D) @ J).toarray())
 
+
+
+# -- creep: a strongly damped phase that does not end -------------------------------------
+def no_root_system():
+    """F(x) = x^2 + 1 per component: no real root. Damped Newton is drawn to x = 0, where
+    the Jacobian vanishes; there every step must be damped below 1e-3 to pass the
+    monotonicity test, and the first correction is moderate (< EARLY_STOP_CORRECTION),
+    so only the creep test can stop it before max_iter."""
+    return (lambda x: x ** 2 + 1.0), (lambda x: sp.diags(2.0 * x, format='csc'))
+
+
+@pytest.mark.parametrize('x0', [0.7, 1.1, 1.5])
+def test_a_newton_that_creeps_is_stopped_early_with_the_reason(x0):
+    F, J = no_root_system()
+    with pytest.raises(DivergenceError) as info:
+        newton(F, J, np.array([x0, -0.93 * x0]), max_iter=60)
+    rep = info.value.report
+    w, lim = newton_module.CREEP_WINDOW, newton_module.CREEP_DAMPING
+    assert info.value.reason == 'creep' and rep.reason == 'creep'
+    assert rep.correction[0] < newton_module.EARLY_STOP_CORRECTION
+    assert w <= rep.iterations < 30
+    assert max(rep.damping[-w:]) <= lim           # the window that fired ...
+    assert rep.iterations == w or rep.damping[-w - 1] > lim     # ... and no earlier one
+    assert f'{w} steps in a row were damped' in str(info.value)
+
+
+def test_without_the_creep_test_the_same_newton_runs_to_max_iter(monkeypatch):
+    F, J = no_root_system()
+    monkeypatch.setattr(newton_module, 'CREEP_WINDOW', 10 ** 6)
+    with pytest.raises(ConvergenceError) as info:
+        newton(F, J, np.array([1.1, -1.023]), max_iter=60)
+    assert not isinstance(info.value, DivergenceError)
+    assert 'did not converge in 60 iterations' in str(info.value)

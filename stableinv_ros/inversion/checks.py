@@ -49,9 +49,9 @@ def explain_divergence(exc: DivergenceError, problem: Problem, start: str) -> Di
     """
     rep = exc.report
     first = rep.correction[0] if rep is not None and rep.correction else float('nan')
-    start = {'rigid': 'rigid motion', 'paper': "paper's stiff-arm guess",
-             'coarse': 'coarse-mesh solution',
-             'quasi-static': 'quasi-static guess'}.get(start, start)
+    names = {'rigid': 'rigid motion', 'paper': "paper's stiff-arm guess",
+             'coarse': 'coarse-mesh solution', 'quasi-static': 'quasi-static guess'}
+    kind, start = start, names.get(start, start)
     if first > EARLY_STOP_CORRECTION:
         msg = (f'{exc}. Its first correction, the inverse linearised about the {start}, '
                f'changes the states by {first:.3g} times their size (RMS over q, v): the '
@@ -61,7 +61,7 @@ def explain_divergence(exc: DivergenceError, problem: Problem, start: str) -> Di
         infeasible = True
     else:
         others = [g for g in getattr(problem.model, 'initial_guesses', ('rigid',))
-                  if g != 'rigid']
+                  if g not in ('rigid', kind)]
         other = (' (' + ' or '.join(f"guess='{g}'" for g in others) + ')' if others else '')
         msg = (f'{exc}; from the {start} Newton cannot reach a solution: try another '
                f'initial guess{other}, a longer pre/post-actuation, or a slower or smaller '

@@ -36,16 +36,20 @@ A diverging Newton is recognised early and ends in DivergenceError (README
 * stall: the last STALL_WINDOW steps were all damped to <= STALL_DAMPING and the
   Newton correction is no smaller than before them (with such damping the
   monotonicity test only promises a decrease of ~6 % a step; when not even that
-  shows in the fresh corrections, Newton is not approaching a solution).
+  shows in the fresh corrections, Newton is not approaching a solution);
+* creep: the last CREEP_WINDOW steps were all damped to <= CREEP_DAMPING (1/256):
+  together they move X by about 3 % of the corrections or less, and converging runs
+  leave such a phase within 3 steps.
 
-The last two apply only when the first correction -- the inverse linearised about
-the initial guess, RMS over q, v relative to 1 + |x| (``NewtonReport.correction``)
--- exceeds EARLY_STOP_CORRECTION: the request is then far outside the range of the
-linearisation. With a moderate first correction damped Newton can pass through a
-long, strongly damped phase, the damping collapsing to DAMPING_MIN on the way, and
-still converge; there the smallest step is taken and all of ``max_iter`` is used,
-as before. Measured on the test suite and on a sweep of durations, motions, meshes
-and steps: no run that converges meets a test that applies to it.
+The damping collapse and the stall apply only when the first correction -- the
+inverse linearised about the initial guess, RMS over q, v relative to 1 + |x|
+(``NewtonReport.correction``) -- exceeds EARLY_STOP_CORRECTION: the request is then
+far outside the range of the linearisation. With a moderate first correction damped
+Newton can pass through a long, strongly damped phase, the damping collapsing to
+DAMPING_MIN on the way, and still converge; there the smallest step is taken and
+Newton goes on until max_iter or the creep test. Measured on the test suite and on
+sweeps of durations, motions, meshes, steps and stiffnesses: no run that converges
+meets a test that applies to it.
 """
 from __future__ import annotations
 
@@ -72,7 +76,7 @@ class NewtonReport:
     factor_time_s: float = 0.0
     #: RMS over the weighted unknowns (q, v) of each Newton correction relative to 1 + |x|
     correction: list = field(default_factory=list)
-    #: why Newton stopped: 'converged', 'iterations', 'damping', 'non-finite' or 'stall'
+    #: why Newton stopped: 'converged', 'iterations', 'damping', 'non-finite', 'stall' or 'creep'
     reason: str = ''
     #: the linear solver used: 'structured', 'superlu' or 'superlu (fallback: why)'
     linear_solver: str = 'superlu'
@@ -117,6 +121,14 @@ EARLY_STOP_CORRECTION = 1.0
 #: correction shrinking
 STALL_WINDOW = 5
 STALL_DAMPING = 0.25
+#: creep: CREEP_WINDOW accepted steps in a row damped to <= CREEP_DAMPING, whatever the
+#: first correction. Converging runs pass through such phases and leave them: over the
+#: test suite and a sweep of 216 requests (ANCF N = 2-6, E 3e5-1.2e7 Pa, 30-150 deg in
+#: 0.3-1 s, both kinds of boundary conditions), of 340 Newton runs that converged none
+#: had more than 3 such steps in a row; of 203 that used all of max_iter 129 had 8
+#: (README "Hopeless requests")
+CREEP_WINDOW = 8
+CREEP_DAMPING = 2.0 ** -8
 #: linear solver when ``newton`` gets none: 'auto' (the default) = the structured
 #: factor (``structured.py``) when a block structure with at least AUTO_MIN_NX unknowns
 #: per point is given, SuperLU otherwise; 'structured' whenever a block structure is
@@ -344,6 +356,12 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
                 break
             if floor:
                 break
+        if (len(rep.damping) >= CREEP_WINDOW
+                and max(rep.damping[-CREEP_WINDOW:]) <= CREEP_DAMPING):
+            _diverged(rep, t_start, name, 'creep',
+                      f'{CREEP_WINDOW} steps in a row were damped to <= {CREEP_DAMPING:.2g} '
+                      f'(scaled residual {rep.residual[-CREEP_WINDOW - 1]:.2e} -> '
+                      f'{fnorm:.2e}): Newton creeps instead of approaching a solution', X)
         # Keep the factor (chord step) while full steps contract fast, or while few
         # chord steps still reach xtol at the contraction of the error estimate
         # itself (on the ANCF arm the unresolved stiff modes make v, and so theta,
