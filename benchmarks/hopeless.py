@@ -1,6 +1,6 @@
 """Hopeless requests: wall time to the error, before and after early failure.
 
-Three requests the method cannot meet (README "Hopeless requests"), each run as the
+Requests the method cannot meet (README "Hopeless requests"), each run as the
 CLI in a fresh process (imports included), with the code of this tree ("after") and,
 if given, with an older tree ("before", e.g. a worktree of the commit before the
 early-failure change):
@@ -9,6 +9,9 @@ early-failure change):
         (and the same on the 10-element arm)
     (b) stableinv solve ancf --u-max 0.1                  actuator limit 0.1 rad/s
     (c) stableinv solve two-arm --duration 0.2            into |beta| -> 48.2 deg
+    (d) stableinv solve ancf --youngs-modulus 1e5         a 120x softer arm, 30 deg in 1 s
+    (e) stableinv solve ancf --elements 2 --youngs-modulus 1e6 --duration 0.3
+        ((d) and (e): moderate first corrections, so only the creep test applies)
 
     git worktree add /tmp/before 49648f6
     .venv/bin/python benchmarks/hopeless.py --before /tmp/before [--repeat 3]
@@ -24,6 +27,11 @@ single runs of (a) before took 19.8 s and 27.4 s):
     (a) ancf, 10 elements        31.9 s  (exit 4)   2.5 s   (exit 4)
     (b) ancf --u-max 0.1          1.23 s (exit 6)   0.34 s  (exit 6)
     (c) two-arm --duration 0.2    0.56 s (exit 3)   0.37 s  (exit 3)
+
+and for the creep test (2026-12-17, one run each, `--before` a worktree of 3279f05):
+
+    (d) ancf, E = 1e5 Pa         56.3 s  (exit 4)  43.0 s   (exit 4)
+    (e) ancf, 2 el., E = 1e6 Pa   8.74 s (exit 4)   6.37 s  (exit 4)
 
 (the issue quotes 105 s for (a) on a loaded machine). Times include the start of
 Python and the imports (~0.3 s); the message printed is the CLI's error of the
@@ -47,9 +55,15 @@ REQUESTS = [
      ['solve', 'ancf', '--elements', '10', '--duration', '0.05']),
     ('(b) ancf, u_max = 0.1 rad/s', ['solve', 'ancf', '--u-max', '0.1']),
     ('(c) two-arm, 30 deg in 0.2 s', ['solve', 'two-arm', '--duration', '0.2']),
+    # moderate first corrections: only the creep test applies
+    ('(d) ancf, E = 1e5 Pa (120x softer), 30 deg in 1 s',
+     ['solve', 'ancf', '--youngs-modulus', '1e5']),
+    ('(e) ancf, 2 elements, E = 1e6 Pa, 30 deg in 0.3 s',
+     ['solve', 'ancf', '--elements', '2', '--youngs-modulus', '1e6', '--duration', '0.3']),
 ]
 MEASURED_BEFORE = {REQUESTS[0][0]: (5.5, 4), REQUESTS[1][0]: (31.9, 4),
-                   REQUESTS[2][0]: (1.23, 6), REQUESTS[3][0]: (0.56, 3)}
+                   REQUESTS[2][0]: (1.23, 6), REQUESTS[3][0]: (0.56, 3),
+                   REQUESTS[4][0]: (56.3, 4), REQUESTS[5][0]: (8.74, 4)}
 
 
 def run_cli(tree: Path, argv, repeat: int):
