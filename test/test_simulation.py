@@ -216,11 +216,50 @@ def test_cli_simulate_rigid_and_from_file(tmp_path, capsys):
     (['--input', 'rigid', '--duration', '-1'], 'duration'),
     (['--input', 'rigid', '--interpolation', 'zoh', '--rho-inf', '2'], 'rho_inf'),
     (['--input', 'rigid', '--t-end', '-1'], 't_end'),
+    (['--input', 'rigid', '--step', '1e-7'], 'give a step of at least 3e-06 s'),
+    (['--input', 'rigid', '--step', '1e-6', '--extrapolate'], 'half-step run of extrapolate'),
 ])
 def test_cli_simulate_errors(tmp_path, capsys, argv, word):
     code = main(['simulate', 'ancf', *argv, '--out', str(tmp_path / 'x.npz')])
     assert code != 0
     assert word in capsys.readouterr().err
+
+
+def test_a_run_beyond_the_step_limit_or_the_free_memory_is_refused_before_it_starts(
+        monkeypatch):
+    import importlib
+    import time
+
+    from stableinv_ros.errors import MemoryLimitError
+    from stableinv_ros.inversion import checks
+    simulate_module = importlib.import_module('stableinv_ros.simulation.simulate')
+
+    model, t_u = AncfManipulator(4), np.linspace(0.0, 1.0, 11)
+    u = TRAJ(t_u, 1)
+    t = time.perf_counter()
+    with pytest.raises(ParameterError, match=r'needs 3e\+07 steps of 1e-07 s, more than 1e\+06'):
+        simulate(model, t_u, u, 3.0, step=1e-7)     # before: hours
+    assert time.perf_counter() - t < 5.0            # refused, not started
+    # at the limit it would run: the count is exact (1e6 steps of 3e-6 s)
+    simulate_module.check_steps(model, 0.0, 3.0, 3e-6, False)
+    with pytest.raises(ParameterError, match='steps'):
+        simulate_module.check_steps(model, 0.0, 3.0, 2.9e-6, False)
+    # 4 n doubles a step: 1000 steps of the 4-element arm need 32 n kB
+    monkeypatch.setattr(checks, 'available_memory', lambda: 8 * 4 * model.n * 1000)
+    with pytest.raises(MemoryLimitError, match='GiB free: give a larger step'):
+        simulate(model, t_u, u, 3.0, step=3e-3)   # 1000 steps
+    simulate_module.check_steps(model, 0.0, 0.85, 1e-3, False)   # 850 steps fit
+
+
+def test_cli_simulate_that_ends_before_tf_does_not_report_a_residual_oscillation(tmp_path,
+                                                                                 capsys):
+    out = tmp_path / 'short.npz'
+    assert main(['simulate', 'ancf', '--elements', '2', '--input', 'rigid', '--t-end', '0.5',
+                 '--out', str(out)]) == 0
+    assert 'after tf = 1 s: not measured, the run ends at t_end = 0.5 s' in capsys.readouterr().out
+    s = Result.load_npz(out).meta['summary']
+    assert s['residual_amplitude_deg'] is None and s['residual_half_peak_to_peak_deg'] is None
+    assert s['max_abs_error_deg'] > 0.0
 
 
 def test_zoh_imposes_the_left_riemann_sum_and_lags():

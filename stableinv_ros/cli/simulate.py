@@ -80,14 +80,18 @@ def _input(args, model):
 
 
 def summary(res, tf):
-    """Max |z - z_d| and residual oscillation after tf, both in degrees."""
+    """Max |z - z_d| and residual oscillation after tf, both in degrees; the latter
+    None where the run ends before tf has passed (t_end <= tf: nothing to measure)."""
     e = np.degrees(res.tracking_error[:, 0])
     after = res.t >= tf
-    z_after = np.degrees(np.unwrap(res.z[after, 0]))
+    if res.t[-1] <= tf:
+        residual = half = None
+    else:
+        z_after = np.degrees(np.unwrap(res.z[after, 0]))
+        residual = float(np.abs(e[after]).max())
+        half = float(0.5 * (z_after.max() - z_after.min()))
     return {'max_abs_error_deg': float(np.abs(e).max()),
-            'residual_amplitude_deg': float(np.abs(e[after]).max()) if after.any() else 0.0,
-            'residual_half_peak_to_peak_deg':
-                float(0.5 * (z_after.max() - z_after.min())) if after.any() else 0.0}
+            'residual_amplitude_deg': residual, 'residual_half_peak_to_peak_deg': half}
 
 
 def run(args) -> int:
@@ -124,8 +128,13 @@ def run(args) -> int:
         print(f'  Richardson-extrapolated (step {sim["step"]:.4g} s and half of it); the '
               f'half-step run is within about '
               f'{np.degrees(sim["output_error_estimate"]):.2g} deg of the exact solution')
-    print(f'  residual oscillation after tf = {tf:g} s: {s["residual_amplitude_deg"]:.4f} deg '
-          f'(max |z - z_d|), {s["residual_half_peak_to_peak_deg"]:.4f} deg (half peak-to-peak)')
+    if s['residual_amplitude_deg'] is None:
+        print(f'  residual oscillation after tf = {tf:g} s: not measured, the run ends at '
+              f't_end = {res.t[-1]:g} s')
+    else:
+        print(f'  residual oscillation after tf = {tf:g} s: {s["residual_amplitude_deg"]:.4f} '
+              f'deg (max |z - z_d|), {s["residual_half_peak_to_peak_deg"]:.4f} deg (half '
+              'peak-to-peak)')
     print(f'  wall time {sim["wall_time_s"]:.3f} s (real-time factor '
           f'{sim["real_time_factor"]:.1f}), wrote {args.out}')
     if args.plot:

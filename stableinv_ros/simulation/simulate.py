@@ -12,11 +12,40 @@ import time
 
 import numpy as np
 
-from ..errors import ParameterError
+from ..errors import MemoryLimitError, ParameterError
 from ..models.base import MultibodyModel
 from ..results import Result
 from .inputs import InputSignal
 from .integrator import Simulator, default_step
+
+
+#: longest simulation, in integrator steps (both runs of ``extrapolate`` counted): at
+#: 0.1-0.3 ms a step on the ANCF arm that is minutes of wall time already (before the
+#: limit, --step 1e-7 ran for hours)
+MAX_STEPS = 1_000_000
+
+
+def check_steps(model: MultibodyModel, t0: float, t_end: float, h: float, extrapolate: bool):
+    """Refuse a run of more than MAX_STEPS steps, or one whose stored states (q and v at
+    every step, four times n doubles with the Result's copies) would not fit in the free
+    memory, before it starts (ParameterError, MemoryLimitError), naming what to change."""
+    from ..inversion.checks import MEMORY_FRACTION, available_memory
+
+    if not (np.isfinite(h) and h > 0.0):
+        return          # the Simulator refuses it, with the allowed range
+    steps = int(np.ceil((t_end - t0) / h - 1e-9)) * (3 if extrapolate else 1)
+    if steps > MAX_STEPS:
+        raise ParameterError(
+            f'the simulation from {t0:g} to t_end = {t_end:g} s needs {steps:.3g} steps of '
+            f'{h:.3g} s{" (with the half-step run of extrapolate)" if extrapolate else ""}, '
+            f'more than {MAX_STEPS:.0e}: give a step of at least '
+            f'{(3 if extrapolate else 1) * (t_end - t0) / MAX_STEPS:.2g} s or an earlier t_end')
+    need, free = 8 * 4 * model.n * steps, available_memory()
+    if free is not None and need > MEMORY_FRACTION * free:
+        raise MemoryLimitError(
+            f'the simulation needs about {need / 2 ** 30:.3g} GiB ({steps} steps of {h:.3g} s, '
+            f'{model.n} coordinates), more than the {free / 2 ** 30:.3g} GiB free: give a '
+            'larger step, fewer elements or an earlier t_end')
 
 
 def _desired_output(z_d, m):
@@ -95,6 +124,8 @@ def simulate(model: MultibodyModel, t_u, u, t_end, interpolation='simpson', step
         raise ParameterError(f't_end must be > the first input time {t0:g} s, got {t_end!r}')
     if not isinstance(extrapolate, (bool, np.bool_)):
         raise ParameterError(f'extrapolate must be True or False, got {extrapolate!r}')
+    check_steps(model, t0, t_end, default_step(model) if step is None else float(step),
+                extrapolate)
     zfun = _desired_output(z_d, model.m)
     if q0 is None:
         q0 = model.equilibrium(zfun(np.array([t0]))[0] if zfun else np.zeros(model.m))
