@@ -388,6 +388,18 @@ def test_iteration_limit_is_a_convergence_error():
     (lambda: solve(Problem(model=AncfManipulator(elements=1), z_d=Z_D, step=1e-5)), 'step'),
     (lambda: solve(Problem(model=AncfManipulator(elements=1), z_d=Z_D, bc='exact')), 'bc'),
     (lambda: solve(Problem(model=AncfManipulator(elements=1), z_d=Z_D, pre=50.0)), 'pre'),
+    # the Python API checks what the CLI and the nodes check (before: a negative tol ran
+    # 5.6 s of Newton, an out-of-range selection ended in an IndexError traceback)
+    (lambda: solve(Problem(model=AncfManipulator(elements=1), z_d=Z_D, tol=-1.0)), 'tol'),
+    (lambda: solve(Problem(model=AncfManipulator(elements=1), z_d=Z_D, max_iter=0)), 'max_iter'),
+    (lambda: solve(Problem(model=AncfManipulator(elements=1), z_d=Z_D, u_max=-1.0)), 'u_max'),
+    (lambda: solve(Problem(model=AncfManipulator(elements=1), z_d=Z_D, level='jerk')), 'level'),
+    (lambda: solve(Problem(model=AncfManipulator(elements=1), z_d=Z_D,
+                           select_start=[1000])), 'select_start'),
+    (lambda: solve(Problem(model=AncfManipulator(elements=1), z_d=Z_D,
+                           select_end=[2, 2])), 'select_end'),
+    (lambda: solve(Problem(model=AncfManipulator(elements=1), z_d=Z_D,
+                           select_end=[1.5])), 'select_end'),
 ])
 def test_bad_parameters_name_the_parameter(make, name):
     with pytest.raises(ParameterError, match=rf'^{name} must'):

@@ -149,7 +149,21 @@ class BoundaryConditions:
         return J0, Jf
 
 
+def _selection_indices(inv: InverseModel, indices, name: str) -> list:
+    """The approximated selection as a list of distinct integers in [0, 2n), else
+    ParameterError naming ``name`` and the range."""
+    raw = list(np.atleast_1d(np.asarray(indices, dtype=object)).ravel())
+    integral = all(isinstance(i, (int, np.integer)) and not isinstance(i, bool) for i in raw)
+    ints = [int(i) for i in raw] if integral else []
+    if not integral or any(not 0 <= i < 2 * inv.n for i in ints) or len(set(ints)) != len(ints):
+        raise ParameterError(f'{name} must be distinct integer indices into [q, v], each >= 0 '
+                             f'and < {2 * inv.n} for the {inv.model.name} model, got '
+                             f'{indices!r}')
+    return ints
+
+
 def _pinned_rows(inv: InverseModel, indices, x_eq, where):
+    indices = _selection_indices(inv, indices, 'select_start' if where == 'T0' else 'select_end')
     names = []
     coord = inv.model.coordinate_names()
     for i in indices:

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import ParameterError
 from ..models.base import MultibodyModel
 from ..trajectories import Trajectory
 
@@ -56,7 +57,7 @@ class InverseModel:
 
     def __init__(self, model: MultibodyModel, z_d: Trajectory, level: str = 'position'):
         if level not in LEVELS:
-            raise ValueError(f'level must be one of {LEVELS}, got {level!r}')
+            raise ParameterError(f"level must be one of {', '.join(LEVELS)}, got {level!r}")
         if z_d.m != model.m:
             raise ValueError(f'z_d has {z_d.m} outputs, model {model.name} has {model.m}')
         self.model = model

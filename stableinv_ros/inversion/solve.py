@@ -108,6 +108,8 @@ def prepare(problem: Problem):
     for name in ('pre', 'post'):
         P.get(name).check(getattr(problem, name))
     P.get('bc').check(problem.bc)
+    for name in ('tol', 'max_iter', 'u_max'):   # the CLI and the nodes check them too
+        P.get(name).check(getattr(problem, name))
     d = problem.defaults()
     level = problem.servo_level()
     inv = InverseModel(model, z_d, level)
