@@ -240,15 +240,15 @@ def test_a_run_beyond_the_step_limit_or_the_free_memory_is_refused_before_it_sta
     with pytest.raises(ParameterError, match=r'needs 3e\+07 steps of 1e-07 s, more than 1e\+06'):
         simulate(model, t_u, u, 3.0, step=1e-7)     # before: hours
     assert time.perf_counter() - t < 5.0            # refused, not started
-    # at the limit it would run: the count is exact (1e6 steps of 3e-6 s)
-    simulate_module.check_steps(model, 0.0, 3.0, 3e-6, False)
-    with pytest.raises(ParameterError, match='steps'):
-        simulate_module.check_steps(model, 0.0, 3.0, 2.9e-6, False)
+    # at the limit it would run (1e6 steps of 3e-6 s), one step more is refused
+    simulate_module.check_steps(model, 10 ** 6, 3e-6, 0.0, 3.0, False)
+    with pytest.raises(ParameterError, match='give a step of at least 3e-06 s'):
+        simulate_module.check_steps(model, 10 ** 6 + 1, 3e-6, 0.0, 3.0, False)
     # 4 n doubles a step: 1000 steps of the 4-element arm need 32 n kB
     monkeypatch.setattr(checks, 'available_memory', lambda: 8 * 4 * model.n * 1000)
     with pytest.raises(MemoryLimitError, match='GiB free: give a larger step'):
         simulate(model, t_u, u, 3.0, step=3e-3)   # 1000 steps
-    simulate_module.check_steps(model, 0.0, 0.85, 1e-3, False)   # 850 steps fit
+    simulate_module.check_steps(model, 850, 1e-3, 0.0, 0.85, False)   # 850 steps fit
 
 
 def test_cli_simulate_that_ends_before_tf_does_not_report_a_residual_oscillation(tmp_path,

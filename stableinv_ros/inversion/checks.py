@@ -49,11 +49,11 @@ def explain_divergence(exc: DivergenceError, problem: Problem, start: str) -> Di
     """
     rep = exc.report
     first = rep.correction[0] if rep is not None and rep.correction else float('nan')
-    names = {'rigid': 'rigid motion', 'paper': "paper's stiff-arm guess",
-             'coarse': 'coarse-mesh solution', 'quasi-static': 'quasi-static guess'}
-    kind, start = start, names.get(start, start)
+    label = {'rigid': 'rigid motion', 'paper': "paper's stiff-arm guess",
+             'coarse': 'coarse-mesh solution',
+             'quasi-static': 'quasi-static guess'}.get(start, start)
     if first > EARLY_STOP_CORRECTION:
-        msg = (f'{exc}. Its first correction, the inverse linearised about the {start}, '
+        msg = (f'{exc}. Its first correction, the inverse linearised about the {label}, '
                f'changes the states by {first:.3g} times their size (RMS over q, v): the '
                f'request ({_request(problem.z_d)}) is too fast or too large for the arm, '
                'far outside the range of a solution near the rigid motion; ask for a longer '
@@ -61,9 +61,9 @@ def explain_divergence(exc: DivergenceError, problem: Problem, start: str) -> Di
         infeasible = True
     else:
         others = [g for g in getattr(problem.model, 'initial_guesses', ('rigid',))
-                  if g not in ('rigid', kind)]
+                  if g not in ('rigid', start)]
         other = (' (' + ' or '.join(f"guess='{g}'" for g in others) + ')' if others else '')
-        msg = (f'{exc}; from the {start} Newton cannot reach a solution: try another '
+        msg = (f'{exc}; from the {label} Newton cannot reach a solution: try another '
                f'initial guess{other}, a longer pre/post-actuation, or a slower or smaller '
                f'motion than {_request(problem.z_d)}')
         infeasible = False

@@ -105,10 +105,7 @@ def prepare(problem: Problem):
     """
     model, z_d = problem.model, problem.z_d
     h = P.get('step').check(problem.step)
-    for name in ('pre', 'post'):
-        P.get(name).check(getattr(problem, name))
-    P.get('bc').check(problem.bc)
-    for name in ('tol', 'max_iter', 'u_max'):   # the CLI and the nodes check them too
+    for name in ('pre', 'post', 'bc', 'tol', 'max_iter', 'u_max'):   # as the CLI and nodes
         P.get(name).check(getattr(problem, name))
     d = problem.defaults()
     level = problem.servo_level()

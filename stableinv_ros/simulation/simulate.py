@@ -25,21 +25,20 @@ from .integrator import Simulator, default_step
 MAX_STEPS = 1_000_000
 
 
-def check_steps(model: MultibodyModel, t0: float, t_end: float, h: float, extrapolate: bool):
-    """Refuse a run of more than MAX_STEPS steps, or one whose stored states (q and v at
-    every step, four times n doubles with the Result's copies) would not fit in the free
-    memory, before it starts (ParameterError, MemoryLimitError), naming what to change."""
+def check_steps(model: MultibodyModel, steps: int, h: float, t0: float, t_end: float,
+                extrapolate: bool):
+    """Refuse a run of ``steps`` integrator steps of h (both runs of ``extrapolate``
+    counted) above MAX_STEPS, or one whose stored states (q and v at every step, four
+    times n doubles with the Result's copies) would not fit in the free memory, before
+    its grid is built (ParameterError, MemoryLimitError), naming what to change."""
     from ..inversion.checks import MEMORY_FRACTION, available_memory
 
-    if not (np.isfinite(h) and h > 0.0):
-        return          # the Simulator refuses it, with the allowed range
-    steps = int(np.ceil((t_end - t0) / h - 1e-9)) * (3 if extrapolate else 1)
     if steps > MAX_STEPS:
         raise ParameterError(
             f'the simulation from {t0:g} to t_end = {t_end:g} s needs {steps:.3g} steps of '
             f'{h:.3g} s{" (with the half-step run of extrapolate)" if extrapolate else ""}, '
-            f'more than {MAX_STEPS:.0e}: give a step of at least '
-            f'{(3 if extrapolate else 1) * (t_end - t0) / MAX_STEPS:.2g} s or an earlier t_end')
+            f'more than {MAX_STEPS:.0e}: give a step of at least {h * steps / MAX_STEPS:.2g} '
+            's or an earlier t_end')
     need, free = 8 * 4 * model.n * steps, available_memory()
     if free is not None and need > MEMORY_FRACTION * free:
         raise MemoryLimitError(
@@ -124,8 +123,6 @@ def simulate(model: MultibodyModel, t_u, u, t_end, interpolation='simpson', step
         raise ParameterError(f't_end must be > the first input time {t0:g} s, got {t_end!r}')
     if not isinstance(extrapolate, (bool, np.bool_)):
         raise ParameterError(f'extrapolate must be True or False, got {extrapolate!r}')
-    check_steps(model, t0, t_end, default_step(model) if step is None else float(step),
-                extrapolate)
     zfun = _desired_output(z_d, model.m)
     if q0 is None:
         q0 = model.equilibrium(zfun(np.array([t0]))[0] if zfun else np.zeros(model.m))
@@ -138,6 +135,7 @@ def simulate(model: MultibodyModel, t_u, u, t_end, interpolation='simpson', step
 
     sim = start(step)
     k = max(1, int(np.ceil((t_end - t0) / sim.h - 1e-9)))
+    check_steps(model, 3 * k if extrapolate else k, sim.h, t0, t_end, extrapolate)
     # the fine grid (every other point is the step grid) when extrapolating
     kk = 2 * k if extrapolate else k
     tt = t0 + (t_end - t0) * np.arange(kk + 1) / kk
