@@ -391,3 +391,22 @@ def test_newton_matrix_is_the_derivative_of_the_newton_right_hand_side(model, mo
                           for e in np.eye(n + r)])
     A = seen['A']
     assert np.abs(A - fd).max() <= 1e-7 * np.abs(A).max()
+
+
+@pytest.mark.parametrize('extrapolate', [False, True])
+def test_simulate_reports_its_progress_to_the_end(extrapolate):
+    """progress(stage, fraction): about PROGRESS_CALLS calls, fractions rising to 1 (with
+    extrapolate the half-step run is the last two thirds); the run itself is unchanged."""
+    model, t_u = AncfManipulator(2), np.linspace(0.0, 1.0, 101)
+    u = TRAJ(t_u, 1)
+    calls = []
+    res = simulate(model, t_u, u, 1.5, step=0.005, extrapolate=extrapolate,
+                   progress=lambda stage, f: calls.append((stage, f)))
+    fractions = np.array([f for _, f in calls])
+    assert {stage for stage, _ in calls} == {'simulate'}
+    assert np.all(np.diff(fractions) > 0) and fractions[-1] == pytest.approx(1.0)
+    assert len(calls) >= 100
+    if extrapolate:
+        assert np.any(np.isclose(fractions, 1.0 / 3.0))     # the end of the first run
+    plain = simulate(model, t_u, u, 1.5, step=0.005, extrapolate=extrapolate)
+    np.testing.assert_array_equal(res.q, plain.q)

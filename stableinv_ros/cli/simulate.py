@@ -8,6 +8,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ._arm import add_arm_arguments, add_trajectory_arguments, arm_values, trajectory_values
+from .progress import Progress
 
 MODELS = {'ancf': 'ancf', 'two-arm': 'two_arm'}
 
@@ -107,8 +108,13 @@ def run(args) -> int:
         raise ParameterError(f'step must be > 0 and <= 0.1 s, got {args.step!r}')
     if not 0.0 <= args.rho_inf <= 1.0:
         raise ParameterError(f'rho_inf must be in [0, 1], got {args.rho_inf!r}')
-    res = simulate(model, t_u, u, t_end, interpolation=args.interpolation, step=args.step,
-                   z_d=z_d, rho_inf=args.rho_inf, extrapolate=args.extrapolate)
+    progress = Progress(f'simulate {model.name}')
+    try:
+        res = simulate(model, t_u, u, t_end, interpolation=args.interpolation,
+                       step=args.step, z_d=z_d, rho_inf=args.rho_inf,
+                       extrapolate=args.extrapolate, progress=progress)
+    finally:
+        progress.close()
     res.meta['input_source'] = source
     res.meta['trajectory'] = traj
     from ..models.factory import params_of

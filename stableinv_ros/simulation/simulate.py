@@ -66,10 +66,16 @@ def _desired_output(z_d, m):
     return f
 
 
-def _integrate(sim: Simulator, t, drive, velocity: bool):
+#: ``progress`` is called this many times over a run (and at its end)
+PROGRESS_CALLS = 200
+
+
+def _integrate(sim: Simulator, t, drive, velocity: bool, progress=None, done=0.0, share=1.0):
     """Step ``sim`` through the grid t (K+1,); (Q, V, TAU, GAM) at every grid time and the
-    wall time [s]."""
+    wall time [s]. ``progress(stage, fraction)``, if given, is told the fraction
+    done + share * (steps taken / K) about PROGRESS_CALLS times."""
     k = t.size - 1
+    every = max(1, k // PROGRESS_CALLS)
     n, m = sim.model.n, sim.model.m
     Q, V = np.empty((k + 1, n)), np.empty((k + 1, n))
     TAU, GAM = np.empty((k + 1, m)), np.zeros((k + 1, m))
@@ -82,6 +88,8 @@ def _integrate(sim: Simulator, t, drive, velocity: bool):
         Q[i], V[i], TAU[i] = sim._H[0], sim._H[1], sim.tau
         if velocity:
             GAM[i] = sim._gref
+        if progress is not None and (i % every == 0 or i == k):
+            progress('simulate', done + share * i / k)
     return (Q, V, TAU, GAM), time.perf_counter() - wall
 
 
@@ -96,7 +104,7 @@ def richardson(coarse, fine):
 
 def simulate(model: MultibodyModel, t_u, u, t_end, interpolation='simpson', step=None,
              q0=None, z_d=None, v0=None, rho_inf=0.9, tol=1e-8, shape_samples=200,
-             points_per_element=5, extrapolate=False) -> Result:
+             points_per_element=5, extrapolate=False, progress=None) -> Result:
     """Simulate ``model`` driven by samples (t_u (K,), u (K, m)) from t_u[0] to t_end.
 
     ``interpolation``: 'simpson' | 'linear' | 'zoh' (see ``InputSignal``).
@@ -108,6 +116,8 @@ def simulate(model: MultibodyModel, t_u, u, t_end, interpolation='simpson', step
     extrapolation (``richardson``) on the step grid; ``meta['simulation']`` then
     holds ``output_error_estimate`` = max |z_{h/2} - z_h| / 3 [rad], the estimated
     error of the step/2 run (the extrapolated one is smaller).
+    ``progress(stage, fraction)``: called with the fraction of the steps done, about
+    PROGRESS_CALLS times a run (the CLI's progress line).
     Returns a Result on the step grid: q are the coordinates (ANCF: absolute nodal
     coordinates e), u the interpolated input, extras 'tau' (actuator effort),
     'gamma' (actuated coordinate, velocity input), and for models with a centre line
@@ -159,12 +169,15 @@ def simulate(model: MultibodyModel, t_u, u, t_end, interpolation='simpson', step
         row = lookup.get(float(s))
         return exact(s) if row is None else row
 
-    states, wall = _integrate(sim, t, drive, sim.velocity)
+    # with extrapolate the half-step run takes two thirds of the steps
+    states, wall = _integrate(sim, t, drive, sim.velocity, progress,
+                              share=1.0 / 3.0 if extrapolate else 1.0)
     stats = dict(sim.stats)
     estimate = None
     if extrapolate:
         half = start((t_end - t0) / kk)
-        fine, wall_fine = _integrate(half, tt, drive, sim.velocity)
+        fine, wall_fine = _integrate(half, tt, drive, sim.velocity, progress,
+                                     done=1.0 / 3.0, share=2.0 / 3.0)
         estimate = float(np.abs(model.output(fine[0][::2]) - model.output(states[0])).max() / 3)
         states = richardson(states, fine)
         wall += wall_fine
