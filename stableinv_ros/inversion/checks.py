@@ -93,23 +93,29 @@ def available_memory() -> int | None:
     return None
 
 
+def refuse_beyond_free_memory(what: str, need: float, detail: str, advice: str):
+    """MemoryLimitError '<what> needs about X GiB (<detail>), more than the Y GiB free:
+    <advice>' where ``need`` bytes exceed MEMORY_FRACTION of the free memory; nothing
+    where they fit or the free memory is unknown."""
+    free = available_memory()
+    if free is None or need <= MEMORY_FRACTION * free:
+        return
+    raise MemoryLimitError(f'{what} needs about {need / 2 ** 30:.3g} GiB ({detail}), more '
+                           f'than the {free / 2 ** 30:.3g} GiB free: {advice}')
+
+
 def check_memory(problem: Problem, inv: InverseModel, grid: SimpsonGrid):
     """Refuse a grid whose solve would not fit in the free memory (MemoryLimitError),
     before anything of its size is built: a larger step, fewer elements or a shorter
     horizon are named with the estimate."""
-    free = available_memory()
-    if free is None:
-        return
     need = 8 * (grid.K + 1) * (PEAK_NX2 * inv.nx ** 2 + PEAK_NX * inv.nx)
-    if need <= MEMORY_FRACTION * free:
-        return
     elements = getattr(problem.model, 'N', None)
     mesh = f', {elements} elements' if elements is not None else ''
-    raise MemoryLimitError(
-        f'this request needs about {need / 2 ** 30:.3g} GiB ({grid.K} intervals of step '
-        f'{grid.h:g} s over T0..Tf = {grid.T0:.3f}..{grid.Tf:.3f} s, {inv.nx} unknowns a '
-        f'point{mesh}), more than the {free / 2 ** 30:.3g} GiB free: give a larger step, '
-        'fewer elements, or a shorter duration or pre/post')
+    refuse_beyond_free_memory(
+        'this request', need,
+        f'{grid.K} intervals of step {grid.h:g} s over T0..Tf = {grid.T0:.3f}..'
+        f'{grid.Tf:.3f} s, {inv.nx} unknowns a point{mesh}',
+        'give a larger step, fewer elements, or a shorter duration or pre/post')
 
 
 def check_rate_bound(problem: Problem, inv: InverseModel, grid: SimpsonGrid):

@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from ..errors import MemoryLimitError, ParameterError
+from ..errors import ParameterError
 from ..models.base import MultibodyModel
 from ..results import Result
 from .inputs import InputSignal
@@ -31,7 +31,7 @@ def check_steps(model: MultibodyModel, steps: int, h: float, t0: float, t_end: f
     counted) above MAX_STEPS, or one whose stored states (q and v at every step, four
     times n doubles with the Result's copies) would not fit in the free memory, before
     its grid is built (ParameterError, MemoryLimitError), naming what to change."""
-    from ..inversion.checks import MEMORY_FRACTION, available_memory
+    from ..inversion.checks import refuse_beyond_free_memory
 
     if steps > MAX_STEPS:
         raise ParameterError(
@@ -39,12 +39,9 @@ def check_steps(model: MultibodyModel, steps: int, h: float, t0: float, t_end: f
             f'{h:.3g} s{" (with the half-step run of extrapolate)" if extrapolate else ""}, '
             f'more than {MAX_STEPS:.0e}: give a step of at least {h * steps / MAX_STEPS:.2g} '
             's or an earlier t_end')
-    need, free = 8 * 4 * model.n * steps, available_memory()
-    if free is not None and need > MEMORY_FRACTION * free:
-        raise MemoryLimitError(
-            f'the simulation needs about {need / 2 ** 30:.3g} GiB ({steps} steps of {h:.3g} s, '
-            f'{model.n} coordinates), more than the {free / 2 ** 30:.3g} GiB free: give a '
-            'larger step, fewer elements or an earlier t_end')
+    refuse_beyond_free_memory('the simulation', 8 * 4 * model.n * steps,
+                              f'{steps} steps of {h:.3g} s, {model.n} coordinates',
+                              'give a larger step, fewer elements or an earlier t_end')
 
 
 def _desired_output(z_d, m):
