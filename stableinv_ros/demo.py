@@ -28,6 +28,7 @@ def two_arm_part(out: Path):
     from .inversion.verify import forward_check
     from .models.two_arm import TwoArm
     from .plots.two_arm import solution_figures
+    from .results import output_error
     from .trajectories import RestToRest
 
     model = TwoArm()
@@ -38,7 +39,7 @@ def two_arm_part(out: Path):
     print(f'two-link arm (paper Sec. 3.3): lambda_u = {max(ev):.4f} 1/s, lambda_s = '
           f'{min(ev):.4f} 1/s; max|beta| = {np.degrees(np.abs(res.q[:, 1]).max()):.3f} deg; '
           f'max|u_ffw| = {np.abs(res.u).max():.4f} N m; forward-simulated max|z - z_d| = '
-          f'{np.degrees(np.abs(z - res.z_d).max()):.1e} deg; '
+          f'{np.degrees(np.abs(output_error(z, res.z_d)).max()):.1e} deg; '
           f"{res.meta['newton']['iterations']} Newton iterations, "
           f"{1e3 * res.meta['solve_time_s']:.0f} ms")
     return solution_figures(res, model, out / 'two_arm', z_sim=z)

@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import ParameterError
+from .results import output_error
 
 METHODS = ('SI4', 'SI10', 'rigid', 'ZV', 'ZVD', 'EI')
 SETTLE_BAND_DEG = 0.05
@@ -114,19 +115,18 @@ def shaped(z_d, t_start: float, shaper) -> Feedforward:
 def figures(sim, z_d, ff: Feedforward, f1_hz: float) -> dict:
     """max error during the motion, residual after the command, settling time (None
     when not in the band for SETTLE_PERIODS periods of f1 before the window ends)."""
-    z = np.degrees(sim.z[:, 0])
-    zd = np.degrees(z_d(sim.t)[:, 0])
-    zf = float(np.degrees(z_d(np.array([z_d.tf]))[0, 0]))
+    error = np.degrees(output_error(sim.z[:, 0], z_d(sim.t)[:, 0]))
+    zf = z_d(np.array([z_d.tf]))[0, 0]
     during = sim.t <= z_d.tf
     after = sim.t >= ff.t_end
-    dev = np.abs(z - zf)
+    dev = np.degrees(np.abs(output_error(sim.z[:, 0], zf)))
     moving = np.flatnonzero(np.abs(ff.u).max(axis=1) > 1e-9 * max(np.abs(ff.u).max(), 1e-300))
     t_first = float(ff.t[moving[0]]) if moving.size else float(ff.t[0])
     outside = np.flatnonzero((dev > SETTLE_BAND_DEG) | (sim.t < z_d.t0))
     t_in = float(sim.t[outside[-1] + 1]) if outside.size and outside[-1] + 1 < sim.t.size \
         else (float(sim.t[0]) if not outside.size else np.inf)
     settle = t_in - t_first if t_in <= sim.t[-1] - SETTLE_PERIODS / f1_hz else None
-    return {'max_error_motion_deg': float(np.abs(z - zd)[during].max()),
+    return {'max_error_motion_deg': float(np.abs(error)[during].max()),
             'residual_deg': float(dev[after].max()) if after.any() else float('nan'),
             'settling_time_s': settle, 'first_motion_s': t_first,
             'command_end_s': ff.t_end}

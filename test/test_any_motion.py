@@ -156,3 +156,11 @@ def test_a_motion_to_180_deg_is_measured_across_the_wrap():
     assert res.meta['midpoint_servo_error_deg'] < 1e-2
     assert np.abs(np.degrees(res.tracking_error)).max() < 1e-2
     assert tr.max_abs_error_deg < 0.5
+    # the CLI's summary and the robustness figures take the same wrapped difference
+    from stableinv_ros.cli.solve import summary
+    assert np.degrees(summary(res)['max_abs_servo_error_rad']) < 1e-2
+    from stableinv_ros.robustness import Feedforward, figures
+    z_d = RestToRest.from_degrees(0.0, 180.0, 4.0)
+    ff = Feedforward('SI2', res.t, res.u, float(res.t[-1]))
+    fig = figures(res, z_d, ff, f1_hz=1.0)
+    assert fig['max_error_motion_deg'] < 1e-2 and fig['residual_deg'] < 1e-2

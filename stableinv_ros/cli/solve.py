@@ -54,7 +54,7 @@ def summary(res) -> dict:
         'midpoint_servo_error_deg': m['midpoint_servo_error_deg'],
         'condition_estimate': m.get('condition_estimate'),
         'max_abs_u': float(np.abs(res.u).max()),
-        'max_abs_servo_error_rad': float(np.abs(res.z - res.z_d).max()),
+        'max_abs_servo_error_rad': float(np.abs(res.tracking_error).max()),
         'bc_rows': m.get('bc_rows'),
     }
 
