@@ -181,10 +181,10 @@ def test_a_grid_beyond_the_free_memory_is_refused_before_it_is_built(monkeypatch
     """A request whose factor would not fit in the free memory (here: 50 MiB free for the
     N = 4 arm's ~0.1 GiB) ends in MemoryLimitError with the estimate and what to change,
     before a grid is built; the CLI exits 2 with it, no traceback."""
+    from stableinv_ros import resources
     from stableinv_ros.errors import MemoryLimitError
-    from stableinv_ros.inversion import checks
 
-    monkeypatch.setattr(checks, 'available_memory', lambda: 50 << 20)
+    monkeypatch.setattr(resources, 'available_memory', lambda: 50 << 20)
 
     def no_grid(*a, **k):
         raise AssertionError('a grid was built')

@@ -231,7 +231,7 @@ def test_a_run_beyond_the_step_limit_or_the_free_memory_is_refused_before_it_sta
     import time
 
     from stableinv_ros.errors import MemoryLimitError
-    from stableinv_ros.inversion import checks
+    from stableinv_ros import resources
     simulate_module = importlib.import_module('stableinv_ros.simulation.simulate')
 
     model, t_u = AncfManipulator(4), np.linspace(0.0, 1.0, 11)
@@ -245,7 +245,7 @@ def test_a_run_beyond_the_step_limit_or_the_free_memory_is_refused_before_it_sta
     with pytest.raises(ParameterError, match='give a step of at least 3e-06 s'):
         simulate_module.check_steps(model, 10 ** 6 + 1, 3e-6, 0.0, 3.0, False)
     # 4 n doubles a step: 1000 steps of the 4-element arm need 32 n kB
-    monkeypatch.setattr(checks, 'available_memory', lambda: 8 * 4 * model.n * 1000)
+    monkeypatch.setattr(resources, 'available_memory', lambda: 8 * 4 * model.n * 1000)
     with pytest.raises(MemoryLimitError, match='GiB free: give a larger step'):
         simulate(model, t_u, u, 3.0, step=3e-3)   # 1000 steps
     simulate_module.check_steps(model, 850, 1e-3, 0.0, 0.85, False)   # 850 steps fit

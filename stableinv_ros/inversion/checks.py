@@ -13,8 +13,9 @@ import numpy as np
 
 from typing import TYPE_CHECKING
 
-from ..errors import (ActuatorLimitError, DivergenceError, MemoryLimitError,
-                      SingularInverseError, SpuriousSolutionError)
+from ..errors import (ActuatorLimitError, DivergenceError, SingularInverseError,
+                      SpuriousSolutionError)
+from ..resources import refuse_beyond_free_memory
 from .collocation import SimpsonGrid
 from .inverse_model import InverseModel
 from .newton import EARLY_STOP_CORRECTION
@@ -77,33 +78,6 @@ def explain_divergence(exc: DivergenceError, problem: Problem, start: str) -> Di
 #: 5.8 MB, against 0.57, 2.1 and 6.3 MB from this)
 PEAK_NX2 = 5
 PEAK_NX = 300
-#: refuse above this fraction of the free memory
-MEMORY_FRACTION = 0.9
-
-
-def available_memory() -> int | None:
-    """Bytes of memory free for a new allocation (Linux MemAvailable), or None."""
-    try:
-        with open('/proc/meminfo') as f:
-            for line in f:
-                if line.startswith('MemAvailable:'):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    return None
-
-
-def refuse_beyond_free_memory(what: str, need: float, detail: str, advice: str):
-    """MemoryLimitError '<what> needs about X GiB (<detail>), more than the Y GiB free:
-    <advice>' where ``need`` bytes exceed MEMORY_FRACTION of the free memory; nothing
-    where they fit or the free memory is unknown."""
-    free = available_memory()
-    if free is None or need <= MEMORY_FRACTION * free:
-        return
-    raise MemoryLimitError(f'{what} needs about {need / 2 ** 30:.3g} GiB ({detail}), more '
-                           f'than the {free / 2 ** 30:.3g} GiB free: {advice}')
-
-
 def check_memory(problem: Problem, inv: InverseModel, grid: SimpsonGrid):
     """Refuse a grid whose solve would not fit in the free memory (MemoryLimitError),
     before anything of its size is built: a larger step, fewer elements or a shorter

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..models.base import MultibodyModel
+from ..resources import refuse_beyond_free_memory
 from ..results import Result
 from .inputs import InputSignal
 from .integrator import Simulator, default_step
@@ -31,8 +32,6 @@ def check_steps(model: MultibodyModel, steps: int, h: float, t0: float, t_end: f
     counted) above MAX_STEPS, or one whose stored states (q and v at every step, four
     times n doubles with the Result's copies) would not fit in the free memory, before
     its grid is built (ParameterError, MemoryLimitError), naming what to change."""
-    from ..inversion.checks import refuse_beyond_free_memory
-
     if steps > MAX_STEPS:
         raise ParameterError(
             f'the simulation from {t0:g} to t_end = {t_end:g} s needs {steps:.3g} steps of '
