@@ -27,6 +27,7 @@ inversion's pre-actuation) to the last time |z - z_d(tf)| exceeds SETTLE_BAND_DE
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -53,6 +54,9 @@ TIE = {'residual_deg': 5e-3, 'max_error_motion_deg': 5e-3, 'settling_time_s': 1e
 #: oscillation within 0.01 deg (benchmarks/simulate_ancf.py)
 SIM_STEP = 2.5e-3
 INPUT_STEP = 1e-3
+#: simulated time after the longest command [s]: long enough that every run has samples
+#: after its command's end
+T_AFTER_RANGE = (0.1, 60.0)
 
 
 @dataclass
@@ -120,6 +124,9 @@ def figures(sim, z_d, ff: Feedforward, f1_hz: float) -> dict:
     during = sim.t <= z_d.tf
     after = sim.t >= ff.t_end
     dev = np.degrees(np.abs(output_error(sim.z[:, 0], zf)))
+    if not after.any():
+        raise ValueError(f'the simulation ends at {sim.t[-1]:g} s, before the command does '
+                         f'({ff.t_end:g} s): no residual to measure')
     moving = np.flatnonzero(np.abs(ff.u).max(axis=1) > 1e-9 * max(np.abs(ff.u).max(), 1e-300))
     t_first = float(ff.t[moving[0]]) if moving.size else float(ff.t[0])
     outside = np.flatnonzero((dev > SETTLE_BAND_DEG) | (sim.t < z_d.t0))
@@ -127,7 +134,7 @@ def figures(sim, z_d, ff: Feedforward, f1_hz: float) -> dict:
         else (float(sim.t[0]) if not outside.size else np.inf)
     settle = t_in - t_first if t_in <= sim.t[-1] - SETTLE_PERIODS / f1_hz else None
     return {'max_error_motion_deg': float(np.abs(error)[during].max()),
-            'residual_deg': float(dev[after].max()) if after.any() else float('nan'),
+            'residual_deg': float(dev[after].max()),
             'settling_time_s': settle, 'first_motion_s': t_first,
             'command_end_s': ff.t_end}
 
@@ -256,9 +263,17 @@ def robustness_study(values: dict | None = None, ratios=FREQUENCY_RATIOS,
     t_start_clock = time.perf_counter()
     values = dict(values or {})
     values['model'] = 'ancf'
+    if not len(methods):
+        raise ParameterError(f"methods must name at least one of {', '.join(METHODS)}")
     for m in methods:
         if m not in METHODS:
             raise ParameterError(f"methods must be among {', '.join(METHODS)}, got {m!r}")
+    plant_elements = dataclasses.replace(P.get('elements'), name='plant_elements').check(
+        plant_elements)
+    # every run must go on past its command's end, or it has no residual to measure
+    if not (np.isfinite(t_after) and T_AFTER_RANGE[0] <= t_after <= T_AFTER_RANGE[1]):
+        raise ParameterError(f't_after must be in [{T_AFTER_RANGE[0]:g}, {T_AFTER_RANGE[1]:g}] '
+                             f's (simulated time after the longest command), got {t_after!r}')
     for r in ratios:
         if not (np.isfinite(r) and 0.2 <= r <= 5.0):
             raise ParameterError(f'frequency ratios must be in [0.2, 5], got {r!r}')

@@ -7,6 +7,7 @@ import math
 import pytest
 
 from stableinv_ros.cli import main as cli_main
+from stableinv_ros.errors import ParameterError
 from stableinv_ros.robustness import RobustnessStudy, robustness_study
 
 
@@ -75,3 +76,42 @@ def test_cli_study_robustness_json_without_solves(capsys):
     assert len(out['rows']) == 4
     rc = cli_main(['study', 'robustness', '--ratios', '9', '--methods', 'rigid'])
     assert rc != 0 and 'frequency ratios must be in [0.2, 5]' in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('kw, message', [
+    ({'t_after': -1.0}, r't_after must be in \[0.1, 60\] s'),
+    ({'t_after': float('nan')}, r't_after must be in \[0.1, 60\] s'),
+    ({'plant_elements': 0}, r'plant_elements must be >= 1 and <= 200, got 0'),
+    ({'methods': ()}, 'methods must name at least one of'),
+])
+def test_bad_study_arguments_are_refused_before_any_solve(kw, message, monkeypatch):
+    """Before: t_after < 0 ended in simulate's 't_end must be >' (or a NaN residual when
+    the window ended inside a command), plant_elements = 0 only after both inversions,
+    and no methods in a ValueError from max()."""
+    import stableinv_ros.robustness as rb
+
+    def no_solve(*a, **k):
+        raise AssertionError('a feedforward was designed')
+
+    monkeypatch.setattr(rb, 'stable_inversion', no_solve)
+    with pytest.raises(ParameterError, match=message):
+        robustness_study(ratios=(1.0,), payload_changes=(), **kw)
+
+
+def test_the_residual_is_measured_only_after_the_command_ends():
+    """figures() refuses a simulation that stops before the command's end instead of
+    reporting a residual over no samples (it was NaN)."""
+    import numpy as np
+
+    from stableinv_ros.robustness import Feedforward, figures
+    from stableinv_ros.trajectories import RestToRest
+
+    z_d = RestToRest.from_degrees(0.0, 30.0, 1.0)
+    t = np.linspace(0.0, 1.5, 151)
+    sim = type('Sim', (), {'t': t, 'z': z_d(t)})()
+    ff = Feedforward('rigid', t, z_d(t, 1), 1.0)
+    fig = figures(sim, z_d, ff, 1.0)
+    assert fig['residual_deg'] == pytest.approx(0.0, abs=1e-12)
+    assert fig['max_error_motion_deg'] == pytest.approx(0.0, abs=1e-12)
+    with pytest.raises(ValueError, match='before the command does'):
+        figures(sim, z_d, Feedforward('rigid', t, z_d(t, 1), 2.0), 1.0)

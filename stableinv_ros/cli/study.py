@@ -80,7 +80,6 @@ def run(args) -> int:
 def run_robustness(args) -> int:
     from ..robustness import FREQUENCY_RATIOS, METHODS, PAYLOAD_CHANGES, robustness_study
 
-    P.get('elements').check(args.plant_elements)
     values = {**arm_values(args, 'ancf'), 'step': P.get('step').check(args.step)}
     traj, samples = trajectory_values(args)
     values.update(traj)
