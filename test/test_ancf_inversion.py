@@ -327,6 +327,33 @@ def test_n10_inverse_on_10_and_20_element_arms(n4, plant10):
     assert on10.max_abs_error_deg < 0.2 * n4on10.max_abs_error_deg
 
 
+def test_tracking_on_the_inverted_arm_itself_converges_with_the_step(n4):
+    """The inversion's step h against the simulator (generalized-alpha, no code shared
+    with the collocation): u_ffw of N = 4 on a 4-element plant, simulated at 0.25 ms
+    and 0.125 ms and Richardson-extrapolated. Halving h from 20 ms to the default 10 ms
+    cuts the tracking error ~50-fold (measured 3.4e-3 -> 6.9e-5 deg,
+    benchmarks/step_refinement.py): the default step leaves < 3e-4 deg, far below
+    the 0.116 deg of the paper's N = 4 -> N = 10 model error."""
+    from stableinv_ros.simulation import simulate
+
+    pre = n4.meta['pre']
+    coarse = solve(Problem(model=AncfManipulator(elements=4), z_d=Z_D, pre=pre, post=pre,
+                           step=0.02))
+    track, sim_error = {}, {}
+    for h, res in ((0.02, coarse), (0.01, n4)):
+        sim = simulate(AncfManipulator(elements=4), res.t, res.u, Z_D.tf + 0.5, step=2.5e-4,
+                       z_d=Z_D, extrapolate=True)
+        track[h] = float(np.degrees(np.abs(sim.tracking_error).max()))
+        sim_error[h] = float(np.degrees(sim.meta['simulation']['output_error_estimate']))
+    print(f'\nN=4 on N=4: h 20 ms {track[0.02]:.2e} deg, 10 ms {track[0.01]:.2e} deg '
+          f'(simulator error <= {max(sim_error.values()):.1e} deg)')
+    # the simulator resolves the figures (its estimate is of the half-step run; the
+    # extrapolated one is better still)
+    assert all(sim_error[h] < 0.25 * track[h] for h in track)
+    assert track[0.01] < 3e-4
+    assert track[0.02] > 10 * track[0.01]
+
+
 # -- horizon and boundary conditions -----------------------------------------------
 def on_transition(res):
     """u_ffw on [t0, tf] keyed by the time in half steps (grids of equal h line up)."""
