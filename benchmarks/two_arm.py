@@ -4,7 +4,8 @@ dynamics, at equal accuracy, measured in the same run.
 
 Accuracy = max |beta - beta_ref| over [T0, Tf] against a fine solve_bvp reference
 (tol 1e-10). For solve_bvp the loosest tolerance that reaches our accuracy is
-chosen from a sweep. Times are the median of repeated runs.
+chosen from a sweep (``TOLERANCES``), on a start mesh of 201 nodes (the nodes of our
+h = 0.01 s grid). Times are the median of repeated runs.
 
     .venv/bin/python benchmarks/two_arm.py
 """
@@ -17,6 +18,30 @@ from stableinv_ros.inversion.solve import Problem, solve
 from stableinv_ros.models.two_arm import TwoArm
 from stableinv_ros.reference.two_arm_internal import TwoArmInternalDynamics
 from stableinv_ros.trajectories import RestToRest
+
+
+#: solve_bvp tolerances of the sweep, loosest first. It starts at 1e-2: on the 201-node
+#: start mesh (our grid's nodes) tol 1e-3 already reaches our h = 0.01 s accuracy
+#: (until 2026-12-17 the sweep began at 1e-4, which made solve_bvp look 2x slower than
+#: it is at equal accuracy)
+TOLERANCES = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
+
+
+#: errors within this fraction of ours count as equal in the second comparison
+EQUAL_WITHIN = 0.01
+#: rounds of the alternating timing of the equal-accuracy pair
+ALTERNATE = 30
+
+
+def alternating(a, b, rounds=ALTERNATE):
+    """Medians of a() and b() timed in turn (the same load on both)."""
+    ta, tb = [], []
+    for _ in range(rounds):
+        for fn, out in ((a, ta), (b, tb)):
+            t = time.perf_counter()
+            fn()
+            out.append(time.perf_counter() - t)
+    return statistics.median(ta), statistics.median(tb)
 
 
 def timed(fn, repeats=7):
@@ -51,20 +76,26 @@ def main():
           f"{res.meta['newton']['iterations']} Newton iterations")
     print(f'  stableinv (DAE, approx BCs):   {1e3 * t_approx:7.2f} ms')
     rows = []
-    for tol in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9):
+    for tol in TOLERANCES:
         t_b, sol = timed(lambda: ref.solve(-0.5, 1.5, tol=tol, nodes=201), repeats=5)
         err = np.abs(sol.sol(tt)[0] - fine.sol(tt)[0]).max()
         rows.append((tol, t_b, err))
         print(f'  solve_bvp tol {tol:.0e}:           {1e3 * t_b:7.2f} ms   max|dbeta| = {err:.2e} rad')
-    equal = [r for r in rows if r[2] <= err_ours]
-    if equal:
-        tol, t_b, err = equal[0]
-        print(f'equal accuracy: solve_bvp needs tol {tol:.0e} ({1e3 * t_b:.2f} ms): '
-              f'stableinv is {t_b / t_ours:.2f}x the speed of solve_bvp')
-    else:
-        print('equal accuracy: no solve_bvp tolerance in the sweep reaches stableinv accuracy; '
-              f'tightest: {rows[-1][2]:.2e} rad in {1e3 * rows[-1][1]:.2f} ms '
-              f'(ratio {rows[-1][1] / t_ours:.2f})')
+    # equal accuracy: at most ours; and within EQUAL_WITHIN of ours, where the strict
+    # rule would turn on the third digit of the error
+    for label, bound in (('at most ours', err_ours),
+                         (f'within {EQUAL_WITHIN:.0%} of ours', (1 + EQUAL_WITHIN) * err_ours)):
+        equal = [r for r in rows if r[2] <= bound]
+        if not equal:
+            print(f'equal accuracy ({label}): no solve_bvp tolerance in the sweep reaches '
+                  f'it; tightest: {rows[-1][2]:.2e} rad')
+            continue
+        tol = equal[0][0]
+        t_a, t_b = alternating(ours, lambda: ref.solve(-0.5, 1.5, tol=tol, nodes=201))
+        print(f'equal accuracy ({label}): solve_bvp tol {tol:.0e} ({equal[0][2]:.2e} rad); '
+              f'timed alternately, {ALTERNATE} rounds, medians: stableinv {1e3 * t_a:.2f} ms, '
+              f'solve_bvp {1e3 * t_b:.2f} ms: stableinv is {t_b / t_a:.2f}x the speed of '
+              'solve_bvp')
     # the other way round: for each solve_bvp tolerance, our cheapest step that is as
     # accurate (Simpson is fourth order: the error falls ~16x per halving of h)
     ours_rows = []
