@@ -174,6 +174,14 @@ def test_bad_simulator_arguments():
     q[0] = 0.1
     with pytest.raises(ParameterError, match='constraints'):
         Simulator(model).reset(q)
+    # a start state of the wrong size or kind names itself (it was a reshape ValueError)
+    t, u = np.linspace(0.0, 1.0, 11), np.zeros((11, 1))
+    for kw, text in (({'q0': np.zeros(3)}, 'q0 must have 18 entries'),
+                     ({'v0': np.zeros(2)}, 'v0 must have 18 entries'),
+                     ({'q0': 'abc'}, 'q0 must be 18 numbers'),
+                     ({'v0': np.full(model.n, np.inf)}, 'v0 must be finite')):
+        with pytest.raises(ParameterError, match=text):
+            simulate(model, t, u, 2.0, **kw)
 
 
 # -- CLI -----------------------------------------------------------------------------------

@@ -107,6 +107,23 @@ def spectral_radius(rho_inf, omega_h):
     return np.array(out) if np.ndim(omega_h) else float(out[0])
 
 
+
+def _initial_vector(name: str, value, n: int) -> np.ndarray:
+    """``value`` as a finite float vector of the model's n coordinates (a copy);
+    ParameterError naming ``name`` otherwise."""
+    try:
+        x = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f'{name} must be {n} numbers (the model has n = {n} '
+                             f'coordinates), got {value!r}') from None
+    if x.size != n:
+        raise ParameterError(f'{name} must have {n} entries (the model has n = {n} '
+                             f'coordinates), got {x.size}')
+    x = x.reshape(n)
+    if not np.all(np.isfinite(x)):
+        raise ParameterError(f'{name} must be finite')
+    return x
+
 class Simulator:
     """Stateful forward simulation of any MultibodyModel (the ROS plant node's core).
 
@@ -216,10 +233,8 @@ class Simulator:
         Clears the stored Newton matrix and ``stats``. Returns self.
         """
         m = self.model
-        q0 = np.asarray(q0, dtype=float).reshape(m.n).copy()
-        v0 = np.zeros(m.n) if v0 is None else np.asarray(v0, dtype=float).reshape(m.n).copy()
-        if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(v0))):
-            raise ParameterError('initial state must be finite')
+        q0 = _initial_vector('q0', q0, m.n)
+        v0 = np.zeros(m.n) if v0 is None else _initial_vector('v0', v0, m.n)
         c = m.constraints(q0[None])[0]
         if c.size and np.max(np.abs(c)) > 1e-8:
             raise ParameterError(f'initial coordinates violate the joint constraints '
