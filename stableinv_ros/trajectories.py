@@ -86,13 +86,15 @@ class RestToRest:
     @classmethod
     def from_degrees(cls, z_start_deg=0.0, z_end_deg=30.0, duration=1.0, t0=0.0):
         """User-facing constructor: angles in degrees, times in seconds."""
-        _check_finite('z_start_deg', z_start_deg)
-        _check_finite('z_end_deg', z_end_deg)
-        _check_finite('duration', duration)
+        z0 = _vector('z_start_deg', z_start_deg, 'deg')
+        zf = _vector('z_end_deg', z_end_deg, 'deg')
+        # the output is an angle in (-180, 180] deg, as for Waypoints and params.py
+        _check_within('z_start_deg', z0, -180.0, 180.0, 'deg')
+        _check_within('z_end_deg', zf, -180.0, 180.0, 'deg')
+        duration, t0 = _scalar('duration', duration, 's'), _scalar('t0', t0, 's')
         if not duration > 0.0:
             raise ParameterError(f'duration must be > 0 s, got {duration!r} s')
-        return cls(np.radians(np.atleast_1d(z_start_deg)), np.radians(np.atleast_1d(z_end_deg)),
-                   float(t0), float(t0) + float(duration))
+        return cls(np.radians(z0), np.radians(zf), t0, t0 + duration)
 
     @property
     def m(self) -> int:
@@ -126,12 +128,27 @@ class RestToRest:
 # -- waypoints ------------------------------------------------------------------------
 def _vector(name, value, unit):
     """``value`` as a finite 1-D float array (n,); the error names the first bad entry."""
-    v = np.atleast_1d(np.asarray(value, dtype=float))
+    try:
+        v = np.atleast_1d(np.asarray(value, dtype=float))
+    except (TypeError, ValueError):
+        raise ParameterError(f'{name} must be a number or a list of numbers [{unit}], got '
+                             f'{value!r}') from None
     if v.ndim != 1:
         raise ParameterError(f'{name} must be a 1-D list of values, got shape {v.shape}')
     bad = np.flatnonzero(~np.isfinite(v))
     if bad.size:
         raise ParameterError(f'{name}[{bad[0]}] must be finite, got {float(v[bad[0]])!r} {unit}')
+    return v
+
+
+def _scalar(name, value, unit) -> float:
+    """``value`` as one finite float; ParameterError naming ``name`` otherwise."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f'{name} must be a number [{unit}], got {value!r}') from None
+    if not np.isfinite(v):
+        raise ParameterError(f'{name} must be finite, got {v!r} {unit}')
     return v
 
 

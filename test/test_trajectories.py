@@ -114,6 +114,26 @@ def test_waypoint_errors_name_the_parameter(args, words):
         assert w in str(e.value)
 
 
+@pytest.mark.parametrize('args, words', [
+    ((0.0, 200.0, 1.0), ['z_end_deg[0]', '200', '[-180, 180] deg']),
+    ((-1e9, 30.0, 1.0), ['z_start_deg[0]', '[-180, 180] deg']),
+    ((0.0, float('nan'), 1.0), ['z_end_deg[0]', 'finite']),
+    ((0.0, 'a', 1.0), ['z_end_deg', 'number', "'a'"]),
+    ((0.0, 30.0, 'x'), ['duration', 'number [s]']),
+    ((0.0, 30.0, [1.0, 2.0]), ['duration', 'number [s]']),
+    ((0.0, 30.0, float('inf')), ['duration', 'finite']),
+    ((0.0, 30.0, 0.0), ['duration', '> 0 s']),
+    ((0.0, 30.0, 1.0, None), ['t0', 'number [s]']),
+])
+def test_rest_to_rest_errors_name_the_parameter(args, words):
+    """As Waypoints.from_degrees: before, 1e9 deg was accepted (the output is an angle in
+    (-180, 180]) and a string ended in numpy's TypeError."""
+    with pytest.raises(ParameterError) as e:
+        RestToRest.from_degrees(*args)
+    for w in words:
+        assert w in str(e.value)
+
+
 def test_waypoint_si_constructor_checks_the_range_in_rad():
     with pytest.raises(ParameterError, match=r'points\[0\].*\[-3.14159, 3.14159\] rad'):
         Waypoints([4.0, 0.0], [1.0])
