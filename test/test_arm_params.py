@@ -86,6 +86,11 @@ def test_make_model_maps_every_parameter_and_params_of_inverts_it():
     assert params_of(t)['link1_length'] == 0.4
     with pytest.raises(ParameterError, match='height must be <= length'):
         make_model({'model': 'ancf', 'length': 0.05, 'height': 0.09})
+    # the other model's and the problem's names are ignored; a typo is refused (it was
+    # ignored too, and the arm silently kept its default stiffness)
+    assert make_model({'model': 'ancf', 'link1_length': 0.3, 'tol': 1e-9}).E == 1.2e7
+    with pytest.raises(ParameterError, match="unknown parameter 'youngs_modulos'; known: "):
+        make_model({'model': 'ancf', 'youngs_modulos': 1e6})
 
 
 def test_tip_payload_adds_its_mass_and_inertia_to_the_tip_blocks_of_M():

@@ -21,7 +21,10 @@ def gravity_direction(angle_deg: float) -> tuple:
 
 def model_params(values: dict, model: str | None = None) -> dict:
     """The validated physical parameters of ``model`` (default values['model']), with
-    defaults for those not given."""
+    defaults for those not given. A key that is no ``params.py`` name is refused."""
+    unknown = [k for k in values if k not in P.BY_NAME]
+    if unknown:
+        P.validate({unknown[0]: values[unknown[0]]})    # its message lists the known names
     name = model or values.get('model', P.get('model').default)
     P.get('model').check(name)
     names = P.ARM_PARAMS[name]
@@ -35,8 +38,9 @@ def make_model(values: dict, model: str | None = None):
 
     ``values`` uses the ``params.py`` names (elements, length, youngs_modulus,
     tip_mass, link1_length, gravity, ...); keys of the other model and of the
-    problem are ignored, missing ones take their defaults. Raises ParameterError
-    naming the parameter and its range.
+    problem are ignored, missing ones take their defaults, and a key that is no
+    ``params.py`` name at all (a typo such as 'youngs_modulos') is refused. Raises
+    ParameterError naming the parameter and its range.
     """
     name = model or values.get('model', P.get('model').default)
     v = model_params(values, name)
