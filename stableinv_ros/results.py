@@ -14,6 +14,7 @@ their own names.
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -32,6 +33,30 @@ def output_error(z, z_d):
     d = np.asarray(z, dtype=float) - np.asarray(z_d, dtype=float)
     # only where it wrapped: elsewhere the difference keeps its bits
     return np.where(np.abs(d) > np.pi, (d + np.pi) % (2.0 * np.pi) - np.pi, d)
+
+
+def npz_path(path) -> Path:
+    """``path`` with ``.npz`` appended where it has another suffix (numpy's savez does
+    so itself: this is the name of the file it writes)."""
+    path = Path(path)
+    return path if path.suffix == '.npz' else path.with_name(path.name + '.npz')
+
+
+def check_writable(path, name: str = '--out') -> Path:
+    """The ``.npz`` path a result will be written to (``npz_path``), checked before the
+    work that makes it: ParameterError naming ``name`` where it is a folder or its
+    folder cannot be made or written."""
+    for p in (Path(path), npz_path(path)):
+        if p.is_dir():
+            raise ParameterError(f'{name} {str(p)!r} is a folder, give a file name')
+    path = npz_path(path)
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+        raise ParameterError(f'{name} {str(path)!r} cannot be written ({str(parent)!r} is '
+                             'not a writable folder)')
+    return path
 
 
 def _jsonable(obj):
@@ -80,15 +105,21 @@ class Result:
         return output_error(self.z, self.z_d)
 
     def save_npz(self, path) -> Path:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
+        """Write the ``.npz`` contract to ``path`` (``.npz`` appended where it has another
+        suffix, as numpy does: the path returned is the file written); ParameterError
+        where it cannot be written."""
+        path = npz_path(path)
         arrays = {k: getattr(self, k) for k in CORE_KEYS}
         for k, val in self.extras.items():
             if k in arrays or k == 'meta':
                 raise ValueError(f'extra array name {k!r} collides with a core key')
             arrays[k] = np.asarray(val)
         arrays['meta'] = np.array(json.dumps(_jsonable(self.meta)))
-        np.savez_compressed(path, **arrays)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            np.savez_compressed(path, **arrays)
+        except OSError as exc:
+            raise ParameterError(f'cannot write {str(path)!r}: {exc.strerror or exc}') from None
         return path
 
     @classmethod

@@ -214,3 +214,31 @@ def test_a_solve_that_runs_out_of_memory_says_so(monkeypatch):
                                                r'GiB\): give a larger step') as info:
         solve(Problem(AncfManipulator(elements=2), Z_D))
     assert isinstance(info.value, ParameterError)
+
+
+def test_an_unwritable_out_is_refused_before_the_solve_and_npz_is_appended(tmp_path, capsys,
+                                                                          monkeypatch):
+    """--out that is a folder or lies under a file ends with exit 2 before anything is
+    solved (it was an OSError traceback after the solve). Without the .npz suffix the
+    result goes to NAME.npz, as numpy writes it, and the CLI and save_npz say so
+    (save_npz returned the name without it, which load_npz could not find)."""
+    from stableinv_ros.errors import ParameterError
+    from stableinv_ros.results import Result
+
+    def no_solve(*a, **k):
+        raise AssertionError('solved before the output was checked')
+
+    (tmp_path / 'afile').write_text('')
+    with monkeypatch.context() as m:
+        m.setattr(solve_module, 'solve', no_solve)
+        for out, text in ((tmp_path, 'is a folder'),
+                          (tmp_path / 'afile' / 'r.npz', 'is not a writable folder')):
+            assert cli_main(['solve', 'two-arm', '--out', str(out)]) == 2
+            err = capsys.readouterr().err
+            assert text in err and 'Traceback' not in err
+    assert cli_main(['solve', 'two-arm', '--out', str(tmp_path / 'plain')]) == 0
+    assert f"wrote {tmp_path / 'plain.npz'}" in capsys.readouterr().out
+    res = Result.load_npz(tmp_path / 'plain.npz')
+    assert Result.load_npz(res.save_npz(tmp_path / 'again')).t.size == res.t.size
+    with pytest.raises(ParameterError, match='cannot write'):
+        res.save_npz(tmp_path / 'afile' / 'x.npz')

@@ -96,8 +96,10 @@ def summary(res, tf):
 
 
 def run(args) -> int:
+    from ..results import check_writable
     from ..simulation import simulate
 
+    out = check_writable(args.out)          # before the simulation, not after it
     model = _model(args)
     t_u, u, z_d, tf, source, traj = _input(args, model)
     t_end = tf + 2.0 if args.t_end is None else float(args.t_end)
@@ -125,7 +127,7 @@ def run(args) -> int:
         res.meta['inverse_model_params'] = Result.load_npz(source).meta.get('params')
     s = summary(res, tf)
     res.meta['summary'] = s
-    res.save_npz(args.out)
+    out = res.save_npz(out)
     sim = res.meta['simulation']
     print(f'{model.name}: input {source} ({sim["interpolation"]}), t = {res.t[0]:g} .. '
           f'{res.t[-1]:g} s, step {sim["step"]:.4g} s, rho_inf {sim["rho_inf"]:g}')
@@ -142,7 +144,7 @@ def run(args) -> int:
               f'deg (max |z - z_d|), {s["residual_half_peak_to_peak_deg"]:.4f} deg (half '
               'peak-to-peak)')
     print(f'  wall time {sim["wall_time_s"]:.3f} s (real-time factor '
-          f'{sim["real_time_factor"]:.1f}), wrote {args.out}')
+          f'{sim["real_time_factor"]:.1f}), wrote {out}')
     if args.plot:
         from ..plots.ancf import plot_simulation
         for path in plot_simulation(res, model, args.plot, tf=tf, gif=args.gif):

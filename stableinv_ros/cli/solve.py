@@ -61,7 +61,9 @@ def summary(res) -> dict:
 
 def run(args) -> int:
     from ..inversion.solve import problem_from_params, solve
+    from ..results import check_writable
 
+    out = check_writable(args.out)          # before the solve, not after it
     values = {k: getattr(args, k) for k in _FLAGS}
     values.update(arm_values(args, MODELS[args.model]))
     traj, samples = trajectory_values(args)
@@ -72,7 +74,7 @@ def run(args) -> int:
         res = solve(problem)
     finally:
         prog.close()
-    res.save_npz(args.out)
+    out = res.save_npz(out)
     s = summary(res)
     if args.json:
         print(json.dumps(s))
@@ -106,7 +108,7 @@ def run(args) -> int:
         cond = s['condition_estimate']
         print(f"  max|u_ffw| = {s['max_abs_u']:.5g}; servo error at midpoints "
               f"{s['midpoint_servo_error_deg']:.2e} deg; condition estimate "
-              + (f'{cond:.1e}' if cond else 'n/a') + f"; wrote {args.out}")
+              + (f'{cond:.1e}' if cond else 'n/a') + f"; wrote {out}")
     if args.plot:
         for path in make_plots(res, problem.model, args.plot):
             print(f'  plot {path}', file=sys.stderr)

@@ -89,8 +89,8 @@ class ResultCache:
             tmp = path.with_suffix('.tmp.npz')
             result.save_npz(tmp)
             os.replace(tmp, path)
-        except OSError:
-            pass  # a read-only cache directory: memory only
+        except (OSError, StableInvError):
+            pass  # a read-only cache directory (save_npz: ParameterError): memory only
 
 
 def summary_line(result: Result, cached: bool = False) -> str:
