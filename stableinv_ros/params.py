@@ -32,6 +32,8 @@ class Param:
     item: type = str
     #: for lists: (fewest, most) items
     length: tuple = (0, 10000)
+    #: a value outside [min, max] that means 'automatic' (pre/post: -1)
+    automatic: float | None = None
 
     @property
     def flag(self) -> str:
@@ -46,7 +48,8 @@ class Param:
                             min_exclusive=self.min_exclusive).range_text())
         lo = '' if self.min is None else (('> ' if self.min_exclusive else '>= ') + f'{self.min:g}')
         hi = '' if self.max is None else f'<= {self.max:g}'
-        return ' and '.join(x for x in (lo, hi) if x) or 'any value'
+        text = ' and '.join(x for x in (lo, hi) if x) or 'any value'
+        return text if self.automatic is None else f'{self.automatic:g} (automatic) or {text}'
 
     def check(self, value):
         """Return ``value`` converted to ``type``; raise ParameterError naming the range."""
@@ -71,6 +74,8 @@ class Param:
                 raise ParameterError(f'{self.name} must be {self.range_text()}, got {v!r}')
             return v
         if self.type in (int, float):
+            if self.automatic is not None and v == self.automatic:
+                return v
             bad = not math.isfinite(v)
             if self.min is not None:
                 bad |= v <= self.min if self.min_exclusive else v < self.min
@@ -173,9 +178,10 @@ PARAMS: tuple[Param, ...] = (
     _P('bc', str, 'approx', choices=('approx', 'original'),
        help="boundary conditions: 'approx' pins selected states to the equilibrium "
             "(paper eqs. 25-26); 'original' uses the zero-dynamics eigenspaces (eqs. 21-22)"),
-    _P('pre', float, -1.0, 's', -1.0, 20.0,
+    # -1 exactly, not any negative value: -0.5 was taken as 'automatic' too
+    _P('pre', float, -1.0, 's', 0.0, 20.0, automatic=-1.0,
        help='pre-actuation t0 - T0; -1 = automatic from the zero-dynamics eigenvalues'),
-    _P('post', float, -1.0, 's', -1.0, 20.0,
+    _P('post', float, -1.0, 's', 0.0, 20.0, automatic=-1.0,
        help='post-actuation Tf - tf; -1 = automatic from the zero-dynamics eigenvalues'),
     _P('step', float, 0.01, 's', 1e-4, 0.2, help='Simpson step size h'),
     _P('tol', float, 1e-10, '', 1e-14, 1e-2, min_exclusive=True,

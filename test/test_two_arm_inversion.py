@@ -193,7 +193,11 @@ def test_newton_failure_is_reported_with_history():
 
 @pytest.mark.parametrize('kwargs, match', [
     (dict(step=-0.01), 'step'), (dict(step=float('nan')), 'step'),
-    (dict(pre=float('nan')), 'pre'), (dict(bc='exact'), 'bc'), (dict(pre=-3.0), 'pre')])
+    (dict(pre=float('nan')), 'pre'), (dict(bc='exact'), 'bc'), (dict(pre=-3.0), 'pre'),
+    # -1 means automatic; other negative values were taken as automatic too
+    (dict(pre=-0.5), r'pre must be -1 \(automatic\) or >= 0 and <= 20 s, got -0.5'),
+    (dict(post=-0.3), r'post must be -1 \(automatic\) or >= 0'),
+])
 def test_bad_problem_parameters(kwargs, match):
     with pytest.raises(ParameterError, match=match):
         solve(Problem(TwoArm(), Z_D, **kwargs))

@@ -23,8 +23,8 @@ class Problem:
 
     model: MultibodyModel
     z_d: Trajectory
-    pre: float = -1.0           # t0 - T0 [s]; < 0: automatic
-    post: float = -1.0          # Tf - tf [s]; < 0: automatic
+    pre: float = -1.0           # t0 - T0 [s]; -1: automatic
+    post: float = -1.0          # Tf - tf [s]; -1: automatic
     step: float = 0.01          # Simpson step h [s]
     bc: str = 'approx'          # 'approx' (eqs. 25-26) or 'original' (eqs. 21-22)
     level: str | None = None    # servo-constraint level; None: the model's default

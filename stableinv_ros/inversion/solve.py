@@ -10,7 +10,7 @@ the process settings of ``runtime`` in ``_attempt``).
 chooses the horizon and the boundary conditions, discretises with Simpson and
 runs Newton. Defaults that the paper leaves open follow documented rules:
 
-* pre-/post-actuation (``pre``/``post`` < 0 means automatic): the approximation
+* pre-/post-actuation (``pre``/``post`` = -1 means automatic): the approximation
   error inside [t0, tf] decays like exp(-2 sigma dT) with sigma the slowest
   hyperbolic zero-dynamics rate (README "Horizon"), so dT = ln(1/eps) / (2 sigma)
   with eps = 1e-10, rounded up to whole steps;

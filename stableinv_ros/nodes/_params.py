@@ -33,8 +33,11 @@ def descriptor(p: Param, read_only=False) -> ParameterDescriptor:
                                         to_value=int(p.max if p.max is not None else 2 ** 62),
                                         step=1)]
     elif p.type is float and (p.min is not None or p.max is not None):
+        lo = p.min if p.min is not None else -1e308
+        if p.automatic is not None:      # the range must let the sentinel through
+            lo = min(lo, p.automatic)
         d.floating_point_range = [FloatingPointRange(
-            from_value=float(p.min if p.min is not None else -1e308),
+            from_value=float(lo),
             to_value=float(p.max if p.max is not None else 1e308), step=0.0)]
     return d
 
