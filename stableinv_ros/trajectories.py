@@ -70,14 +70,14 @@ class RestToRest:
     tf: float = 1.0
 
     def __post_init__(self):
-        z0 = np.atleast_1d(np.asarray(self.z0, dtype=float))
-        zf = np.atleast_1d(np.asarray(self.zf, dtype=float))
+        z0, zf = _vector('z_start', self.z0, 'rad'), _vector('z_end', self.zf, 'rad')
+        # the output is an angle in (-pi, pi], as for Waypoints
+        _check_within('z_start', z0, -np.pi, np.pi, 'rad')
+        _check_within('z_end', zf, -np.pi, np.pi, 'rad')
         object.__setattr__(self, 'z0', z0)
         object.__setattr__(self, 'zf', zf)
-        _check_finite('z_start', z0)
-        _check_finite('z_end', zf)
-        _check_finite('t0', self.t0)
-        _check_finite('duration', self.tf)
+        object.__setattr__(self, 't0', _scalar('t0', self.t0, 's'))
+        object.__setattr__(self, 'tf', _scalar('tf', self.tf, 's'))
         if z0.shape != zf.shape:
             raise ParameterError('z_start and z_end must have the same length')
         if not self.tf - self.t0 > 0.0:
@@ -106,6 +106,7 @@ class RestToRest:
 
     def __call__(self, t, order: int = 0) -> np.ndarray:
         """The ``order``-th time derivative of z_d at times t (K,) -> (K, m)."""
+        order = _check_order(order)
         t = np.atleast_1d(np.asarray(t, dtype=float))
         T = self.tf - self.t0
         tau = np.clip((t - self.t0) / T, 0.0, 1.0)
@@ -551,8 +552,10 @@ TRAJECTORIES = (RestToRest, Waypoints, SampledTrajectory)
 
 
 def _rest_to_rest(d):
-    return RestToRest(np.radians(d['z_start_deg']), np.radians(d['z_end_deg']),
-                      float(d['t0']), float(d['tf']))
+    # through from_degrees: its checks name the description's own keys
+    t0 = _scalar('t0', d['t0'], 's')
+    return RestToRest.from_degrees(d['z_start_deg'], d['z_end_deg'],
+                                   _scalar('tf', d['tf'], 's') - t0, t0)
 
 
 def _waypoints(d):
@@ -576,7 +579,7 @@ def from_description(d: Mapping) -> Trajectory:
     if not isinstance(d, Mapping):
         raise ParameterError(f'a trajectory description must be a dict, got {type(d).__name__}')
     kind = d.get('kind', 'rest_to_rest_poly7' if _OLD_REST_TO_REST <= d.keys() else None)
-    if kind not in _BUILDERS:
+    if not isinstance(kind, str) or kind not in _BUILDERS:
         raise ParameterError(f'unknown trajectory kind {kind!r}; known: {sorted(_BUILDERS)}')
     try:
         return _BUILDERS[kind](d)

@@ -134,6 +134,30 @@ def test_rest_to_rest_errors_name_the_parameter(args, words):
         assert w in str(e.value)
 
 
+def test_rest_to_rest_si_constructor_call_and_description_name_the_parameter():
+    """The SI constructor, the order of a derivative and a description get the same
+    checks (before: 10 rad was solved, order=-1 returned z, a string t0 or kind=[]
+    ended in numpy's / Python's TypeError)."""
+    for args, text in (((0.0, 10.0), r'z_end\[0\] = 10 rad is outside the allowed range'),
+                       (('a', 0.5), 'z_start must be a number'),
+                       ((0.0, 0.5, 'a', 1.0), 't0 must be a number'),
+                       ((0.0, 0.5, 0.0, None), 'tf must be a number')):
+        with pytest.raises(ParameterError, match=text):
+            RestToRest(*args)
+    z = RestToRest(0.0, 0.5)
+    for order in (-1, 1.5):
+        with pytest.raises(ParameterError, match='order must be an integer >= 0'):
+            z([0.5], order=order)
+    d = z.describe()
+    for key, value, text in (('z_end_deg', 1000.0, r'z_end_deg\[0\] = 1000 deg'),
+                             ('z_start_deg', 'a', 'z_start_deg must be a number'),
+                             ('t0', None, 't0 must be a number'),
+                             ('kind', [], 'unknown trajectory kind')):
+        with pytest.raises(ParameterError, match=text):
+            from_description({**d, key: value})
+    assert from_description(d)([0.25])[0, 0] == pytest.approx(z([0.25])[0, 0], abs=1e-15)
+
+
 def test_waypoint_si_constructor_checks_the_range_in_rad():
     with pytest.raises(ParameterError, match=r'points\[0\].*\[-3.14159, 3.14159\] rad'):
         Waypoints([4.0, 0.0], [1.0])
