@@ -182,6 +182,25 @@ def test_bad_simulator_arguments():
                      ({'v0': np.full(model.n, np.inf)}, 'v0 must be finite')):
         with pytest.raises(ParameterError, match=text):
             simulate(model, t, u, 2.0, **kw)
+    # the Simulator's own arguments (raw TypeErrors, a ZeroDivisionError at step 1e-300,
+    # and advance(1e6) ran for hours: now the run's steps are limited as simulate's)
+    arm = TwoArm()
+    for make, text in ((lambda: Simulator(arm, step='a'), 'step must be a finite number'),
+                       (lambda: Simulator(arm, step=1e-300), 'step must be a finite number >='),
+                       (lambda: Simulator(arm, tol=None), 'tol must be a finite number'),
+                       (lambda: Simulator(arm, max_iter=0), r'max_iter must be an integer in '
+                                                            r'\[1, 100\]'),
+                       (lambda: Simulator(arm).reset(np.zeros(2), t0=float('nan')), 't0 must'),
+                       (lambda: Simulator(arm).reset(np.zeros(2), u0=[1, 2, 3]),
+                        r'u0 must have 1 entries \(the model has m = 1 inputs\)'),
+                       (lambda: Simulator(arm).reset(np.zeros(2)).advance(0.1, [0.0, 1.0]),
+                        'u_hold must have 1 entries'),
+                       (lambda: Simulator(arm).reset(np.zeros(2)).advance(1e6, [0.0]),
+                        r'1e\+09 steps of 0\.001 s away, more than 1e\+06'),
+                       (lambda: Simulator(arm).reset(np.zeros(2)).hold(float('nan')),
+                        't_next must be a finite number')):
+        with pytest.raises(ParameterError, match=text):
+            make()
 
 
 # -- CLI -----------------------------------------------------------------------------------

@@ -108,17 +108,36 @@ def spectral_radius(rho_inf, omega_h):
 
 
 
-def _initial_vector(name: str, value, n: int) -> np.ndarray:
-    """``value`` as a finite float vector of the model's n coordinates (a copy);
-    ParameterError naming ``name`` otherwise."""
+#: longest run of one ``run``/``advance`` call, in steps (as ``simulate``'s limit)
+MAX_STEPS = 1_000_000
+#: smallest integrator step [s]
+MIN_STEP = 1e-9
+
+
+def _number(name: str, value, unit: str = '') -> float:
+    """``value`` as one finite float; ParameterError naming ``name`` otherwise."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = float('nan')
+    if not math.isfinite(v):
+        raise ParameterError(f'{name} must be a finite number{" [" + unit + "]" if unit else ""}'
+                             f', got {value!r}')
+    return v
+
+
+def _initial_vector(name: str, value, n: int, what: str = 'coordinates') -> np.ndarray:
+    """``value`` as a finite float vector of the model's n coordinates (or inputs: ``what``),
+    a copy; ParameterError naming ``name`` otherwise."""
+    sym = 'm' if what == 'inputs' else 'n'
     try:
         x = np.array(value, dtype=float)
     except (TypeError, ValueError):
-        raise ParameterError(f'{name} must be {n} numbers (the model has n = {n} '
-                             f'coordinates), got {value!r}') from None
+        raise ParameterError(f'{name} must be {n} numbers (the model has {sym} = {n} '
+                             f'{what}), got {value!r}') from None
     if x.size != n:
-        raise ParameterError(f'{name} must have {n} entries (the model has n = {n} '
-                             f'coordinates), got {x.size}')
+        raise ParameterError(f'{name} must have {n} entries (the model has {sym} = {n} '
+                             f'{what}), got {x.size}')
     x = x.reshape(n)
     if not np.all(np.isfinite(x)):
         raise ParameterError(f'{name} must be finite')
@@ -148,16 +167,20 @@ class Simulator:
         if not isinstance(model, MultibodyModel):
             raise ParameterError(f'model must be a MultibodyModel, got {type(model).__name__}')
         self.model = model
-        self.h = default_step(model) if step is None else float(step)
-        if not (np.isfinite(self.h) and 0.0 < self.h <= 1.0):
-            raise ParameterError(f'step must be a finite number > 0 and <= 1 s, got {step!r}')
-        r = float(rho_inf)
+        self.h = default_step(model) if step is None else _number('step', step, 's')
+        if not MIN_STEP <= self.h <= 1.0:
+            raise ParameterError(f'step must be a finite number >= {MIN_STEP:g} and <= 1 s, '
+                                 f'got {step!r}')
+        r = _number('rho_inf', rho_inf)
         if not 0.0 <= r <= 1.0:
             raise ParameterError(f'rho_inf must be in [0, 1], got {rho_inf!r}')
         self.rho_inf = r
         self.am, self.af, self.gam, self.beta = alpha_parameters(r)
-        if not tol > 0:
+        if not _number('tol', tol) > 0:
             raise ParameterError(f'tol must be > 0, got {tol!r}')
+        if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) \
+                or not 1 <= max_iter <= 100:
+            raise ParameterError(f'max_iter must be an integer in [1, 100], got {max_iter!r}')
         self.tol, self.max_iter = float(tol), int(max_iter)
         #: largest accepted contraction rate of the (modified) Newton increments
         self.max_rate = 0.25
@@ -239,12 +262,12 @@ class Simulator:
         if c.size and np.max(np.abs(c)) > 1e-8:
             raise ParameterError(f'initial coordinates violate the joint constraints '
                                  f'(max |c| = {np.max(np.abs(c)):.3g})')
-        self._t = float(t0)
+        self._t = _number('t0', t0, 's')
         self._lu, self._lu_h, self._theta = None, None, 0.5      # a new run: fresh matrix
         self._fresh_left, self._fresh_run = 0, min(1, self.MAX_FRESH_RUN)
         self.stats = dict.fromkeys(self.stats, 0)
-        u0 = np.zeros(m.m) if u0 is None else np.asarray(u0, dtype=float).reshape(m.m)
-        du0 = np.zeros(m.m) if du0 is None else np.asarray(du0, dtype=float).reshape(m.m)
+        u0 = np.zeros(m.m) if u0 is None else _initial_vector('u0', u0, m.m, 'inputs')
+        du0 = np.zeros(m.m) if du0 is None else _initial_vector('du0', du0, m.m, 'inputs')
         self._tau = np.zeros(m.m) if self.velocity else u0.copy()
         self._gref = m.actuated_coordinate(q0[None])[0][0] if self.velocity else np.zeros(0)
         vdot, self._lam = self._consistent_acceleration(q0, v0, self._t, u0, du0)
@@ -506,13 +529,17 @@ class Simulator:
         """
         if not self._ready:
             raise SimulationError('call reset(q0) before advancing the simulator')
-        span = float(t_next) - self._t
-        if not math.isfinite(span) or span < -1e-12:
+        span = _number('t_next', t_next, 's') - self._t
+        if span < -1e-12:
             raise ParameterError(f't_next must be >= the current time {self._t:.6g} s, '
                                  f'got {t_next!r}')
         if span <= 1e-12:
             return self
         k = max(1, math.ceil(span / self.h - 1e-9))
+        if k > MAX_STEPS:       # hours of integration (advance(1e6, ...) hung)
+            raise ParameterError(f't_next = {t_next!r} s is {k:.3g} steps of {self.h:.3g} s '
+                                 f'away, more than {MAX_STEPS:.0e}: advance in shorter spans '
+                                 'or give a larger step')
         h = span / k
         t0 = self._t
         for i in range(1, k + 1):
@@ -536,18 +563,17 @@ class Simulator:
         zero input, where every step would give the same state again. Returns self."""
         if not self._ready:
             raise SimulationError('call reset(q0) before holding the simulator')
-        if t_next < self._t:
+        t = _number('t_next', t_next, 's')
+        if t < self._t:
             raise ParameterError(f'hold: t_next = {t_next!r} is before t = {self._t!r}')
-        self._t = float(t_next)
+        self._t = t
         return self
 
     def advance(self, t_next, u_hold):
         """Integrate to t_next holding the input u_hold (m,) constant. Returns self."""
         if not self._ready:
             raise SimulationError('call reset(q0) before advancing the simulator')
-        u = np.atleast_1d(np.asarray(u_hold, dtype=float)).reshape(self.model.m)
-        if not np.all(np.isfinite(u)):
-            raise ParameterError(f'input must be finite, got {u_hold!r}')
+        u = _initial_vector('u_hold', u_hold, self.model.m, 'inputs')
         if self.velocity:
             t0, g0 = self._t, self._gref.copy()
             return self.run(t_next, lambda t: g0 + u * (t - t0))

@@ -17,13 +17,14 @@ from ..models.base import MultibodyModel
 from ..resources import refuse_beyond_free_memory
 from ..results import Result
 from .inputs import InputSignal
+from . import integrator
 from .integrator import Simulator, default_step
 
 
 #: longest simulation, in integrator steps (both runs of ``extrapolate`` counted): at
 #: 0.1-0.3 ms a step on the ANCF arm that is minutes of wall time already (before the
-#: limit, --step 1e-7 ran for hours)
-MAX_STEPS = 1_000_000
+#: limit, --step 1e-7 ran for hours); the Simulator's own limit for one run
+MAX_STEPS = integrator.MAX_STEPS
 
 
 def check_steps(model: MultibodyModel, steps: int, h: float, t0: float, t_end: float,
