@@ -70,9 +70,17 @@ from .errors import ParameterError
 _EI_TOL = 1e-12
 
 
+#: most samples ``Shaper.apply`` returns (10 million: 80 MB a column)
+MAX_SAMPLES = 10_000_000
+#: lowest shaper frequency [Hz] (its impulse times, 1 / (2 f), stay finite)
+MIN_FREQUENCY = 1e-9
+
+
 def _real(name, value):
     """``value`` as a finite float, else a ParameterError naming ``name``."""
     try:
+        if isinstance(value, bool):     # True is no frequency (it was taken as 1 Hz)
+            raise TypeError
         x = float(value)
     except (TypeError, ValueError):
         raise ParameterError(f'{name} must be a real number, got {value!r}') from None
@@ -83,8 +91,8 @@ def _real(name, value):
 
 def _check_frequency(f_hz):
     f = _real('f_hz', f_hz)
-    if not f > 0.0:
-        raise ParameterError(f'f_hz must be a frequency > 0 Hz, got {f_hz!r}')
+    if not f >= MIN_FREQUENCY:
+        raise ParameterError(f'f_hz must be a frequency >= {MIN_FREQUENCY:g} Hz, got {f_hz!r}')
     return f
 
 
@@ -189,6 +197,11 @@ class Shaper:
         # the small allowance keeps a duration that is a multiple of dt from
         # adding a sample for rounding noise alone
         p = int(np.ceil(self.duration / dt - 1e-9))
+        if t.size + p > MAX_SAMPLES:     # zv(1e-6 Hz) made 5e7 samples in 4.8 s
+            raise ParameterError(f'the shaped input would have {t.size + p:.3g} samples (the '
+                                 f'shaper lasts {self.duration:.4g} s at a step of {dt:.3g} s),'
+                                 f' more than {MAX_SAMPLES:.0e}: check the shaper frequency '
+                                 'or give a coarser grid')
         t_out = np.concatenate([t, t[-1] + dt * np.arange(1, p + 1)])
         cols = u.reshape(t.size, -1)
         out = np.zeros((t_out.size, cols.shape[1]))

@@ -278,14 +278,19 @@ def test_apply_rejects_bad_grids():
         s.apply(np.linspace(0, 1, 11), np.zeros(10))
     with pytest.raises(ParameterError, match='at least 2'):
         s.apply(np.array([0.0]), np.zeros(1))
+    # a shaper far longer than the grid is long: 5e7 samples in 4.8 s before the limit
+    with pytest.raises(ParameterError, match=r'5e\+07 samples .* more than 1e\+07'):
+        zv(1e-6).apply(np.linspace(0.0, 1.0, 101), np.zeros(101))
 
 
 # -- parameter errors ---------------------------------------------------------------
 @pytest.mark.parametrize('ctor', [zv, zvd, ei])
 def test_parameter_errors_name_the_parameter_and_its_range(ctor):
-    for bad in (0.0, -1.0):
-        with pytest.raises(ParameterError, match=r'f_hz must be a frequency > 0 Hz'):
+    for bad in (0.0, -1.0, 1e-320):      # 1e-320 Hz: infinite impulse times
+        with pytest.raises(ParameterError, match=r'f_hz must be a frequency >= 1e-09 Hz'):
             ctor(bad)
+    with pytest.raises(ParameterError, match='f_hz must be a real number'):
+        ctor(True)                           # was taken as 1 Hz
     for bad in (np.nan, np.inf):
         with pytest.raises(ParameterError, match='f_hz must be finite'):
             ctor(bad)
