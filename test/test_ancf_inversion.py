@@ -354,6 +354,23 @@ def test_tracking_on_the_inverted_arm_itself_converges_with_the_step(n4):
     assert track[0.02] > 10 * track[0.01]
 
 
+def test_a_feedforward_for_another_plant_or_window_is_refused(n4):
+    """simulate_feedforward of the ANCF u_ffw (a joint velocity) on the torque-driven
+    two-link arm ran and reported 180 deg errors; t_after < 0 reported a residual of
+    0.0 over no samples."""
+    from stableinv_ros.models.two_arm import TwoArm
+    for call, text in (
+            (lambda: simulate_feedforward(n4, TwoArm()),
+             "the result's u is a velocity input, the plant two_arm takes a torque input"),
+            (lambda: simulate_feedforward(n4, AncfManipulator(2), t_after=-0.2),
+             r't_after must be in \[0.1, 60\] s'),
+            (lambda: simulate_rigid(Z_D, TwoArm()), "u_rigid = z_d' is a joint velocity"),
+            (lambda: simulate_rigid(Z_D, AncfManipulator(2), t_start=float('nan')),
+             't_start must be a time <= t0')):
+        with pytest.raises(ParameterError, match=text):
+            call()
+
+
 # -- horizon and boundary conditions -----------------------------------------------
 def on_transition(res):
     """u_ffw on [t0, tf] keyed by the time in half steps (grids of equal h line up)."""
@@ -431,6 +448,14 @@ def test_iteration_limit_is_a_convergence_error():
 def test_bad_parameters_name_the_parameter(make, name):
     with pytest.raises(ParameterError, match=rf'^{name} must'):
         make()
+
+
+def test_a_selection_of_the_wrong_size_names_the_count_it_needs():
+    """Two pinned states at T0 of the 1-element arm (9 by default) made a non-square
+    discrete BVP, a ValueError that named neither select_start nor the count."""
+    with pytest.raises(ParameterError, match=r'with select_start, 2 states are pinned at T0 '
+                                             r'and 9 at Tf; .* need 18 in all \(9 at T0 and 9'):
+        solve(Problem(model=AncfManipulator(elements=1), z_d=Z_D, select_start=[0, 1]))
 
 
 @pytest.mark.parametrize('argv, code, text', [

@@ -194,6 +194,11 @@ def test_a_grid_beyond_the_free_memory_is_refused_before_it_is_built(monkeypatch
                                                r'0\.01 s.*93 unknowns a point, 4 elements\), '
                                                r'more than the 0\.0488 GiB free: give a larger '
                                                r'step'):
+        solve(Problem(AncfManipulator(elements=4), Z_D, pre=0.36, post=0.36))
+    # with the automatic horizon the grid without it is refused already, and says so
+    with pytest.raises(MemoryLimitError, match=r'this request \(at least\) needs about 0\.\d+ '
+                                               r'GiB \(100 intervals .* without the automatic '
+                                               r'pre and post, 93 unknowns a point'):
         solve(Problem(AncfManipulator(elements=4), Z_D))
     rc = cli_main(['solve', 'ancf', '--elements', '4', '--out', '/dev/null'])
     err = capsys.readouterr().err
@@ -214,6 +219,35 @@ def test_a_solve_that_runs_out_of_memory_says_so(monkeypatch):
                                                r'GiB\): give a larger step') as info:
         solve(Problem(AncfManipulator(elements=2), Z_D))
     assert isinstance(info.value, ParameterError)
+    # SuperLU's MemoryError carries no text: the message names the error, not "()"
+    monkeypatch.setattr(Discretisation, 'block_jacobian',
+                        lambda self, X: (_ for _ in ()).throw(MemoryError()))
+    with pytest.raises(MemoryLimitError, match=r'ran out of memory \(MemoryError\)'):
+        solve(Problem(AncfManipulator(elements=2), Z_D))
+
+
+def test_a_grid_beyond_the_free_memory_is_refused_before_the_zero_dynamics(monkeypatch):
+    """With pre and post given (or counted as 0 where automatic) the grid is known before
+    the zero dynamics: 200 elements, pre = post = 1 s (149 GiB) were refused only after
+    18 s of their eigenvalues."""
+    import time
+
+    from stableinv_ros.errors import MemoryLimitError
+
+    def no_zero_dynamics(*a, **k):
+        raise AssertionError('the zero dynamics were computed')
+
+    monkeypatch.setattr(solve_module, 'zero_dynamics', no_zero_dynamics)
+    t = time.perf_counter()
+    for pre in (1.0, -1.0):
+        with pytest.raises(MemoryLimitError, match='GiB free'):
+            solve(Problem(AncfManipulator(elements=200), Z_D, pre=pre, post=pre))
+    # SuperLU's 32-bit sizes: the two-link arm over 100 s at 0.1 ms printed "Not enough
+    # memory" after 19 s; 75 s (1.35e8 entries) solved in 35 s
+    with pytest.raises(MemoryLimitError, match=r'1\.8e\+08 LU entries in SuperLU .* more than '
+                                               r'the 1\.5e\+08 its 32-bit sizes hold'):
+        solve(Problem(TwoArm(), RestToRest.from_degrees(0.0, 30.0, 100.0), step=1e-4))
+    assert time.perf_counter() - t < 5.0
 
 
 def test_an_unwritable_out_is_refused_before_the_solve_and_npz_is_appended(tmp_path, capsys,

@@ -203,6 +203,23 @@ def test_bad_problem_parameters(kwargs, match):
         solve(Problem(TwoArm(), Z_D, **kwargs))
 
 
+def test_a_problem_of_the_wrong_pieces_is_a_parameter_error():
+    """A model, desired output or Problem of the wrong kind (they were AttributeErrors)
+    and a desired output with another number of outputs (a bare ValueError)."""
+    from stableinv_ros.trajectories import RestToRest
+    for call, text in ((lambda: solve(Problem('ancf', Z_D)), "model must be a MultibodyModel"),
+                       (lambda: solve(Problem(TwoArm(), 'abc')), 'z_d must be a trajectory'),
+                       (lambda: solve(None), r'solve takes a Problem\(model, z_d, ...\)'),
+                       (lambda: solve(Problem(TwoArm(), RestToRest([0.0, 0.0], [0.5, 0.5]))),
+                        'z_d has 2 outputs, the model two_arm has 1'),
+                       (lambda: solve(Problem(TwoArm(), Z_D, initial_guess='abc')),
+                        'initial_guess must be an array of 2891 numbers'),
+                       (lambda: solve(Problem(TwoArm(), Z_D, initial_guess=np.full(2891, np.nan))),
+                        'initial_guess must be finite')):
+        with pytest.raises(ParameterError, match=text):
+            call()
+
+
 @pytest.mark.parametrize('kwargs, match', [(dict(k=-1.0), 'k'), (dict(L1=0.0), 'L1'),
                                            (dict(m2=float('nan')), 'm2')])
 def test_bad_model_parameters(kwargs, match):
@@ -304,3 +321,23 @@ def test_actuator_limit_is_a_clear_error(tmp_path, capsys):
     out = tmp_path / 'r.npz'
     assert cli_main(['solve', 'two-arm', '--u-max', '0.05', '--out', str(out)]) == 6
     assert 'u_max = 0.05 N m' in capsys.readouterr().err and not out.exists()
+
+
+def test_approximation_study_arguments_are_checked_before_any_solve(monkeypatch):
+    """dTs with fewer than two values in the fit range ran all solves and then failed in
+    np.polyfit (TypeError); an ANCF model failed after solving ('beta' is not in list)."""
+    import stableinv_ros.inversion.studies as studies
+    from stableinv_ros.models.ancf.manipulator import AncfManipulator
+
+    def no_solve(*a, **k):
+        raise AssertionError('solved before the arguments were checked')
+
+    monkeypatch.setattr(studies, 'solve', no_solve)
+    for model, kw, text in (
+            (TwoArm(), dict(dTs=np.linspace(0.0, 20.0, 50)), 'at least two values in fit_range'),
+            (TwoArm(), dict(dTs=()), 'at least two values in fit_range'),
+            (TwoArm(), dict(fit_range=(0.3, 0.05)), 'lo < hi'),
+            (TwoArm(), dict(dTs=(-0.1, 0.1, 0.2)), 'dTs must be finite values >= 0 s'),
+            (AncfManipulator(1), {}, "passive joint 'beta'")):
+        with pytest.raises(ParameterError, match=text):
+            approximation_study(model, Z_D, **kw)

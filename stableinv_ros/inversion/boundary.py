@@ -207,10 +207,21 @@ def build_boundary_conditions(inv: InverseModel, zd: ZeroDynamics, kind: str, T0
         bc.start.append(ServoConsistency(inv, T0, 'velocity'))
         bc.end.append(ServoConsistency(inv, Tf, 'velocity'))
     if kind == 'approx':
-        if select_start is None:
-            select_start = default_selection(inv, x0_eq[:inv.n])
-        if select_end is None:
-            select_end = default_selection(inv, xf_eq[:inv.n])
+        d0, df = default_selection(inv, x0_eq[:inv.n]), default_selection(inv, xf_eq[:inv.n])
+        given = [(name, sel) for name, sel in (('select_start', select_start),
+                                                ('select_end', select_end)) if sel is not None]
+        select_start = d0 if select_start is None else select_start
+        select_end = df if select_end is None else select_end
+        counts = [len(_selection_indices(inv, select_start, 'select_start')),
+                  len(_selection_indices(inv, select_end, 'select_end'))]
+        if given and sum(counts) != d0.size + df.size:
+            # the discrete BVP is square only with this many pinned states in all
+            raise ParameterError(
+                f'with {" and ".join(n for n, _ in given)}, {counts[0]} states are pinned at '
+                f'T0 and {counts[1]} at Tf; the approximated conditions of the {inv.model.name} '
+                f'model need {d0.size + df.size} in all ({d0.size} at T0 and {df.size} at Tf '
+                'by default: the positions the constraints and the servo constraint leave '
+                'free)')
         bc.start.append(_pinned_rows(inv, select_start, x0_eq, 'T0'))
         bc.end.append(_pinned_rows(inv, select_end, xf_eq, 'Tf'))
         bc.description = {'pinned_T0': bc.start[-1].names, 'pinned_Tf': bc.end[-1].names}

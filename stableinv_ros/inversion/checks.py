@@ -13,11 +13,12 @@ import numpy as np
 
 from typing import TYPE_CHECKING
 
-from ..errors import (ActuatorLimitError, DivergenceError, SingularInverseError,
-                      SpuriousSolutionError)
+from ..errors import (ActuatorLimitError, DivergenceError, MemoryLimitError,
+                      SingularInverseError, SpuriousSolutionError)
 from ..resources import refuse_beyond_free_memory
 from .collocation import SimpsonGrid
 from .inverse_model import InverseModel
+from . import newton as _newton
 from .newton import EARLY_STOP_CORRECTION
 
 if TYPE_CHECKING:
@@ -78,18 +79,44 @@ def explain_divergence(exc: DivergenceError, problem: Problem, start: str) -> Di
 #: 5.8 MB, against 0.57, 2.1 and 6.3 MB from this)
 PEAK_NX2 = 5
 PEAK_NX = 300
-def check_memory(problem: Problem, inv: InverseModel, grid: SimpsonGrid):
+#: SuperLU's L + U entries per interval over nx^2 (natural order, the fill of the band):
+#: measured 3.6 on the two-link arm (177 a interval at nx = 7), 2.3 on the ANCF arm N = 4
+SUPERLU_FILL = 3.6
+#: scipy's SuperLU sizes its arrays in bytes with a C int: the two-link arm at 1.01e6
+#: intervals (1.8e8 entries predicted) printed "Not enough memory" after 19 s with 10 GiB
+#: free; 1.35e8 entries (7.6e5 intervals) solved. Refused above this many predicted.
+SUPERLU_MAX_ENTRIES = 1.5e8
+
+
+def uses_superlu(inv: InverseModel) -> bool:
+    """Whether Newton factors this inverse model's Jacobian with SuperLU (newton.py's
+    rule: the structured factor from AUTO_MIN_NX unknowns a point on)."""
+    solver = _newton.DEFAULT_LINEAR_SOLVER
+    return solver == 'superlu' or (solver == 'auto' and inv.nx < _newton.AUTO_MIN_NX)
+
+
+def check_memory(problem: Problem, inv: InverseModel, grid: SimpsonGrid,
+                 shortest: bool = False):
     """Refuse a grid whose solve would not fit in the free memory (MemoryLimitError),
     before anything of its size is built: a larger step, fewer elements or a shorter
-    horizon are named with the estimate."""
+    horizon are named with the estimate. ``shortest``: ``grid`` is the shortest the
+    request can have, an automatic pre/post not counted yet (the check before the
+    zero dynamics)."""
     need = 8 * (grid.K + 1) * (PEAK_NX2 * inv.nx ** 2 + PEAK_NX * inv.nx)
     elements = getattr(problem.model, 'N', None)
     mesh = f', {elements} elements' if elements is not None else ''
-    refuse_beyond_free_memory(
-        'this request', need,
-        f'{grid.K} intervals of step {grid.h:g} s over T0..Tf = {grid.T0:.3f}..'
-        f'{grid.Tf:.3f} s, {inv.nx} unknowns a point{mesh}',
-        'give a larger step, fewer elements, or a shorter duration or pre/post')
+    auto = [name for name in ('pre', 'post') if getattr(problem, name) < 0]
+    not_yet = (f', without the automatic {" and ".join(auto)}' if shortest and auto else '')
+    detail = (f'{grid.K} intervals of step {grid.h:g} s over T0..Tf = {grid.T0:.3f}..'
+              f'{grid.Tf:.3f} s{not_yet}, {inv.nx} unknowns a point{mesh}')
+    advice = 'give a larger step, fewer elements, or a shorter duration or pre/post'
+    refuse_beyond_free_memory('this request' + (' (at least)' if not_yet else ''), need,
+                              detail, advice)
+    entries = SUPERLU_FILL * inv.nx ** 2 * grid.K
+    if uses_superlu(inv) and entries > SUPERLU_MAX_ENTRIES:
+        raise MemoryLimitError(f'this request{" (at least)" if not_yet else ""} needs about '
+                               f'{entries:.2g} LU entries in SuperLU ({detail}), more than '
+                               f'the {SUPERLU_MAX_ENTRIES:.2g} its 32-bit sizes hold: {advice}')
 
 
 def check_rate_bound(problem: Problem, inv: InverseModel, grid: SimpsonGrid):

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import ParameterError
 from ..models.rigid_beam import RigidBeamInverse
 from ..results import Result
 from ..trajectories import Trajectory, from_description
@@ -28,16 +29,48 @@ class Tracking:
     def of(cls, sim: Result, tf: float) -> 'Tracking':
         e = np.degrees(sim.tracking_error[:, 0])
         after = sim.t >= tf
+        if not after.any():     # a residual over no samples is no figure (it read 0.0)
+            raise ValueError(f'the simulation ends at {sim.t[-1]:g} s, before tf = {tf:g} s: '
+                             'no residual oscillation to measure')
         return cls(float(np.abs(e).max()), float(np.sqrt(np.mean(e ** 2))),
-                   float(np.abs(e[after]).max()) if after.any() else 0.0)
+                   float(np.abs(e[after]).max()))
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
 
 
+#: simulated time after tf [s] (``t_after``): some, so that the residual is measured
+T_AFTER_RANGE = (0.1, 60.0)
+
+
 def trajectory_of(result: Result) -> Trajectory:
     """The desired output a solver result was computed for (from its meta)."""
+    if 'trajectory' not in result.meta:
+        raise ParameterError("the result's meta has no 'trajectory': not a solver result")
     return from_description(result.meta['trajectory'])
+
+
+def _check_t_after(t_after) -> float:
+    try:
+        t_after = float(t_after)
+    except (TypeError, ValueError):
+        t_after = float('nan')
+    if not T_AFTER_RANGE[0] <= t_after <= T_AFTER_RANGE[1]:
+        raise ParameterError(f't_after must be in [{T_AFTER_RANGE[0]:g}, {T_AFTER_RANGE[1]:g}] '
+                             's (simulated time after tf)')
+    return t_after
+
+
+def _check_plant(result: Result, plant):
+    """ParameterError where the result's input does not drive ``plant`` (its kind, or
+    the number of inputs)."""
+    kind = (result.meta.get('model') or {}).get('input_kind')
+    if kind is not None and kind != plant.input_kind:
+        raise ParameterError(f"the result's u is a {kind} input, the plant {plant.name} takes "
+                             f'a {plant.input_kind} input')
+    if result.u.shape[1] != plant.m:
+        raise ParameterError(f"the result has {result.u.shape[1]} inputs, the plant "
+                             f'{plant.name} has {plant.m}')
 
 
 def simulate_feedforward(result: Result, plant, t_after=2.0, interpolation='simpson',
@@ -49,6 +82,8 @@ def simulate_feedforward(result: Result, plant, t_after=2.0, interpolation='simp
     """
     from ..simulation import simulate
 
+    t_after = _check_t_after(t_after)
+    _check_plant(result, plant)
     z_d = trajectory_of(result)
     t_u, u = (result.t[0::2], result.u[0::2]) if nodes_only else (result.t, result.u)
     sim = simulate(plant, t_u, u, z_d.tf + t_after, interpolation=interpolation,
@@ -60,8 +95,16 @@ def simulate_rigid(z_d: Trajectory, plant, t_start=None, t_after=2.0, step=None)
     """Apply u_rigid = z_d' to ``plant``; (Result, Tracking)."""
     from ..simulation import simulate
 
+    t_after = _check_t_after(t_after)
+    if plant.input_kind != 'velocity':
+        raise ParameterError(f"u_rigid = z_d' is a joint velocity, the plant {plant.name} "
+                             f'takes a {plant.input_kind} input')
     t_u, u = RigidBeamInverse(z_d).samples(step=1e-3)
     t0 = z_d.t0 if t_start is None else t_start
+    if t_start is not None and not (isinstance(t_start, (int, float, np.floating))
+                                    and np.isfinite(t_start) and t_start <= z_d.t0):
+        raise ParameterError(f't_start must be a time <= t0 = {z_d.t0:g} s (the rest before '
+                             f'the motion), got {t_start!r}')
     if t0 < t_u[0]:   # start at rest before t0 like the feedforward run
         t_u = np.concatenate([[t0], t_u])
         u = np.concatenate([np.zeros((1, u.shape[1])), u])

@@ -52,14 +52,31 @@ class PointJacobian:
     alg_w: np.ndarray
 
 
+#: what the inverse model uses of a desired output (the trajectories' common interface)
+_TRAJECTORY_INTERFACE = ('m', 't0', 'tf', 'z0', 'zf', 'describe')
+
+
+def check_model_and_output(model, z_d):
+    """ParameterError unless ``model`` is a MultibodyModel and ``z_d`` a desired output
+    (the trajectories' interface) with one entry per output of the model."""
+    if not isinstance(model, MultibodyModel):
+        raise ParameterError(f'model must be a MultibodyModel (e.g. AncfManipulator(...), '
+                             f'TwoArm()), got {model!r}')
+    if not all(hasattr(z_d, a) for a in _TRAJECTORY_INTERFACE) or not callable(z_d):
+        raise ParameterError(f'z_d must be a trajectory (RestToRest, Waypoints or '
+                             f'SampledTrajectory of stableinv_ros.trajectories), got {z_d!r}')
+    if z_d.m != model.m:
+        raise ParameterError(f'z_d has {z_d.m} outputs, the model {model.name} has '
+                             f'{model.m}: give one desired output per output')
+
+
 class InverseModel:
     """Servo-constraint DAE of ``model`` for the desired output ``z_d``."""
 
     def __init__(self, model: MultibodyModel, z_d: Trajectory, level: str = 'position'):
         if level not in LEVELS:
             raise ParameterError(f"level must be one of {', '.join(LEVELS)}, got {level!r}")
-        if z_d.m != model.m:
-            raise ValueError(f'z_d has {z_d.m} outputs, model {model.name} has {model.m}')
+        check_model_and_output(model, z_d)
         self.model = model
         self.z_d = z_d
         self.level = level

@@ -45,7 +45,7 @@ from .checks import (INPUT_FLOOR, check_memory, check_rate_bound,  # noqa: F401
 from .collocation import Discretisation, SimpsonGrid
 from .guesses import (COARSE_ELEMENTS, GUESSES, GuessNotUsed, coarse_first,  # noqa: F401
                       initial_guess, quasi_static_first)
-from .inverse_model import InverseModel
+from .inverse_model import InverseModel, check_model_and_output
 from .newton import newton
 # the request and its parameter mapping, re-exported: solve.Problem, solve.problem_from_params
 from .problem import Problem, problem_from_params, trajectory_from_params  # noqa: F401
@@ -96,6 +96,13 @@ def _input_from_solution(inv: InverseModel, grid: SimpsonGrid, P: np.ndarray):
     return knot_derivatives(grid.t, np.unwrap(gamma, axis=0))
 
 
+def _check_problem(problem):
+    """ParameterError unless ``problem`` is a Problem of a model and a desired output."""
+    if not isinstance(problem, Problem):
+        raise ParameterError(f'solve takes a Problem(model, z_d, ...), got {problem!r}')
+    check_model_and_output(problem.model, problem.z_d)
+
+
 def prepare(problem: Problem):
     """Validated pieces of a problem: (inverse model, zero dynamics, grid, bc, info).
 
@@ -103,6 +110,7 @@ def prepare(problem: Problem):
     problem does not need them (bc='approx' with pre and post given); info then says
     so under 'zero_dynamics' ('resolved': False and the reason).
     """
+    _check_problem(problem)
     model, z_d = problem.model, problem.z_d
     h = P.get('step').check(problem.step)
     for name in ('pre', 'post', 'bc', 'tol', 'max_iter', 'u_max'):   # as the CLI and nodes
@@ -110,6 +118,13 @@ def prepare(problem: Problem):
     d = problem.defaults()
     level = problem.servo_level()
     inv = InverseModel(model, z_d, level)
+    # the shortest grid the request can have (an automatic pre/post counted as 0) must
+    # fit before the zero dynamics are computed (N = 200: 18 s of eig before the refusal)
+    shortest = z_d.tf - z_d.t0 + max(problem.pre, 0.0) + max(problem.post, 0.0)
+    check_memory(problem, inv, SimpsonGrid(z_d.t0 - max(problem.pre, 0.0),
+                                           z_d.tf + max(problem.post, 0.0),
+                                           max(int(math.ceil(shortest / h - 1e-9)), 1)),
+                 shortest=True)
     try:
         zd = zero_dynamics(inv, z_d.z0)
         # under gravity the rest shape, and so the zero dynamics, depend on the output
@@ -203,6 +218,7 @@ def solve(problem: Problem) -> Result:
     itself as beyond the arm (``DivergenceError.infeasible``, see
     ``explain_divergence``) ends the retries: the error lists the attempts made.
     """
+    _check_problem(problem)
     guesses = getattr(problem.model, 'initial_guesses', ('rigid',))
     if problem.guess != 'auto' or problem.initial_guess is not None or len(guesses) < 2:
         return _solve(problem)
@@ -268,7 +284,7 @@ def _solve(problem: Problem) -> Result:
         return _attempt(problem)
     except MemoryError as exc:
         raise MemoryLimitError(
-            f'the solve ran out of memory ({exc or "MemoryError"}): give a larger step, '
+            f'the solve ran out of memory ({str(exc) or "MemoryError"}): give a larger step, '
             'fewer elements, or a shorter duration or pre/post') from None
 
 
@@ -292,7 +308,14 @@ def _attempt(problem: Problem) -> Result:
     disc = Discretisation(inv, grid, bc)
     continuation = None
     if problem.initial_guess is not None:
-        X0 = np.asarray(problem.initial_guess, dtype=float).ravel()
+        try:
+            X0 = np.asarray(problem.initial_guess, dtype=float).ravel()
+        except (TypeError, ValueError):
+            kind = type(problem.initial_guess).__name__
+            raise ParameterError(f'initial_guess must be an array of {disc.size} numbers '
+                                 f"(the grid's unknowns), got {kind}") from None
+        if not np.all(np.isfinite(X0)):
+            raise ParameterError('initial_guess must be finite')
     else:
         X0, continuation = initial_guess(problem, inv, grid, info)
     if X0.size != disc.size:

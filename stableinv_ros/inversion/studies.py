@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import ParameterError
 from .solve import Problem, solve
 
 
@@ -53,8 +54,28 @@ def internal_state(result, model) -> np.ndarray:
 
 def approximation_study(model, z_d, dTs=(0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3), step=0.01,
                         fit_range=(0.05, 0.3), progress=None) -> ApproximationStudy:
-    """Solve approx and original for every dT; fit the decay of the error inside [t0, tf]."""
-    dTs = np.asarray(dTs, dtype=float)
+    """Solve approx and original for every dT; fit the decay of the error inside [t0, tf].
+
+    The model must have the two-link arm's passive joint 'beta' (``internal_state``);
+    dTs (each >= 0 s) needs two values inside ``fit_range`` (lo < hi) for the fit.
+    ParameterError before any solve otherwise.
+    """
+    if 'beta' not in getattr(model, 'coordinate_names', lambda: ())():
+        raise ParameterError("the approximation study compares the passive joint 'beta' of "
+                             f'the two-link arm; {getattr(model, "name", model)!r} has none')
+    try:
+        dTs = np.asarray(dTs, dtype=float).ravel()
+        lo, hi = (float(x) for x in fit_range)
+    except (TypeError, ValueError):
+        raise ParameterError('dTs must be numbers [s] and fit_range a pair (lo, hi) [s]') \
+            from None
+    if not (np.all(np.isfinite(dTs)) and np.all(dTs >= 0.0)):
+        raise ParameterError(f'dTs must be finite values >= 0 s, got {dTs.tolist()}')
+    if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+        raise ParameterError(f'fit_range must be (lo, hi) with lo < hi, got {fit_range!r}')
+    if np.count_nonzero((dTs >= lo - 1e-12) & (dTs <= hi + 1e-12)) < 2:
+        raise ParameterError(f'dTs needs at least two values in fit_range [{lo:g}, {hi:g}] s '
+                             'for the rate fit')
     ts, errs, maxes, ra, ro = [], [], [], [], []
     lam = None
     for i, dT in enumerate(dTs):
@@ -73,7 +94,7 @@ def approximation_study(model, z_d, dTs=(0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3), 
         if progress:
             progress('study', (i + 1) / dTs.size)
     maxes = np.array(maxes)
-    sel = (dTs >= fit_range[0] - 1e-12) & (dTs <= fit_range[1] + 1e-12) & (maxes > 0)
+    sel = (dTs >= lo - 1e-12) & (dTs <= hi + 1e-12) & (maxes > 0)
     slope = np.polyfit(dTs[sel], np.log(maxes[sel]), 1)[0]
     return ApproximationStudy(dT=dTs, t=ts, error=errs, max_inside=maxes, fitted_rate=-slope,
                               lambda_u=lam[0], lambda_s=lam[1], results_approx=ra,
