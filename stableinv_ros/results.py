@@ -88,16 +88,22 @@ class Result:
     extras: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        self.t = np.asarray(self.t, dtype=float)
-        for k in ('u', 'q', 'v', 'z', 'z_d'):
-            a = np.asarray(getattr(self, k), dtype=float)
-            if a.ndim == 1:
-                a = a[:, None]
-            setattr(self, k, a)
+        for k in CORE_KEYS:
+            try:
+                a = np.asarray(getattr(self, k), dtype=float)
+            except (TypeError, ValueError):
+                raise ParameterError(f'Result.{k} must be an array of numbers') from None
+            setattr(self, k, a[:, None] if k != 't' and a.ndim == 1 else a)
+        if self.t.ndim != 1:
+            raise ParameterError(f'Result.t must have shape (K,), got {self.t.shape}')
+        if not isinstance(self.meta, dict) or not isinstance(self.extras, dict):
+            raise ParameterError('Result.meta and Result.extras must be dicts')
         K = self.t.shape[0]
         for k in CORE_KEYS[1:]:
-            if getattr(self, k).shape[0] != K:
-                raise ValueError(f'Result.{k} has {getattr(self, k).shape[0]} rows, t has {K}')
+            a = getattr(self, k)
+            if a.ndim != 2 or a.shape[0] != K:
+                raise ParameterError(f'Result.{k} has shape {a.shape}, it needs (K, ...) with '
+                                     f'K = {K} rows as t')
 
     @property
     def tracking_error(self) -> np.ndarray:

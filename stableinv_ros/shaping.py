@@ -126,8 +126,12 @@ class Shaper:
     times: np.ndarray
 
     def __post_init__(self):
-        a = np.array(self.amplitudes, dtype=float).reshape(-1)
-        t = np.array(self.times, dtype=float).reshape(-1)
+        try:
+            a = np.array(self.amplitudes, dtype=float).reshape(-1)
+            t = np.array(self.times, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise ParameterError(f'shaper {self.name!r}: amplitudes and times must be '
+                                 'numbers') from None
         if a.size == 0 or a.shape != t.shape:
             raise ParameterError(f'shaper {self.name!r}: amplitudes and times must be '
                                  f'non-empty and of equal length, got {a.size} and {t.size}')
@@ -158,9 +162,13 @@ class Shaper:
         (multiply by 100 for the percentage).
         """
         z = _check_zeta(zeta)
-        f = np.asarray(f_hz, dtype=float)
-        if not np.all(np.isfinite(f)) or np.any(f < 0.0):
-            raise ParameterError(f'f_hz must be finite frequencies >= 0 Hz, got {f_hz!r}')
+        try:
+            f = np.asarray(f_hz, dtype=float)
+        except (TypeError, ValueError):
+            f = np.array(np.nan)
+        # below 1e300 Hz: 2 pi f t stays finite (1e308 Hz gave NaN)
+        if not np.all(np.isfinite(f)) or np.any(f < 0.0) or np.any(f > 1e300):
+            raise ParameterError(f'f_hz must be frequencies in [0, 1e300] Hz, got {f_hz!r}')
         omega = 2.0 * np.pi * f[..., None]
         # exp(-zeta omega t_n) folded into the sum: exponents <= 0, no overflow
         # for heavily damped or long shapers.

@@ -38,11 +38,6 @@ from .errors import ParameterError
 _POLY7 = np.array([0.0, 0.0, 0.0, 0.0, 35.0, -84.0, 70.0, -20.0])
 
 
-def _check_finite(name, value):
-    if not np.all(np.isfinite(value)):
-        raise ParameterError(f'{name} must be finite, got {value!r}')
-
-
 def _poly7(tau, order):
     """The ``order``-th derivative of p(tau) at tau (K,) -> (K,), in units of 1/tau^order."""
     c = _POLY7.copy()
@@ -153,6 +148,16 @@ def _scalar(name, value, unit) -> float:
     return v
 
 
+def _real_samples(name, value, unit) -> np.ndarray:
+    """``value`` as a float array; ParameterError for strings, objects or complex
+    numbers (numpy would drop an imaginary part with a warning only)."""
+    a = np.asarray(value)
+    if a.dtype.kind not in 'biuf':
+        raise ParameterError(f'{name} must be real numbers [{unit}], got an array of '
+                             f'{a.dtype}')
+    return a.astype(float)
+
+
 def _check_length(name, v, n, why):
     if v.size != n:
         raise ParameterError(f'{name} needs {n} values ({why}), got {v.size}')
@@ -228,8 +233,7 @@ class Waypoints(_SingleOutput):
         bad = np.flatnonzero(dwell < 0.0)
         if bad.size:
             raise ParameterError(f'dwell_times[{bad[0]}] = {dwell[bad[0]]:g} s must be >= 0 s')
-        _check_finite('t0', self.t0)
-        t0 = float(self.t0)
+        t0 = _scalar('t0', self.t0, 's')
         for name, value in (('points', z), ('segment_durations', T), ('dwell_times', dwell),
                             ('t0', t0)):
             object.__setattr__(self, name, value)
@@ -416,8 +420,7 @@ class SampledTrajectory(_SingleOutput):
     spline: 'scipy.interpolate.BSpline' = field(init=False, repr=False)
 
     def __post_init__(self):
-        t = np.asarray(self.t, dtype=float)
-        z = np.asarray(self.z, dtype=float)
+        t, z = _real_samples('t', self.t, 's'), _real_samples('z', self.z, 'rad')
         _check_samples(t, z)
         _check_at_rest(t, z)
         from scipy.interpolate import make_interp_spline   # only sampled motions need it
@@ -430,7 +433,7 @@ class SampledTrajectory(_SingleOutput):
     @classmethod
     def from_degrees(cls, t, z_deg):
         """User-facing constructor: t (K,) [s], z_deg (K,) [deg]."""
-        return cls(t, np.radians(np.asarray(z_deg, dtype=float)))
+        return cls(t, np.radians(_real_samples('z_deg', z_deg, 'deg')))
 
     @classmethod
     def from_file(cls, path):

@@ -230,3 +230,20 @@ def test_cli_modes_json(capsys):
 def test_cli_modes_bad_elements(capsys):
     assert main(['modes', 'ancf', '--elements', '0']) != 0
     assert 'elements' in capsys.readouterr().err
+
+
+def test_held_modes_arguments_name_themselves():
+    """count = 0 was scipy's ValueError, a two-link arm an AttributeError, index = -1
+    gave the highest mode, too few modes a bare ValueError."""
+    from stableinv_ros.errors import ParameterError
+    from stableinv_ros.models.two_arm import TwoArm
+    arm = AncfManipulator(2)
+    for call, text in ((lambda: held_modes(arm, count=0), 'count must be an integer >= 1'),
+                       (lambda: held_modes(arm, angle=float('nan')), 'angle must be a finite'),
+                       (lambda: held_modes(TwoArm()), 'held_modes analyses the ANCF arm'),
+                       (lambda: first_of_kind(held_modes(arm, count=3), 'bending', -1),
+                        'index must be an integer >= 0'),
+                       (lambda: first_of_kind(held_modes(arm, count=3), 'bending', 99),
+                        'fewer than 100 bending modes computed')):
+        with pytest.raises(ParameterError, match=text):
+            call()

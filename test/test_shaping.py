@@ -317,6 +317,12 @@ def test_v_tol_and_shaper_field_errors():
         Shaper('x', [1.0], [0.0, 0.1])
     with pytest.raises(ParameterError, match='f_hz'):
         zv(F).residual_vibration(-1.0)
+    # a ValueError and a NaN before
+    with pytest.raises(ParameterError, match='amplitudes and times must be numbers'):
+        Shaper('x', 'abc', [0.0])
+    for bad in ('a', 1e308):
+        with pytest.raises(ParameterError, match=r'f_hz must be frequencies in \[0, 1e300\]'):
+            zv(F).residual_vibration(bad)
     s = zv(F)
     with pytest.raises(ValueError):          # read-only arrays: the shaper is frozen
         s.amplitudes[0] = 0.0

@@ -198,7 +198,20 @@ def test_bad_simulator_arguments():
                        (lambda: Simulator(arm).reset(np.zeros(2)).advance(1e6, [0.0]),
                         r'1e\+09 steps of 0\.001 s away, more than 1e\+06'),
                        (lambda: Simulator(arm).reset(np.zeros(2)).hold(float('nan')),
-                        't_next must be a finite number')):
+                        't_next must be a finite number'),
+                       # no slope vector at the joint: a ZeroDivisionError before
+                       (lambda: Simulator(model).reset(np.zeros(model.n)),
+                        'q0 is no configuration of the ancf model')):
+        with pytest.raises(ParameterError, match=text):
+            make()
+    # input samples and results of the wrong kind (ValueError, IndexError before)
+    for make, text in ((lambda: InputSignal('abc', [0.0]), 'input samples must be numbers'),
+                       (lambda: InputSignal([0.0], 1.0), r'u must have shape \(K,\) or \(K, m\)'),
+                       (lambda: Result(t=np.zeros(3), u=np.zeros(2), q=np.zeros(3),
+                                       v=np.zeros(3), z=np.zeros(3), z_d=np.zeros(3)),
+                        r'Result.u has shape \(2, 1\), it needs \(K, ...\) with K = 3'),
+                       (lambda: Result(t=None, u=[], q=[], v=[], z=[], z_d=[]),
+                        r'Result.t must have shape \(K,\)')):
         with pytest.raises(ParameterError, match=text):
             make()
 

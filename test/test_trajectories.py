@@ -163,6 +163,8 @@ def test_waypoint_si_constructor_checks_the_range_in_rad():
         Waypoints([4.0, 0.0], [1.0])
     with pytest.raises(ParameterError, match='t0'):
         Waypoints([0.0, 1.0], [1.0], t0=float('nan'))
+    with pytest.raises(ParameterError, match=r't0 must be a number \[s\]'):
+        Waypoints([0.0, 1.0], [1.0], t0='a')         # numpy's TypeError before
     assert np.isclose(Waypoints.from_degrees([-180.0, 180.0], [2.0]).zf[0], np.pi)
 
 
@@ -238,6 +240,10 @@ def _with(array, k, value):
                                               '[-180, 180] deg']),
     (T20[:15], Z20[:15], ['not at rest at t = 0.7 s', 'last interval']),
     (T20, Z20 + 0.1 * T20, ['not at rest at t = 0 s', 'first interval']),
+    # strings were a ValueError, a complex z lost its imaginary part with a warning only
+    (T20, Z20.astype(str), ['z must be real numbers [rad]']),
+    (T20, Z20 + 1j, ['z must be real numbers [rad]', 'complex']),
+    (T20.astype(object), Z20, ['t must be real numbers [s]']),
 ])
 def test_sample_errors_name_the_sample(t, z, words):
     with pytest.raises(ParameterError) as e:
@@ -296,7 +302,7 @@ def test_from_file_errors(tmp_path):
     np.savez(tmp_path / 'cols.npz', time=T20, z=Z20)
     refused('cols.npz', None, 'cols.npz', 'must hold t')
     np.savez(tmp_path / 'text.npz', t=T20.astype(str), z=np.array(['a'] * 21))
-    refused('text.npz', None, 'text.npz', 'could not convert')
+    refused('text.npz', None, 'text.npz', 't must be real numbers [s]')
     refused('few.csv', 't,z\n0,0\n1,0\n', 'few.csv', 'at least 8 samples')
 
 

@@ -206,7 +206,10 @@ def test_bad_problem_parameters(kwargs, match):
 def test_a_problem_of_the_wrong_pieces_is_a_parameter_error():
     """A model, desired output or Problem of the wrong kind (they were AttributeErrors)
     and a desired output with another number of outputs (a bare ValueError)."""
+    from stableinv_ros.inversion.solve import problem_from_params, trajectory_from_params
     from stableinv_ros.trajectories import RestToRest
+    # a partial dict takes the defaults (it was a KeyError)
+    assert trajectory_from_params({}).describe()['tf'] == 1.0
     for call, text in ((lambda: solve(Problem('ancf', Z_D)), "model must be a MultibodyModel"),
                        (lambda: solve(Problem(TwoArm(), 'abc')), 'z_d must be a trajectory'),
                        (lambda: solve(None), r'solve takes a Problem\(model, z_d, ...\)'),
@@ -215,7 +218,16 @@ def test_a_problem_of_the_wrong_pieces_is_a_parameter_error():
                        (lambda: solve(Problem(TwoArm(), Z_D, initial_guess='abc')),
                         'initial_guess must be an array of 2891 numbers'),
                        (lambda: solve(Problem(TwoArm(), Z_D, initial_guess=np.full(2891, np.nan))),
-                        'initial_guess must be finite')):
+                        'initial_guess must be finite'),
+                       (lambda: solve(Problem(TwoArm(), Z_D, progress=5)),
+                        'progress must be a callable'),
+                       (lambda: solve(Problem(TwoArm(), Z_D, meta=5)), 'meta must be a dict'),
+                       (lambda: problem_from_params(None), 'the parameter values must be a dict'),
+                       (lambda: trajectory_from_params({'trajectory': 'samples'}, 'abc'),
+                        'samples must be a trajectory'),
+                       # 1e-300 s overflowed z_d's derivatives into a non-finite residual
+                       (lambda: solve(Problem(TwoArm(), RestToRest.from_degrees(0, 30, 1e-300))),
+                        'the motion lasts 1e-300 s, less than two steps of 0.01 s')):
         with pytest.raises(ParameterError, match=text):
             call()
 
@@ -235,7 +247,8 @@ def test_bad_trajectory():
 
 
 def test_short_horizon_is_an_error():
-    with pytest.raises(ParameterError, match='fewer than 2 steps'):
+    # a motion of one step (its horizon then holds one step too) is not resolved
+    with pytest.raises(ParameterError, match='lasts 0.01 s, less than two steps of 0.01 s'):
         solve(Problem(TwoArm(), RestToRest.from_degrees(0, 1, 0.01), pre=0.0, post=0.0,
                       step=0.01))
 

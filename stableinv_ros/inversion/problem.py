@@ -59,12 +59,18 @@ def trajectory_from_params(v: dict, samples=None):
     """
     from .. import trajectories as tr
 
-    kind = v.get('trajectory', 'rest_to_rest')
+    if not isinstance(v, dict):
+        raise ParameterError(f'the parameter values must be a dict, got {type(v).__name__}')
+    v = {**P.defaults(), **P.validate(v)}     # names missing take their defaults
+    kind = v['trajectory']
     if kind == 'samples':
         if samples is None:
             raise ParameterError("trajectory 'samples' needs the samples: --trajectory-file "
                                  'on the CLI, a JointTrajectory on ~/desired_output on the '
                                  'solver node')
+        if not isinstance(samples, tr.TRAJECTORIES):
+            raise ParameterError(f'samples must be a trajectory (e.g. SampledTrajectory), '
+                                 f'got {type(samples).__name__}')
         return samples
     if kind == 'waypoints':
         pts, seg = list(v['waypoints_deg']), list(v['segment_durations'])
@@ -83,6 +89,9 @@ def problem_from_params(values: dict, progress=None, samples=None) -> Problem:
     trajectory, bc, pre, post, step, ...); ``samples`` for trajectory 'samples'."""
     from ..models.factory import make_model
 
+    if not isinstance(values, dict):
+        raise ParameterError(f'the parameter values must be a dict, got '
+                             f'{type(values).__name__}')
     v = P.defaults()
     v.update(P.validate(values))
     model = make_model(v)

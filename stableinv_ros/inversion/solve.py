@@ -101,6 +101,11 @@ def _check_problem(problem):
     if not isinstance(problem, Problem):
         raise ParameterError(f'solve takes a Problem(model, z_d, ...), got {problem!r}')
     check_model_and_output(problem.model, problem.z_d)
+    if problem.progress is not None and not callable(problem.progress):
+        raise ParameterError(f'progress must be a callable progress(stage, fraction) or None, '
+                             f'got {problem.progress!r}')
+    if not isinstance(problem.meta, dict):
+        raise ParameterError(f'meta must be a dict, got {type(problem.meta).__name__}')
 
 
 def prepare(problem: Problem):
@@ -115,6 +120,13 @@ def prepare(problem: Problem):
     h = P.get('step').check(problem.step)
     for name in ('pre', 'post', 'bc', 'tol', 'max_iter', 'u_max'):   # as the CLI and nodes
         P.get(name).check(getattr(problem, name))
+    # a move shorter than two steps is not resolved by the grid (1e-300 s overflowed
+    # z_d's derivatives into a non-finite residual)
+    moves = np.atleast_1d(getattr(z_d, 'segment_durations', z_d.tf - z_d.t0))
+    if moves.min() < 2 * h:
+        raise ParameterError(f'the motion {"has a segment of" if moves.size > 1 else "lasts"} '
+                             f'{moves.min():.3g} s, less than two steps of {h:g} s: give a '
+                             'longer duration or a smaller step')
     d = problem.defaults()
     level = problem.servo_level()
     inv = InverseModel(model, z_d, level)
@@ -149,9 +161,6 @@ def prepare(problem: Problem):
                 else _round_to_steps(problem.post, h))
     T0, Tf = z_d.t0 - pre, z_d.tf + post
     K = int(round((Tf - T0) / h))
-    if K < 2:
-        raise ParameterError(f'the horizon T0..Tf = {Tf - T0:g} s holds fewer than 2 steps of '
-                             f'{h:g} s: give a longer duration or a smaller step')
     if abs(K * h - (Tf - T0)) > 1e-9 * max(1.0, Tf - T0):
         # duration not a multiple of h: keep h, stretch the post-actuation to fit
         K = int(math.ceil((Tf - T0) / h - 1e-9))

@@ -41,8 +41,15 @@ class InputSignal:
     """
 
     def __init__(self, t, u, interpolation='simpson'):
-        t = np.asarray(t, dtype=float).ravel()
-        u = np.asarray(u, dtype=float)
+        try:
+            t = np.asarray(t, dtype=float).ravel()
+            u = np.asarray(u, dtype=float)
+        except (TypeError, ValueError):
+            raise ParameterError('input samples must be numbers: t (K,) [s] and u (K,) or '
+                                 '(K, m)') from None
+        if u.ndim == 0 or u.ndim > 2:
+            raise ParameterError(f'input samples u must have shape (K,) or (K, m), got '
+                                 f'{u.shape}')
         if u.ndim == 1:
             u = u[:, None]
         if interpolation not in INTERPOLATIONS:

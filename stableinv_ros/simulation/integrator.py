@@ -269,8 +269,14 @@ class Simulator:
         u0 = np.zeros(m.m) if u0 is None else _initial_vector('u0', u0, m.m, 'inputs')
         du0 = np.zeros(m.m) if du0 is None else _initial_vector('du0', du0, m.m, 'inputs')
         self._tau = np.zeros(m.m) if self.velocity else u0.copy()
-        self._gref = m.actuated_coordinate(q0[None])[0][0] if self.velocity else np.zeros(0)
-        vdot, self._lam = self._consistent_acceleration(q0, v0, self._t, u0, du0)
+        try:
+            self._gref = (m.actuated_coordinate(q0[None])[0][0] if self.velocity
+                          else np.zeros(0))
+            vdot, self._lam = self._consistent_acceleration(q0, v0, self._t, u0, du0)
+        except (ZeroDivisionError, np.linalg.LinAlgError, scipy.linalg.LinAlgError) as exc:
+            # e.g. an ANCF q0 of zeros: no slope vector at the joint, no joint angle
+            raise ParameterError(f'q0 is no configuration of the {m.name} model that it can '
+                                 f'start from ({type(exc).__name__}: {exc})') from None
         # the history the predictor uses: q, v, v', a and the v' of the step before
         self._H = np.stack([q0, v0, vdot, vdot, vdot])
         self._h_prev = self.h

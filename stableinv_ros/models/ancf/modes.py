@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from ...errors import ParameterError
 from .manipulator import AncfManipulator
 
 
@@ -68,6 +69,17 @@ def held_modes(model: AncfManipulator, angle=0.0, count=None):
 
     Returns Modes with the lowest ``count`` modes (all n - 3 when None).
     """
+    if not isinstance(model, AncfManipulator):
+        raise ParameterError(f'held_modes analyses the ANCF arm, got {model!r}')
+    if count is not None and (isinstance(count, bool) or not isinstance(count, (int, np.integer))
+                              or count < 1):
+        raise ParameterError(f'count must be an integer >= 1 or None (all modes), got {count!r}')
+    try:
+        angle = float(angle)
+    except (TypeError, ValueError):
+        angle = float('nan')
+    if not np.isfinite(angle):
+        raise ParameterError('angle must be a finite number [rad]')
     q0 = model.straight(angle)
     J = model.elastic_forces_dq(q0[None])
     K0 = -J[0]
@@ -83,7 +95,10 @@ def held_modes(model: AncfManipulator, angle=0.0, count=None):
 
 def first_of_kind(modes: Modes, kind, index=0):
     """Frequency [Hz] of the ``index``-th mode labelled ``kind``."""
+    if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or index < 0:
+        raise ParameterError(f'index must be an integer >= 0, got {index!r}')
     f = [fr for fr, kd in zip(modes.frequencies_hz, modes.kinds) if kd == kind]
     if len(f) <= index:
-        raise ValueError(f'fewer than {index + 1} {kind} modes computed')
+        raise ParameterError(f'fewer than {index + 1} {kind} modes computed (ask for more '
+                             'modes with count)')
     return float(f[index])
