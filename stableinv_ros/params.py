@@ -13,6 +13,21 @@ from dataclasses import dataclass
 from .errors import ParameterError
 
 
+def finite_number(name: str, value, unit: str = '') -> float:
+    """``value`` as one finite float (a bool is no number); ParameterError naming
+    ``name`` otherwise. The scalar check of the API functions outside this table."""
+    u = f' [{unit}]' if unit else ''
+    try:
+        if isinstance(value, bool):
+            raise TypeError
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f'{name} must be a number{u}, got {value!r}') from None
+    if not math.isfinite(v):
+        raise ParameterError(f'{name} must be finite{u}, got {value!r}')
+    return v
+
+
 @dataclass(frozen=True)
 class Param:
     """One parameter: name (snake_case), type, default, unit, range, help, group."""

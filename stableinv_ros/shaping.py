@@ -65,6 +65,7 @@ import numpy as np
 from scipy.optimize import root
 
 from .errors import ParameterError
+from .params import finite_number
 
 # Accepted residual of the EI defining conditions (they are O(1) quantities).
 _EI_TOL = 1e-12
@@ -76,35 +77,22 @@ MAX_SAMPLES = 10_000_000
 MIN_FREQUENCY = 1e-9
 
 
-def _real(name, value):
-    """``value`` as a finite float, else a ParameterError naming ``name``."""
-    try:
-        if isinstance(value, bool):     # True is no frequency (it was taken as 1 Hz)
-            raise TypeError
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f'{name} must be a real number, got {value!r}') from None
-    if not np.isfinite(x):
-        raise ParameterError(f'{name} must be finite, got {value!r}')
-    return x
-
-
 def _check_frequency(f_hz):
-    f = _real('f_hz', f_hz)
+    f = finite_number('f_hz', f_hz)
     if not f >= MIN_FREQUENCY:
         raise ParameterError(f'f_hz must be a frequency >= {MIN_FREQUENCY:g} Hz, got {f_hz!r}')
     return f
 
 
 def _check_zeta(zeta):
-    z = _real('zeta', zeta)
+    z = finite_number('zeta', zeta)
     if not 0.0 <= z < 1.0:
         raise ParameterError(f'zeta must be a damping ratio in [0, 1), got {zeta!r}')
     return z
 
 
 def _check_v_tol(v_tol):
-    v = _real('v_tol', v_tol)
+    v = finite_number('v_tol', v_tol)
     if not 0.0 < v < 1.0:
         raise ParameterError(f'v_tol must be a residual-vibration fraction in (0, 1), '
                              f'got {v_tol!r}')

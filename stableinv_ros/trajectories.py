@@ -33,6 +33,7 @@ from typing import Union
 import numpy as np
 
 from .errors import ParameterError
+from .params import finite_number
 
 # Coefficients of p(tau) = sum c_k tau^k, k = 0..7.
 _POLY7 = np.array([0.0, 0.0, 0.0, 0.0, 35.0, -84.0, 70.0, -20.0])
@@ -71,8 +72,8 @@ class RestToRest:
         _check_within('z_end', zf, -np.pi, np.pi, 'rad')
         object.__setattr__(self, 'z0', z0)
         object.__setattr__(self, 'zf', zf)
-        object.__setattr__(self, 't0', _scalar('t0', self.t0, 's'))
-        object.__setattr__(self, 'tf', _scalar('tf', self.tf, 's'))
+        object.__setattr__(self, 't0', finite_number('t0', self.t0, 's'))
+        object.__setattr__(self, 'tf', finite_number('tf', self.tf, 's'))
         if z0.shape != zf.shape:
             raise ParameterError('z_start and z_end must have the same length')
         if not self.tf - self.t0 > 0.0:
@@ -86,7 +87,7 @@ class RestToRest:
         # the output is an angle in (-180, 180] deg, as for Waypoints and params.py
         _check_within('z_start_deg', z0, -180.0, 180.0, 'deg')
         _check_within('z_end_deg', zf, -180.0, 180.0, 'deg')
-        duration, t0 = _scalar('duration', duration, 's'), _scalar('t0', t0, 's')
+        duration, t0 = finite_number('duration', duration, 's'), finite_number('t0', t0, 's')
         if not duration > 0.0:
             raise ParameterError(f'duration must be > 0 s, got {duration!r} s')
         return cls(np.radians(z0), np.radians(zf), t0, t0 + duration)
@@ -134,17 +135,6 @@ def _vector(name, value, unit):
     bad = np.flatnonzero(~np.isfinite(v))
     if bad.size:
         raise ParameterError(f'{name}[{bad[0]}] must be finite, got {float(v[bad[0]])!r} {unit}')
-    return v
-
-
-def _scalar(name, value, unit) -> float:
-    """``value`` as one finite float; ParameterError naming ``name`` otherwise."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f'{name} must be a number [{unit}], got {value!r}') from None
-    if not np.isfinite(v):
-        raise ParameterError(f'{name} must be finite, got {v!r} {unit}')
     return v
 
 
@@ -233,7 +223,7 @@ class Waypoints(_SingleOutput):
         bad = np.flatnonzero(dwell < 0.0)
         if bad.size:
             raise ParameterError(f'dwell_times[{bad[0]}] = {dwell[bad[0]]:g} s must be >= 0 s')
-        t0 = _scalar('t0', self.t0, 's')
+        t0 = finite_number('t0', self.t0, 's')
         for name, value in (('points', z), ('segment_durations', T), ('dwell_times', dwell),
                             ('t0', t0)):
             object.__setattr__(self, name, value)
@@ -556,9 +546,9 @@ TRAJECTORIES = (RestToRest, Waypoints, SampledTrajectory)
 
 def _rest_to_rest(d):
     # through from_degrees: its checks name the description's own keys
-    t0 = _scalar('t0', d['t0'], 's')
+    t0 = finite_number('t0', d['t0'], 's')
     return RestToRest.from_degrees(d['z_start_deg'], d['z_end_deg'],
-                                   _scalar('tf', d['tf'], 's') - t0, t0)
+                                   finite_number('tf', d['tf'], 's') - t0, t0)
 
 
 def _waypoints(d):

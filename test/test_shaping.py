@@ -289,12 +289,12 @@ def test_parameter_errors_name_the_parameter_and_its_range(ctor):
     for bad in (0.0, -1.0, 1e-320):      # 1e-320 Hz: infinite impulse times
         with pytest.raises(ParameterError, match=r'f_hz must be a frequency >= 1e-09 Hz'):
             ctor(bad)
-    with pytest.raises(ParameterError, match='f_hz must be a real number'):
+    with pytest.raises(ParameterError, match='f_hz must be a number'):
         ctor(True)                           # was taken as 1 Hz
     for bad in (np.nan, np.inf):
         with pytest.raises(ParameterError, match='f_hz must be finite'):
             ctor(bad)
-    with pytest.raises(ParameterError, match='f_hz must be a real number'):
+    with pytest.raises(ParameterError, match='f_hz must be a number'):
         ctor('fast')
     for bad in (-0.1, 1.0, 1.5):
         with pytest.raises(ParameterError, match=r'zeta must be a damping ratio in \[0, 1\)'):

@@ -185,9 +185,9 @@ def test_bad_simulator_arguments():
     # the Simulator's own arguments (raw TypeErrors, a ZeroDivisionError at step 1e-300,
     # and advance(1e6) ran for hours: now the run's steps are limited as simulate's)
     arm = TwoArm()
-    for make, text in ((lambda: Simulator(arm, step='a'), 'step must be a finite number'),
+    for make, text in ((lambda: Simulator(arm, step='a'), 'step must be a number'),
                        (lambda: Simulator(arm, step=1e-300), 'step must be a finite number >='),
-                       (lambda: Simulator(arm, tol=None), 'tol must be a finite number'),
+                       (lambda: Simulator(arm, tol=None), 'tol must be a number'),
                        (lambda: Simulator(arm, max_iter=0), r'max_iter must be an integer in '
                                                             r'\[1, 100\]'),
                        (lambda: Simulator(arm).reset(np.zeros(2), t0=float('nan')), 't0 must'),
@@ -198,7 +198,7 @@ def test_bad_simulator_arguments():
                        (lambda: Simulator(arm).reset(np.zeros(2)).advance(1e6, [0.0]),
                         r'1e\+09 steps of 0\.001 s away, more than 1e\+06'),
                        (lambda: Simulator(arm).reset(np.zeros(2)).hold(float('nan')),
-                        't_next must be a finite number'),
+                        't_next must be finite'),
                        # no slope vector at the joint: a ZeroDivisionError before
                        (lambda: Simulator(model).reset(np.zeros(model.n)),
                         'q0 is no configuration of the ancf model')):

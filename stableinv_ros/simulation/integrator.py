@@ -64,6 +64,7 @@ import scipy.sparse
 import scipy.sparse.linalg
 
 from ..errors import ParameterError, SimulationError
+from ..params import finite_number
 from ..models.base import MultibodyModel
 from ..results import output_error
 
@@ -114,18 +115,6 @@ MAX_STEPS = 1_000_000
 MIN_STEP = 1e-9
 
 
-def _number(name: str, value, unit: str = '') -> float:
-    """``value`` as one finite float; ParameterError naming ``name`` otherwise."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        v = float('nan')
-    if not math.isfinite(v):
-        raise ParameterError(f'{name} must be a finite number{" [" + unit + "]" if unit else ""}'
-                             f', got {value!r}')
-    return v
-
-
 def _initial_vector(name: str, value, n: int, what: str = 'coordinates') -> np.ndarray:
     """``value`` as a finite float vector of the model's n coordinates (or inputs: ``what``),
     a copy; ParameterError naming ``name`` otherwise."""
@@ -167,16 +156,16 @@ class Simulator:
         if not isinstance(model, MultibodyModel):
             raise ParameterError(f'model must be a MultibodyModel, got {type(model).__name__}')
         self.model = model
-        self.h = default_step(model) if step is None else _number('step', step, 's')
+        self.h = default_step(model) if step is None else finite_number('step', step, 's')
         if not MIN_STEP <= self.h <= 1.0:
             raise ParameterError(f'step must be a finite number >= {MIN_STEP:g} and <= 1 s, '
                                  f'got {step!r}')
-        r = _number('rho_inf', rho_inf)
+        r = finite_number('rho_inf', rho_inf)
         if not 0.0 <= r <= 1.0:
             raise ParameterError(f'rho_inf must be in [0, 1], got {rho_inf!r}')
         self.rho_inf = r
         self.am, self.af, self.gam, self.beta = alpha_parameters(r)
-        if not _number('tol', tol) > 0:
+        if not finite_number('tol', tol) > 0:
             raise ParameterError(f'tol must be > 0, got {tol!r}')
         if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) \
                 or not 1 <= max_iter <= 100:
@@ -262,7 +251,7 @@ class Simulator:
         if c.size and np.max(np.abs(c)) > 1e-8:
             raise ParameterError(f'initial coordinates violate the joint constraints '
                                  f'(max |c| = {np.max(np.abs(c)):.3g})')
-        self._t = _number('t0', t0, 's')
+        self._t = finite_number('t0', t0, 's')
         self._lu, self._lu_h, self._theta = None, None, 0.5      # a new run: fresh matrix
         self._fresh_left, self._fresh_run = 0, min(1, self.MAX_FRESH_RUN)
         self.stats = dict.fromkeys(self.stats, 0)
@@ -535,7 +524,7 @@ class Simulator:
         """
         if not self._ready:
             raise SimulationError('call reset(q0) before advancing the simulator')
-        span = _number('t_next', t_next, 's') - self._t
+        span = finite_number('t_next', t_next, 's') - self._t
         if span < -1e-12:
             raise ParameterError(f't_next must be >= the current time {self._t:.6g} s, '
                                  f'got {t_next!r}')
@@ -569,7 +558,7 @@ class Simulator:
         zero input, where every step would give the same state again. Returns self."""
         if not self._ready:
             raise SimulationError('call reset(q0) before holding the simulator')
-        t = _number('t_next', t_next, 's')
+        t = finite_number('t_next', t_next, 's')
         if t < self._t:
             raise ParameterError(f'hold: t_next = {t_next!r} is before t = {self._t!r}')
         self._t = t
