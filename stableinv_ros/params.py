@@ -8,6 +8,7 @@ angles at this edge carry a ``_deg`` suffix.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 from .errors import ParameterError
@@ -26,6 +27,16 @@ def finite_number(name: str, value, unit: str = '') -> float:
     if not math.isfinite(v):
         raise ParameterError(f'{name} must be finite{u}, got {value!r}')
     return v
+
+
+def whole_number(name: str, value, lo: int, hi: int | None = None) -> int:
+    """``value`` as an int in [lo, hi] (a bool or a float is none); ParameterError
+    naming ``name`` and the range otherwise."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) \
+            or value < lo or (hi is not None and value > hi):
+        rng = f'>= {lo}' + ('' if hi is None else f' and <= {hi}')
+        raise ParameterError(f'{name} must be an integer {rng}, got {value!r}')
+    return int(value)
 
 
 @dataclass(frozen=True)

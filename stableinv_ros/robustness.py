@@ -54,9 +54,6 @@ TIE = {'residual_deg': 5e-3, 'max_error_motion_deg': 5e-3, 'settling_time_s': 1e
 #: oscillation within 0.01 deg (benchmarks/simulate_ancf.py)
 SIM_STEP = 2.5e-3
 INPUT_STEP = 1e-3
-#: simulated time after the longest command [s]: long enough that every run has samples
-#: after its command's end
-T_AFTER_RANGE = (0.1, 60.0)
 
 
 @dataclass
@@ -255,6 +252,7 @@ def robustness_study(values: dict | None = None, ratios=FREQUENCY_RATIOS,
     ((sweep, mismatch) pairs) whose time histories are kept for plots.
     """
     from . import params as P
+    from .inversion.evaluate import check_t_after
     from .inversion.solve import trajectory_from_params
     from .models.factory import make_model, model_params
     from .shaping import make_shaper
@@ -271,9 +269,7 @@ def robustness_study(values: dict | None = None, ratios=FREQUENCY_RATIOS,
     plant_elements = dataclasses.replace(P.get('elements'), name='plant_elements').check(
         plant_elements)
     # every run must go on past its command's end, or it has no residual to measure
-    if not (np.isfinite(t_after) and T_AFTER_RANGE[0] <= t_after <= T_AFTER_RANGE[1]):
-        raise ParameterError(f't_after must be in [{T_AFTER_RANGE[0]:g}, {T_AFTER_RANGE[1]:g}] '
-                             f's (simulated time after the longest command), got {t_after!r}')
+    t_after = check_t_after(t_after, 'the longest command')
     for r in ratios:
         if not (np.isfinite(r) and 0.2 <= r <= 5.0):
             raise ParameterError(f'frequency ratios must be in [0.2, 5], got {r!r}')

@@ -33,7 +33,7 @@ from typing import Union
 import numpy as np
 
 from .errors import ParameterError
-from .params import finite_number
+from .params import finite_number, whole_number
 
 # Coefficients of p(tau) = sum c_k tau^k, k = 0..7.
 _POLY7 = np.array([0.0, 0.0, 0.0, 0.0, 35.0, -84.0, 70.0, -20.0])
@@ -48,9 +48,7 @@ def _poly7(tau, order):
 
 
 def _check_order(order) -> int:
-    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 0:
-        raise ParameterError(f'order must be an integer >= 0, got {order!r}')
-    return int(order)
+    return whole_number('order', order, 0)
 
 
 @dataclass(frozen=True)

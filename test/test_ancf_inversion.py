@@ -366,7 +366,7 @@ def test_a_feedforward_for_another_plant_or_window_is_refused(n4):
              r't_after must be in \[0.1, 60\] s'),
             (lambda: simulate_rigid(Z_D, TwoArm()), "u_rigid = z_d' is a joint velocity"),
             (lambda: simulate_rigid(Z_D, AncfManipulator(2), t_start=float('nan')),
-             't_start must be a time <= t0')):
+             't_start must be finite')):
         with pytest.raises(ParameterError, match=text):
             call()
 

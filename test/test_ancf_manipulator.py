@@ -239,7 +239,8 @@ def test_held_modes_arguments_name_themselves():
     from stableinv_ros.models.two_arm import TwoArm
     arm = AncfManipulator(2)
     for call, text in ((lambda: held_modes(arm, count=0), 'count must be an integer >= 1'),
-                       (lambda: held_modes(arm, angle=float('nan')), 'angle must be a finite'),
+                       (lambda: held_modes(arm, angle=float('nan')),
+                        r'angle must be finite \[rad\]'),
                        (lambda: held_modes(TwoArm()), 'held_modes analyses the ANCF arm'),
                        (lambda: first_of_kind(held_modes(arm, count=3), 'bending', -1),
                         'index must be an integer >= 0'),

@@ -80,7 +80,7 @@ def test_cli_study_robustness_json_without_solves(capsys):
 
 @pytest.mark.parametrize('kw, message', [
     ({'t_after': -1.0}, r't_after must be in \[0.1, 60\] s'),
-    ({'t_after': float('nan')}, r't_after must be in \[0.1, 60\] s'),
+    ({'t_after': float('nan')}, r't_after must be finite \[s\]'),
     ({'plant_elements': 0}, r'plant_elements must be >= 1 and <= 200, got 0'),
     ({'methods': ()}, 'methods must name at least one of'),
 ])

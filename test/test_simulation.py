@@ -188,8 +188,8 @@ def test_bad_simulator_arguments():
     for make, text in ((lambda: Simulator(arm, step='a'), 'step must be a number'),
                        (lambda: Simulator(arm, step=1e-300), 'step must be a finite number >='),
                        (lambda: Simulator(arm, tol=None), 'tol must be a number'),
-                       (lambda: Simulator(arm, max_iter=0), r'max_iter must be an integer in '
-                                                            r'\[1, 100\]'),
+                       (lambda: Simulator(arm, max_iter=0),
+                        'max_iter must be an integer >= 1 and <= 100, got 0'),
                        (lambda: Simulator(arm).reset(np.zeros(2), t0=float('nan')), 't0 must'),
                        (lambda: Simulator(arm).reset(np.zeros(2), u0=[1, 2, 3]),
                         r'u0 must have 1 entries \(the model has m = 1 inputs\)'),

@@ -18,8 +18,7 @@ from ..errors import (ActuatorLimitError, DivergenceError, MemoryLimitError,
 from ..resources import refuse_beyond_free_memory
 from .collocation import SimpsonGrid
 from .inverse_model import InverseModel
-from . import newton as _newton
-from .newton import EARLY_STOP_CORRECTION
+from .newton import EARLY_STOP_CORRECTION, uses_structured_factor
 
 if TYPE_CHECKING:
     from .problem import Problem
@@ -88,13 +87,6 @@ SUPERLU_FILL = 3.6
 SUPERLU_MAX_ENTRIES = 1.5e8
 
 
-def uses_superlu(inv: InverseModel) -> bool:
-    """Whether Newton factors this inverse model's Jacobian with SuperLU (newton.py's
-    rule: the structured factor from AUTO_MIN_NX unknowns a point on)."""
-    solver = _newton.DEFAULT_LINEAR_SOLVER
-    return solver == 'superlu' or (solver == 'auto' and inv.nx < _newton.AUTO_MIN_NX)
-
-
 def check_memory(problem: Problem, inv: InverseModel, grid: SimpsonGrid,
                  shortest: bool = False):
     """Refuse a grid whose solve would not fit in the free memory (MemoryLimitError),
@@ -113,7 +105,7 @@ def check_memory(problem: Problem, inv: InverseModel, grid: SimpsonGrid,
     refuse_beyond_free_memory('this request' + (' (at least)' if not_yet else ''), need,
                               detail, advice)
     entries = SUPERLU_FILL * inv.nx ** 2 * grid.K
-    if uses_superlu(inv) and entries > SUPERLU_MAX_ENTRIES:
+    if not uses_structured_factor(inv.nx) and entries > SUPERLU_MAX_ENTRIES:
         raise MemoryLimitError(f'this request{" (at least)" if not_yet else ""} needs about '
                                f'{entries:.2g} LU entries in SuperLU ({detail}), more than '
                                f'the {SUPERLU_MAX_ENTRIES:.2g} its 32-bit sizes hold: {advice}')

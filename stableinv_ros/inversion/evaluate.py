@@ -13,6 +13,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..models.rigid_beam import RigidBeamInverse
+from ..params import finite_number
 from ..results import Result
 from ..trajectories import Trajectory, from_description
 
@@ -39,7 +40,8 @@ class Tracking:
         return dict(self.__dict__)
 
 
-#: simulated time after tf [s] (``t_after``): some, so that the residual is measured
+#: simulated time after the motion or command [s] (``t_after``): some, so that the
+#: residual is measured (``simulate_feedforward``, ``simulate_rigid``, the robustness study)
 T_AFTER_RANGE = (0.1, 60.0)
 
 
@@ -50,14 +52,12 @@ def trajectory_of(result: Result) -> Trajectory:
     return from_description(result.meta['trajectory'])
 
 
-def _check_t_after(t_after) -> float:
-    try:
-        t_after = float(t_after)
-    except (TypeError, ValueError):
-        t_after = float('nan')
+def check_t_after(t_after, after: str = 'tf') -> float:
+    """``t_after`` [s] in T_AFTER_RANGE, else ParameterError (``after``: after what)."""
+    t_after = finite_number('t_after', t_after, 's')
     if not T_AFTER_RANGE[0] <= t_after <= T_AFTER_RANGE[1]:
         raise ParameterError(f't_after must be in [{T_AFTER_RANGE[0]:g}, {T_AFTER_RANGE[1]:g}] '
-                             's (simulated time after tf)')
+                             f's (simulated time after {after}), got {t_after!r}')
     return t_after
 
 
@@ -82,7 +82,7 @@ def simulate_feedforward(result: Result, plant, t_after=2.0, interpolation='simp
     """
     from ..simulation import simulate
 
-    t_after = _check_t_after(t_after)
+    t_after = check_t_after(t_after)
     _check_plant(result, plant)
     z_d = trajectory_of(result)
     t_u, u = (result.t[0::2], result.u[0::2]) if nodes_only else (result.t, result.u)
@@ -95,14 +95,13 @@ def simulate_rigid(z_d: Trajectory, plant, t_start=None, t_after=2.0, step=None)
     """Apply u_rigid = z_d' to ``plant``; (Result, Tracking)."""
     from ..simulation import simulate
 
-    t_after = _check_t_after(t_after)
+    t_after = check_t_after(t_after)
     if plant.input_kind != 'velocity':
         raise ParameterError(f"u_rigid = z_d' is a joint velocity, the plant {plant.name} "
                              f'takes a {plant.input_kind} input')
     t_u, u = RigidBeamInverse(z_d).samples(step=1e-3)
-    t0 = z_d.t0 if t_start is None else t_start
-    if t_start is not None and not (isinstance(t_start, (int, float, np.floating))
-                                    and np.isfinite(t_start) and t_start <= z_d.t0):
+    t0 = z_d.t0 if t_start is None else finite_number('t_start', t_start, 's')
+    if t0 > z_d.t0:
         raise ParameterError(f't_start must be a time <= t0 = {z_d.t0:g} s (the rest before '
                              f'the motion), got {t_start!r}')
     if t0 < t_u[0]:   # start at rest before t0 like the feedforward run

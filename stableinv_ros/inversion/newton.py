@@ -169,6 +169,14 @@ def _factor(J):
                                    'check the boundary-condition selection') from None
 
 
+def uses_structured_factor(nx: int, solver: str | None = None) -> bool:
+    """Whether ``solver`` (default DEFAULT_LINEAR_SOLVER) factors a Jacobian of ``nx``
+    unknowns a point with the structured solver ('auto': from AUTO_MIN_NX on), not
+    SuperLU."""
+    solver = DEFAULT_LINEAR_SOLVER if solver is None else solver
+    return solver == 'structured' or (solver == 'auto' and nx >= AUTO_MIN_NX)
+
+
 def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='BVP',
            weights=None, structure=None, linear_solver=None, xtol=None, error_of=None,
            block_jacobian=None):
@@ -210,8 +218,7 @@ def newton(residual, jacobian, X0, tol=1e-10, max_iter=30, progress=None, name='
         raise ValueError(f'linear_solver must be one of {LINEAR_SOLVERS}, got {solver!r}')
     if solver == 'structured' and structure is None:
         raise ValueError("linear_solver='structured' needs the block structure")
-    structured = structure is not None and (
-        solver == 'structured' or (solver == 'auto' and structure.nx >= AUTO_MIN_NX))
+    structured = structure is not None and uses_structured_factor(structure.nx, solver)
     blocks = structured and block_jacobian is not None     # J: a BlockJacobian
     J = block_jacobian(X) if blocks else jacobian(X)
     row_max = J.row_max() if blocks else _row_max(J)

@@ -313,7 +313,8 @@ def _attempt(problem: Problem) -> Result:
     report('setup', 0.0)
     inv, zd, grid, bc, info = prepare(problem)
     check_rate_bound(problem, inv, grid)
-    check_memory(problem, inv, grid)
+    if problem.pre < 0 or problem.post < 0:   # else prepare checked this grid already
+        check_memory(problem, inv, grid)
     disc = Discretisation(inv, grid, bc)
     continuation = None
     if problem.initial_guess is not None:

@@ -64,7 +64,7 @@ import scipy.sparse
 import scipy.sparse.linalg
 
 from ..errors import ParameterError, SimulationError
-from ..params import finite_number
+from ..params import finite_number, whole_number
 from ..models.base import MultibodyModel
 from ..results import output_error
 
@@ -108,7 +108,6 @@ def spectral_radius(rho_inf, omega_h):
     return np.array(out) if np.ndim(omega_h) else float(out[0])
 
 
-
 #: longest run of one ``run``/``advance`` call, in steps (as ``simulate``'s limit)
 MAX_STEPS = 1_000_000
 #: smallest integrator step [s]
@@ -131,6 +130,7 @@ def _initial_vector(name: str, value, n: int, what: str = 'coordinates') -> np.n
     if not np.all(np.isfinite(x)):
         raise ParameterError(f'{name} must be finite')
     return x
+
 
 class Simulator:
     """Stateful forward simulation of any MultibodyModel (the ROS plant node's core).
@@ -167,10 +167,7 @@ class Simulator:
         self.am, self.af, self.gam, self.beta = alpha_parameters(r)
         if not finite_number('tol', tol) > 0:
             raise ParameterError(f'tol must be > 0, got {tol!r}')
-        if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) \
-                or not 1 <= max_iter <= 100:
-            raise ParameterError(f'max_iter must be an integer in [1, 100], got {max_iter!r}')
-        self.tol, self.max_iter = float(tol), int(max_iter)
+        self.tol, self.max_iter = float(tol), whole_number('max_iter', max_iter, 1, 100)
         #: largest accepted contraction rate of the (modified) Newton increments
         self.max_rate = 0.25
         self._fresh_left, self._fresh_run = 0, min(1, self.MAX_FRESH_RUN)

@@ -22,6 +22,7 @@ import numpy as np
 import scipy.linalg
 
 from ...errors import ParameterError
+from ...params import finite_number, whole_number
 from .manipulator import AncfManipulator
 
 
@@ -71,15 +72,9 @@ def held_modes(model: AncfManipulator, angle=0.0, count=None):
     """
     if not isinstance(model, AncfManipulator):
         raise ParameterError(f'held_modes analyses the ANCF arm, got {model!r}')
-    if count is not None and (isinstance(count, bool) or not isinstance(count, (int, np.integer))
-                              or count < 1):
-        raise ParameterError(f'count must be an integer >= 1 or None (all modes), got {count!r}')
-    try:
-        angle = float(angle)
-    except (TypeError, ValueError):
-        angle = float('nan')
-    if not np.isfinite(angle):
-        raise ParameterError('angle must be a finite number [rad]')
+    if count is not None:           # None: all modes
+        count = whole_number('count', count, 1)
+    angle = finite_number('angle', angle, 'rad')
     q0 = model.straight(angle)
     J = model.elastic_forces_dq(q0[None])
     K0 = -J[0]
@@ -95,8 +90,7 @@ def held_modes(model: AncfManipulator, angle=0.0, count=None):
 
 def first_of_kind(modes: Modes, kind, index=0):
     """Frequency [Hz] of the ``index``-th mode labelled ``kind``."""
-    if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or index < 0:
-        raise ParameterError(f'index must be an integer >= 0, got {index!r}')
+    index = whole_number('index', index, 0)
     f = [fr for fr, kd in zip(modes.frequencies_hz, modes.kinds) if kd == kind]
     if len(f) <= index:
         raise ParameterError(f'fewer than {index + 1} {kind} modes computed (ask for more '
