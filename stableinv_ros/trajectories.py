@@ -123,11 +123,7 @@ class RestToRest:
 # -- waypoints ------------------------------------------------------------------------
 def _vector(name, value, unit):
     """``value`` as a finite 1-D float array (n,); the error names the first bad entry."""
-    try:
-        v = np.atleast_1d(np.asarray(value, dtype=float))
-    except (TypeError, ValueError):
-        raise ParameterError(f'{name} must be a number or a list of numbers [{unit}], got '
-                             f'{value!r}') from None
+    v = np.atleast_1d(_real_samples(name, value, unit))
     if v.ndim != 1:
         raise ParameterError(f'{name} must be a 1-D list of values, got shape {v.shape}')
     bad = np.flatnonzero(~np.isfinite(v))
@@ -137,12 +133,15 @@ def _vector(name, value, unit):
 
 
 def _real_samples(name, value, unit) -> np.ndarray:
-    """``value`` as a float array; ParameterError for strings, objects or complex
-    numbers (numpy would drop an imaginary part with a warning only)."""
-    a = np.asarray(value)
+    """``value`` as a float array; ParameterError for strings, objects, ragged lists or
+    complex numbers (numpy would drop an imaginary part with a warning only)."""
+    try:
+        a = np.asarray(value)
+    except ValueError:          # a ragged list
+        a = np.asarray(None)
     if a.dtype.kind not in 'biuf':
-        raise ParameterError(f'{name} must be real numbers [{unit}], got an array of '
-                             f'{a.dtype}')
+        raise ParameterError(f'{name} must be real numbers [{unit}], got {value!r} '
+                             f'({a.dtype})')
     return a.astype(float)
 
 

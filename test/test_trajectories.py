@@ -139,7 +139,7 @@ def test_rest_to_rest_si_constructor_call_and_description_name_the_parameter():
     checks (before: 10 rad was solved, order=-1 returned z, a string t0 or kind=[]
     ended in numpy's / Python's TypeError)."""
     for args, text in (((0.0, 10.0), r'z_end\[0\] = 10 rad is outside the allowed range'),
-                       (('a', 0.5), 'z_start must be a number'),
+                       (('a', 0.5), r"z_start must be real numbers \[rad\], got 'a'"),
                        ((0.0, 0.5, 'a', 1.0), 't0 must be a number'),
                        ((0.0, 0.5, 0.0, None), 'tf must be a number')):
         with pytest.raises(ParameterError, match=text):
@@ -150,7 +150,8 @@ def test_rest_to_rest_si_constructor_call_and_description_name_the_parameter():
             z([0.5], order=order)
     d = z.describe()
     for key, value, text in (('z_end_deg', 1000.0, r'z_end_deg\[0\] = 1000 deg'),
-                             ('z_start_deg', 'a', 'z_start_deg must be a number'),
+                             ('z_start_deg', 'a',
+                              r"z_start_deg must be real numbers \[deg\], got 'a'"),
                              ('t0', None, 't0 must be a number'),
                              ('kind', [], 'unknown trajectory kind')):
         with pytest.raises(ParameterError, match=text):
