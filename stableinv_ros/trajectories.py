@@ -279,6 +279,9 @@ class Waypoints(_SingleOutput):
 # -- sampled trajectory ---------------------------------------------------------------
 _DEGREE = 7
 _MIN_SAMPLES = _DEGREE + 1
+#: samples of a sampled trajectory at most (1e6: a .csv of them reads in ~6 s; 2e6 took
+#: 12 s before any check); refused before they are parsed
+MAX_SAMPLES = 10 ** 6
 # derivatives 1, 2, 3 are zero at each end (3 + 3 = k - 1 conditions of an odd-k spline)
 _AT_REST = [(1, 0.0), (2, 0.0), (3, 0.0)]
 #: end velocity / peak velocity above which the samples are not at rest at an end
@@ -289,6 +292,13 @@ ROUGHNESS_TOLERANCE = 1e-2
 _PROBES = np.arange(1, 8) / 8.0
 
 
+def _check_count(k: int) -> None:
+    """ParameterError above MAX_SAMPLES samples."""
+    if k > MAX_SAMPLES:
+        raise ParameterError(f'a sampled trajectory takes at most {MAX_SAMPLES:.0e} samples, '
+                             f'got {k}: resample it (the spline needs far fewer)')
+
+
 def _check_samples(t, z):
     """Shapes, count, finiteness, monotone t and the output range of the samples."""
     if t.ndim != 1 or t.shape != z.shape:
@@ -297,6 +307,7 @@ def _check_samples(t, z):
     if t.size < _MIN_SAMPLES:
         raise ParameterError(f'a sampled trajectory needs at least {_MIN_SAMPLES} samples '
                              f'(degree-{_DEGREE} spline), got {t.size}')
+    _check_count(t.size)
     bad = np.flatnonzero(~np.isfinite(t))
     if bad.size:
         k = bad[0]
@@ -498,7 +509,11 @@ def _read_npz(path: Path) -> dict:
     """{name: array} of an .npz file; a ParameterError if it is no readable .npz."""
     try:
         with np.load(path, allow_pickle=False) as data:
+            if 't' in data.files:
+                _check_count(int(np.prod(data['t'].shape)))
             return {name: data[name] for name in data.files}
+    except ParameterError as e:
+        raise ParameterError(f'trajectory file {str(path)!r}: {e}') from None
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, AttributeError) as e:
         raise ParameterError(f'cannot read trajectory file {str(path)!r} as .npz: {e}') from e
 
@@ -511,6 +526,10 @@ def _read_csv(path: Path) -> dict:
         text = path.read_text(encoding='utf-8-sig')      # -sig: a spreadsheet's BOM
     except (OSError, UnicodeDecodeError) as e:
         raise ParameterError(f'cannot read trajectory file {str(path)!r}: {e}') from e
+    try:     # before the rows are parsed: a header and one non-blank line per sample
+        _check_count(sum(1 for line in text.splitlines() if line.strip()) - 1)
+    except ParameterError as e:
+        raise ParameterError(f'trajectory file {str(path)!r}: {e}') from None
     rows = [(n, [c.strip() for c in row]) for n, row in
             enumerate(csv.reader(io.StringIO(text)), start=1) if any(c.strip() for c in row)]
     if not rows:

@@ -261,3 +261,39 @@ def test_report_json_has_exactly_the_contract_keys(tmp_path):
     assert rep['samples_recorded'] == 100 and rep['complete'] is True
     assert sorted(p.name for p in (tmp_path / 'plots').iterdir()) == [
         'run_error.png', 'run_input.png', 'run_output.png', 'run_shapes.png']
+
+
+@pytest.mark.parametrize('kwargs, name', [
+    ({'compression': 'gzip'}, 'compression'), ({'compression': None}, 'compression'),
+    ({'chunk_size': 0}, 'chunk_size'), ({'chunk_size': 1.5}, 'chunk_size'),
+    ({'flush_period': -1.0}, 'flush_period'), ({'flush_period': float('nan')}, 'flush_period'),
+])
+def test_writer_settings_out_of_range_are_refused_by_name(tmp_path, kwargs, name):
+    from stableinv_ros.errors import ParameterError
+    with pytest.raises(ParameterError, match=name):
+        BagWriter(tmp_path / 'x.mcap', **kwargs)
+    assert not (tmp_path / 'x.mcap').exists()      # refused before the file is opened
+
+
+@pytest.mark.parametrize('args, name', [
+    (('/a', b'\x00\x01\x00\x00', -1), 'log_time_ns'),
+    (('/a', b'\x00\x01\x00\x00', 2 ** 70), 'log_time_ns'),
+    (('/a', b'\x00\x01\x00\x00', 1.5), 'log_time_ns'),
+    (('/a', b'\x00\x01\x00\x00', 10, -5), 'publish_time_ns'),
+    (('/a', 5, 10), 'data'),
+    (('/not_registered', b'\x00\x01\x00\x00', 10), 'not registered'),
+])
+def test_writer_refuses_bad_messages_and_keeps_the_good_ones(tmp_path, args, name):
+    from stableinv_ros.errors import ParameterError
+    path = tmp_path / 'x.mcap'
+    w = BagWriter(path, flush_period=1e9)
+    w.add_topic('/a', F64)
+    good = encoder(F64)({'layout': {'dim': [], 'data_offset': 0}, 'data': [1.0]})
+    w.write('/a', good, 1)
+    with pytest.raises(ParameterError, match=name):
+        w.write(*args)
+    w.write('/a', good, 2)
+    w.close()
+    with open(path, 'rb') as f:
+        msgs = [(m.log_time, m.data) for _, _, m in make_reader(f).iter_messages()]
+    assert msgs == [(1, good), (2, good)]     # the bad one left no trace, sequence intact

@@ -66,6 +66,11 @@ def test_malformed_trajectories_are_refused_with_the_reason():
     with pytest.raises(ParameterError, match='non-finite'):
         Feedforward(t=[0.0, 1.0], u=[0.0, np.nan], z_d=[0, 0], input_kind='torque',
                     joint_names=['a'])
+    for name, bad, why in (('positions', [0.0, np.nan], 'positions holds non-finite'),
+                           ('velocities', [0.0, 1.0, 2.0], 'velocities must have one value')):
+        with pytest.raises(ParameterError, match=why):
+            Feedforward(t=[0.0, 1.0], u=[0.0, 1.0], z_d=[0, 0], input_kind='torque',
+                        joint_names=['a'], **{name: bad})
 
 
 def test_schedule_holds_midpoint_samples(two_arm_result):
@@ -79,5 +84,10 @@ def test_schedule_holds_midpoint_samples(two_arm_result):
     np.testing.assert_allclose(s.commands[:-1, 0], mid, atol=0)
     assert s.commands[-1, 0] == 0.0        # stop: u = 0 after the last sample
     assert s.index_due(0.0) == 0 and s.index_due(0.0015) == 1 and s.index_due(99.0) == n
-    with pytest.raises(ParameterError):
-        StreamSchedule.build(ff, rate=0.0)
+    for rate in (0.0, 0.5, 1e8, float('nan'), True, '1000'):
+        with pytest.raises(ParameterError, match=r'rate must be in \[1, 20000\] Hz'):
+            StreamSchedule.build(ff, rate=rate)
+    long = Feedforward(t=[0.0, 1e4], u=[0.0, 0.0], z_d=[0, 0], input_kind='torque',
+                       joint_names=['a'])
+    with pytest.raises(ParameterError, match='samples'):
+        StreamSchedule.build(long, rate=20000.0)     # 2e8 samples: refused, not built

@@ -307,6 +307,21 @@ def test_from_file_errors(tmp_path):
     refused('few.csv', 't,z\n0,0\n1,0\n', 'few.csv', 'at least 8 samples')
 
 
+def test_more_samples_than_the_cap_are_refused_before_they_are_parsed(tmp_path, monkeypatch):
+    import stableinv_ros.trajectories as tr
+    monkeypatch.setattr(tr, 'MAX_SAMPLES', 50)
+    t = np.linspace(0.0, 1.0, 51)
+    lines = 't,z\n' + ''.join(f'{a},{"x" if k == 50 else 0}\n' for k, a in enumerate(t))
+    (tmp_path / 'many.csv').write_text(lines)        # its last line would not even parse
+    np.savez(tmp_path / 'many.npz', t=t, z=np.zeros(51))
+    for f in ('many.csv', 'many.npz'):
+        with pytest.raises(ParameterError, match=f"'.*{f}'.*at most 5e\\+01 samples, got 51"):
+            SampledTrajectory.from_file(tmp_path / f)
+    with pytest.raises(ParameterError, match='at most 5e\\+01 samples, got 51'):
+        SampledTrajectory(t, np.zeros(51))
+    SampledTrajectory(t[:50] * 50 / 49, np.zeros(50))       # at the cap: taken
+
+
 # -- descriptions ---------------------------------------------------------------------
 def _same(a, b, t):
     """a and b agree in derivatives 0..4 to a relative 1e-13 * 30^k of their peaks: the

@@ -42,7 +42,8 @@ from trajectory_msgs.msg import JointTrajectory
 from ..errors import StableInvError
 from ..params import Param
 from ..recording.convert import feedforward_from_msg, feedforward_from_npz, output_names
-from ..recording.stream import StreamSchedule, period_stats, sample_time_label
+from ..recording.stream import (RATE_MAX_HZ, RATE_MIN_HZ, StreamSchedule, period_stats,
+                                sample_time_label)
 from ._main import chosen_executor, executor_param, run_node
 from ._params import declare
 from ._qos import LATCHED, STREAM
@@ -54,7 +55,7 @@ COMMAND_TOPICS = {'velocity': '/velocity_controller/commands',
 PARAMS = (
     Param('trajectory_file', str, '', help="'' = the ~/feedforward topic; else a .npz or .mcap",
           group='player'),
-    Param('rate', float, 1000.0, 'Hz', 1.0, 20000.0, help='streaming rate', group='player'),
+    Param('rate', float, 1000.0, 'Hz', RATE_MIN_HZ, RATE_MAX_HZ, help='streaming rate', group='player'),
     Param('sample_at', str, 'midpoint', choices=('midpoint', 'start'),
           help='where in its hold interval each sample takes the feedforward', group='player'),
     Param('command_topic', str, '', help="'' = by input kind (velocity/effort controller)",

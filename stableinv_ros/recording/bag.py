@@ -15,6 +15,7 @@ crash (even SIGKILL) the file still reads up to its last flushed chunk.
 """
 from __future__ import annotations
 
+import numbers
 import threading
 import time
 from pathlib import Path
@@ -22,9 +23,25 @@ from pathlib import Path
 import yaml
 from mcap.writer import CompressionType, Writer
 
+from ..errors import ParameterError
 from .schema import schema_text, type_hash
 
 _INFINITE = {'sec': 9223372036, 'nsec': 854775807}
+#: the chunk compressions of rosbag2's mcap plugin ('none' and '' store chunks as they are)
+COMPRESSIONS = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
+                'none': CompressionType.NONE, '': CompressionType.NONE}
+#: MCAP stores times as unsigned 64-bit nanoseconds
+_TIME_MAX_NS = 2 ** 64 - 1
+
+
+def _time_ns(name: str, value) -> int:
+    """``value`` as MCAP's uint64 nanoseconds; ParameterError naming ``name`` otherwise
+    (a negative or too large time raised struct.error deep in the writer)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise ParameterError(f'{name} must be an integer number of nanoseconds, got {value!r}')
+    if not 0 <= int(value) <= _TIME_MAX_NS:
+        raise ParameterError(f'{name} must be in [0, 2^64 - 1] ns, got {value}')
+    return int(value)
 
 
 def qos_profile_dict(history='keep_last', depth=10, reliability='reliable',
@@ -85,10 +102,20 @@ class BagWriter:
     """
 
     def __init__(self, path, chunk_size=256 * 1024, compression='zstd', flush_period=0.5):
+        if not isinstance(compression, str) or compression not in COMPRESSIONS:
+            raise ParameterError(f"compression must be one of 'zstd', 'lz4', 'none', got "
+                                 f'{compression!r}')
+        if isinstance(chunk_size, bool) or not isinstance(chunk_size, numbers.Integral) \
+                or not 1 <= chunk_size <= 2 ** 31:
+            raise ParameterError(f'chunk_size must be an integer in [1, 2^31] bytes, got '
+                                 f'{chunk_size!r}')
+        if isinstance(flush_period, bool) or not isinstance(flush_period, numbers.Real) \
+                or not 0.0 <= flush_period < float('inf'):
+            raise ParameterError(f'flush_period must be a finite number of seconds >= 0, got '
+                                 f'{flush_period!r}')
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        comp = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
-                'none': CompressionType.NONE, '': CompressionType.NONE}[compression]
+        comp = COMPRESSIONS[compression]
         self._compression = '' if comp == CompressionType.NONE else compression
         self._file = open(self.path, 'wb')
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=comp)
@@ -132,16 +159,27 @@ class BagWriter:
             return cid
 
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None):
-        """Append one serialized (CDR) message of a registered topic."""
+        """Append one serialized (CDR) message of a registered topic. ParameterError for
+        an unregistered topic, data that is not bytes-like, or a time outside MCAP's
+        uint64 nanoseconds."""
+        log_time_ns = _time_ns('log_time_ns', log_time_ns)
+        publish_time_ns = (log_time_ns if publish_time_ns is None
+                           else _time_ns('publish_time_ns', publish_time_ns))
+        if not isinstance(data, (bytes, bytearray, memoryview)):
+            # bytes(5) would be five zero bytes
+            raise ParameterError(f'data must be the serialized message as bytes, got '
+                                 f'{type(data).__name__}')
+        payload = bytes(data)
         with self._lock:
             if self._closed:
                 return
+            if topic not in self._channels:
+                raise ParameterError(f'topic {topic!r} is not registered (add_topic first); '
+                                     f'registered: {sorted(self._channels)}')
             self._sequence += 1
-            log_time_ns = int(log_time_ns)
             self._writer.add_message(
                 channel_id=self._channels[topic], log_time=log_time_ns,
-                publish_time=int(log_time_ns if publish_time_ns is None else publish_time_ns),
-                data=bytes(data), sequence=self._sequence)
+                publish_time=publish_time_ns, data=payload, sequence=self._sequence)
             self._counts[topic] += 1
             self._first = log_time_ns if self._first is None else min(self._first, log_time_ns)
             self._last = log_time_ns if self._last is None else max(self._last, log_time_ns)

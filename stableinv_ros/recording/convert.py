@@ -77,6 +77,17 @@ class Feedforward:
                 raise ParameterError(f'feedforward {name} holds non-finite values')
         if self.input_kind not in ('torque', 'velocity'):
             raise ParameterError(f'unknown input kind {self.input_kind!r}')
+        for name in ('positions', 'velocities'):
+            a = getattr(self, name)
+            if a is None:
+                continue
+            a = np.asarray(a, dtype=float)
+            if a.size != self.u.size:
+                raise ParameterError(f'feedforward {name} must have one value per joint and '
+                                     f'sample, {self.u.shape}, got shape {a.shape}')
+            if not np.all(np.isfinite(a)):
+                raise ParameterError(f'feedforward {name} holds non-finite values')
+            setattr(self, name, a.reshape(self.u.shape))
 
     @property
     def m(self) -> int:

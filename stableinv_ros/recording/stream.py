@@ -17,12 +17,18 @@ u(Tf) would let the joint creep on forever.
 """
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import ParameterError
 from .convert import Feedforward
+
+#: the range of the player's ``rate`` parameter (nodes/player_node.py), also for the API
+RATE_MIN_HZ, RATE_MAX_HZ = 1.0, 20000.0
+#: samples of one schedule at most (2.8 h at 1 kHz; 1e8 samples took > 10 s and GBs)
+MAX_SAMPLES = 10 ** 7
 
 
 def _interp(t_new, t, y):
@@ -41,8 +47,14 @@ class StreamSchedule:
 
     @classmethod
     def build(cls, ff: Feedforward, rate: float = 1000.0, sample_at: str = 'midpoint'):
-        if not (np.isfinite(rate) and rate > 0):
-            raise ParameterError(f'stream rate must be > 0 Hz, got {rate!r}')
+        if isinstance(rate, bool) or not isinstance(rate, numbers.Real) \
+                or not RATE_MIN_HZ <= rate <= RATE_MAX_HZ:
+            raise ParameterError(f'stream rate must be in [{RATE_MIN_HZ:g}, {RATE_MAX_HZ:g}] Hz '
+                                 f'(the player\'s rate parameter), got {rate!r}')
+        if ff.duration * rate > MAX_SAMPLES:
+            raise ParameterError(f'the stream would hold {ff.duration * rate:.3g} samples '
+                                 f'({ff.duration:.4g} s at {rate:g} Hz), more than {MAX_SAMPLES:.0e}: '
+                                 'give a lower rate or a shorter feedforward')
         if sample_at not in ('midpoint', 'start'):
             raise ParameterError(f"sample_at must be 'midpoint' or 'start', got {sample_at!r}")
         h = 1.0 / rate
