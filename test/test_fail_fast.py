@@ -118,8 +118,9 @@ def test_default_solve_converges_as_before():
     res = solve(Problem(model=AncfManipulator(elements=4), z_d=Z_D))
     newton = res.meta['newton']
     # from the quasi-static guess (the default below 8 elements): 1 factorisation and
-    # 6 steps (5 of them chord steps) to the error-based stop
-    assert newton['factorisations'] == 1 and newton['iterations'] == 6
+    # 6 steps (5 of them chord steps) to the error-based stop, or 7 where the BLAS
+    # kernels round the 6th error estimate (0.7-1.3e-9) above xtol = 1e-9
+    assert newton['factorisations'] == 1 and newton['iterations'] in (6, 7)
     assert newton['reason'] == 'converged' and newton['error_estimate'] <= 1e-9
     assert newton['correction'][0] < EARLY_STOP_CORRECTION
     assert res.meta['attempts'] == ['quasi-static: converged']

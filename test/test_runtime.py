@@ -175,7 +175,10 @@ def test_single_blas_thread_is_restored_by_the_last_exit_whichever_thread_it_is(
 
 
 def test_the_runtime_settings_change_no_number(monkeypatch):
-    """The same solve with the three settings switched off gives bitwise the same u_ffw."""
+    """The memory settings leave u_ffw bitwise the same; the BLAS thread count only to
+    round-off (OpenBLAS's threaded kernels may split a sum differently: bitwise on the
+    machines of earlier rounds, 1.1e-10 of the peak on an AMD EPYC with its Haswell
+    kernels), well inside Newton's xtol of 1e-9."""
     from stableinv_ros.inversion import solve as solve_module
 
     problem = lambda: Problem(AncfManipulator(elements=2), RestToRest.from_degrees(0, 30, 1.0))
@@ -184,7 +187,23 @@ def test_the_runtime_settings_change_no_number(monkeypatch):
     # no_huge_pages)
     bare = inspect.unwrap(solve_module._attempt)
     assert bare is not solve_module._attempt and not hasattr(bare, '__wrapped__')
+    peak = np.abs(with_settings.u).max()
+    # each memory setting switched off alone (one BLAS thread kept): bitwise the same
+    for name in ('keep_freed_memory', 'no_huge_pages'):
+        kept = [getattr(runtime, k)() for k in ('keep_freed_memory', 'no_huge_pages')
+                if k != name]
+        attempt = runtime.single_blas_thread()(bare)
+        for setting in kept:
+            attempt = setting(attempt)
+        monkeypatch.setattr(solve_module, '_attempt', attempt)
+        other = solve(problem())
+        assert np.array_equal(with_settings.u, other.u), name
+        assert with_settings.meta['newton'] == other.meta['newton'] | {
+            'time_s': with_settings.meta['newton']['time_s'],
+            'factor_time_s': with_settings.meta['newton']['factor_time_s']}, name
+    # all three off: the machine's BLAS thread count
     monkeypatch.setattr(solve_module, '_attempt', bare)
     without = solve(problem())
-    assert np.array_equal(with_settings.u, without.u)
-    assert with_settings.meta['newton']['iterations'] == without.meta['newton']['iterations']
+    assert np.abs(with_settings.u - without.u).max() <= 1e-9 * peak
+    assert abs(with_settings.meta['newton']['iterations']
+               - without.meta['newton']['iterations']) <= 1

@@ -164,7 +164,10 @@ def test_the_block_buffer_is_freed_before_the_staircase(monkeypatch):
 #: needed 1e-7 and one iteration of slack; with the grid's own rows
 #: (discrete_dichotomy) it needs neither.
 U_TOL: dict = {}
-ITERATION_SLACK: dict = {}
+#: N = 4 by default: the error estimate after the 6th step is 0.7-1.3e-9 against xtol =
+#: 1e-9, so round-off decides between 6 and 7 steps, for either solver (AMD EPYC with
+#: OpenBLAS's Haswell kernels: structured 7, SuperLU 6)
+ITERATION_SLACK: dict = {'ancf4-default': 1}
 
 
 @pytest.mark.parametrize('case', ['two_arm-approx', 'two_arm-original', 'ancf2-approx',

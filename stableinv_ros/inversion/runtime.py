@@ -1,7 +1,9 @@
 """The process settings a solve runs under: memory and BLAS threads (README "Memory").
 
-Each is a context manager that is restored on exit; none changes a number the solver
-computes.
+Each is a context manager that is restored on exit. The memory settings change no
+number the solver computes; the BLAS thread count changes only round-off, where
+OpenBLAS's threaded kernels split a sum differently (an AMD EPYC with its Haswell
+kernels: u_ffw 1.1e-10 of its peak).
 
 A Newton solve of the ANCF arm allocates and frees the same large arrays at every
 factorisation (N = 10: the scattered Jacobian, ~40 MB of condensing blocks, the
