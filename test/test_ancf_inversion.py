@@ -514,19 +514,20 @@ def test_zero_dynamics_of_20_elements_resolved_and_40_refused_clearly():
     assert zd.relative_degree == 4 and zd.stable.sum() == zd.unstable.sum() == 38
     # Reference: the half-size eigenproblem of the undamped zero dynamics eta'' = S eta,
     # lambda = +-sqrt(mu(S)): 29.8645 (29.8677 with OpenBLAS's Haswell kernels on an AMD
-    # EPYC). At N = 20 the rate is determined to ~7e-4 only (the full-size balanced eig
-    # gives 29.871 with 2 OpenBLAS threads, 29.884 with the 1 zero_dynamics now uses).
+    # EPYC, 29.892 with its Nehalem kernels). At N = 20 the rate is determined to ~1e-3
+    # only (the full-size balanced eig gives 29.871 with 2 OpenBLAS threads, 29.884
+    # with the 1 zero_dynamics now uses).
     A_z, _ = mechanical_zero_dynamics(linearise(inv, 0.0))
     k = A_z.shape[0] // 2
     lam = np.sqrt(np.linalg.eigvals(A_z[k:, :k]).astype(complex))
     ref = np.abs(lam.real[np.abs(lam.real) > 1e-3 * np.abs(lam)]).min()
-    assert ref == pytest.approx(29.866, abs=0.02)
-    assert zd.slowest_hyperbolic_rate == pytest.approx(ref, rel=1e-3)
+    assert ref == pytest.approx(29.875, abs=0.04)
+    assert zd.slowest_hyperbolic_rate == pytest.approx(ref, rel=2e-3)
     # the summary's slowest pair by the same classification (a fixed 1e-6 threshold
     # showed round-off centre modes as lambda_u = 0.0000)
     s = zd.summary()
-    assert s['lambda_u'] == pytest.approx(ref, rel=1e-3)
-    assert s['lambda_s'] == pytest.approx(-ref, rel=1e-3)
+    assert s['lambda_u'] == pytest.approx(ref, rel=2e-3)
+    assert s['lambda_s'] == pytest.approx(-ref, rel=2e-3)
     from stableinv_ros.errors import UnresolvedZeroDynamicsError
     with pytest.raises(UnresolvedZeroDynamicsError,
                        match="not resolved in double precision.*bc='approx' with pre and post"):

@@ -102,7 +102,9 @@ def test_rows_annihilate_the_other_side():
     grow = np.abs(rho) > 1 + DISCRETE_CENTRE_BAND
     assert np.abs(dd.rows_start @ V[:, grow]).max() < 1e-9
     rest = ~grow & (np.abs(rho) > 1e-3)
-    assert np.abs(dd.rows_end @ V[:, rest]).max() < 1e-9
+    # to 1e-8: the eigenvectors of the stiff modes carry round-off of that order (2.9e-10
+    # with OpenBLAS's Haswell kernels, 1.25e-9 with its Sandybridge kernels)
+    assert np.abs(dd.rows_end @ V[:, rest]).max() < 1e-8
     # and they see their own side: full rank there
     s = np.linalg.svd(dd.rows_end @ V[:, grow], compute_uv=False)
     assert s[-1] > 1e-6 * s[0]

@@ -135,12 +135,13 @@ def test_default_solve_converges_as_before():
 def test_hard_feasible_request_still_converges_after_a_long_damped_phase():
     """90 deg in 0.4 s: 13 damped steps, the Newton correction growing to 1e5 times
     its first size, then quadratic convergence in 23 iterations (22 with the
-    residual-only stop, one more step for the error estimate). Its first correction
-    is moderate, so the early tests do not apply."""
+    residual-only stop, one more step for the error estimate; 24 with OpenBLAS's
+    Nehalem kernels, whose rounding takes another path through the damped phase). Its
+    first correction is moderate, so the early tests do not apply."""
     z_d = RestToRest.from_degrees(0.0, 90.0, 0.4)
     res = solve(Problem(model=AncfManipulator(elements=4), z_d=z_d))
     newton = res.meta['newton']
-    assert newton['iterations'] == 23 and newton['reason'] == 'converged'
+    assert 22 <= newton['iterations'] <= 25 and newton['reason'] == 'converged'
     assert newton['error_estimate'] <= 1e-9
     assert newton['correction'][0] < EARLY_STOP_CORRECTION
     assert sum(1 for a in newton['damping'] if a <= 0.25) >= 8
