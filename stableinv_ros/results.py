@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -132,6 +133,8 @@ class Result:
     def load_npz(cls, path) -> 'Result':
         """Read a result written by ``save_npz``; clear error for a bad file."""
         path = Path(path)
+        if path.is_dir():
+            raise ParameterError(f'input file {str(path)!r} is a directory, not a .npz result')
         if not path.is_file():
             raise ParameterError(f'input file {str(path)!r} does not exist')
         try:
@@ -140,10 +143,14 @@ class Result:
                 if missing:
                     raise ParameterError(f'{path}: not a stableinv result, missing keys {missing}')
                 arrays = {k: data[k] for k in data.files}
-        except (OSError, ValueError) as exc:
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
             if isinstance(exc, ParameterError):
                 raise
-            raise ParameterError(f'{path}: cannot read as .npz ({exc})') from None
+            # numpy's own text for a file that is no .npz advises allow_pickle=True:
+            # not advice for a results file
+            why = ('not a .npz archive' if 'allow_pickle' in str(exc) or
+                   isinstance(exc, (EOFError, zipfile.BadZipFile)) else str(exc))
+            raise ParameterError(f'{path}: cannot read as .npz ({why})') from None
         meta = json.loads(str(arrays.pop('meta'))) if 'meta' in arrays else {}
         core = {k: arrays.pop(k) for k in CORE_KEYS}
         for k in ('u', 'q', 'v', 'z', 'z_d'):

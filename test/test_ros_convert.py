@@ -91,3 +91,15 @@ def test_schedule_holds_midpoint_samples(two_arm_result):
                        joint_names=['a'])
     with pytest.raises(ParameterError, match='samples'):
         StreamSchedule.build(long, rate=20000.0)     # 2e8 samples: refused, not built
+
+
+def test_a_results_file_that_is_no_npz_is_refused_with_what_it_is(tmp_path):
+    """A folder is 'a directory' (it was 'does not exist'); a text file is 'not a .npz
+    archive' (numpy's own text advised allow_pickle=True)."""
+    from stableinv_ros.results import Result
+    (tmp_path / 'text.npz').write_text('t,u\n0,0\n')
+    for path, why in ((tmp_path, 'is a directory'), (tmp_path / 'gone.npz', 'does not exist'),
+                      (tmp_path / 'text.npz', 'not a .npz archive')):
+        with pytest.raises(ParameterError, match=why) as e:
+            Result.load_npz(path)
+        assert 'allow_pickle' not in str(e.value)

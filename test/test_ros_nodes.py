@@ -429,6 +429,87 @@ def test_plant_applies_a_stamped_command_at_its_sample_time(ros_context, spinner
     assert plant._u[0] == 0.02 and not plant._queue
 
 
+def test_a_command_the_arm_cannot_follow_is_undone_and_the_good_one_held(ros_context,
+                                                                         spinner):
+    """1e6 rad/s on the ANCF arm: the integrator diverges in that step. The plant goes
+    back to the state before it and holds the last good command (it used to reset to
+    rest, dropping the state and the good command), and counts the bad one as rejected."""
+    import rclpy
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Float64MultiArray
+    from stableinv_ros.nodes.plant_node import PlantNode
+    plant = PlantNode(context=ros_context, parameter_overrides=[
+        Parameter('elements', value=2), Parameter('real_time_factor', value=1.0)])
+    client = rclpy.create_node('huge_client', context=ros_context)
+    pub = client.create_publisher(Float64MultiArray, '/velocity_controller/commands', 10)
+    spinner(plant, client)
+    assert wait_until(lambda: pub.get_subscription_count() > 0, 10.0)
+    pub.publish(Float64MultiArray(data=[0.3]))
+    assert wait_until(lambda: plant.commands_received == 1 and plant.z[0] > 0.05, 10.0)
+    pub.publish(Float64MultiArray(data=[1e6]))
+    assert wait_until(lambda: plant.commands_rejected == 1, 10.0)
+    z_after = plant.z[0]
+    assert plant._u.tolist() == [0.3]                 # the good command is held again
+    assert wait_until(lambda: plant.z[0] > z_after + 0.02, 10.0)   # and the arm goes on
+    assert z_after > 0.05                             # not back at rest
+
+
+def test_stamped_commands_apply_in_sample_time_order_and_far_future_ones_are_refused(
+        ros_context, spinner):
+    """Stamps out of order are sorted; one stamped far in the future (it used to take
+    the queue's front, so that no later command applied) is refused and counted."""
+    import rclpy
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+    from stableinv_ros.nodes.plant_node import STAMP_AHEAD_MAX, PlantNode
+    from stableinv_ros.nodes.solver_node import STREAM
+    from stableinv_ros.recording.stream import sample_time_label
+
+    def stamped(u, t):
+        m = Float64MultiArray(data=[u])
+        m.layout.dim = [MultiArrayDimension(label=sample_time_label(int(round(t * 1e9))),
+                                            size=1, stride=1)]
+        return m
+    plant = PlantNode(context=ros_context, parameter_overrides=[
+        Parameter('model', value='two_arm'), Parameter('real_time_factor', value=1.0)])
+    client = rclpy.create_node('order_client', context=ros_context)
+    pub = client.create_publisher(Float64MultiArray, '/effort_controller/commands', STREAM)
+    spinner(plant, client)
+    assert wait_until(lambda: pub.get_subscription_count() > 0, 10.0)
+    t = plant.t
+    pub.publish(stamped(9.0, t + STAMP_AHEAD_MAX + 100.0))      # refused
+    pub.publish(stamped(0.03, t + 0.6))
+    pub.publish(stamped(0.02, t + 0.4))                         # earlier, sent later
+    assert wait_until(lambda: plant.commands_received == 2 and plant.commands_rejected == 1,
+                      5.0)
+    assert [e[1][0] for e in plant._queue] == [0.02, 0.03]
+    assert wait_until(lambda: plant.t > t + 0.45, 5.0)
+    assert plant._u[0] == 0.02
+    assert wait_until(lambda: plant.t > t + 0.65, 5.0)
+    assert plant._u[0] == 0.03 and not plant._queue
+
+
+def test_parameters_read_once_at_start_up_are_read_only(ros_context):
+    """lead (player), discovery_period and flush_period (recorder) are used only when the
+    node is built: a change at run time is refused, not accepted and ignored."""
+    from rclpy.parameter import Parameter
+    from stableinv_ros.nodes.player_node import PlayerNode
+    from stableinv_ros.nodes.recorder_node import RecorderNode
+    import tempfile
+    player = PlayerNode(context=ros_context)
+    with tempfile.TemporaryDirectory() as d:
+        recorder = RecorderNode(context=ros_context, parameter_overrides=[
+            Parameter('output', value=f'{d}/x.mcap')])
+        try:
+            for node, name, value in ((player, 'lead', 5), (recorder, 'discovery_period', 1.0),
+                                      (recorder, 'flush_period', 2.0)):
+                r = node.set_parameters([Parameter(name, value=value)])[0]
+                assert not r.successful and 'read-only' in r.reason, (name, r.reason)
+        finally:
+            recorder.destroy_node()
+            player.destroy_node()
+
+
 def test_plant_commands_are_taken_by_a_hidden_node_on_the_plants_resolved_topic(
         ros_context, spinner):
     """The loop thread takes the commands from a hidden node in the plant's namespace; a

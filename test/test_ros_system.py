@@ -361,3 +361,43 @@ def test_recorder_killed_mid_stream_gives_an_incomplete_report_and_a_repairable_
     assert again['complete'] is False and again['samples_recorded'] == n
     assert any('before the player reported its stream done' in r
                for r in again['incomplete_reasons']), again
+
+
+@pytest.mark.parametrize('node, args, words', [
+    ('solver_node', ['--params-file', '{tmp}/missing.yaml'],
+     ['the ROS arguments are not valid', 'missing.yaml']),
+    ('solver_node', ['--params-file', '{tmp}/malformed.yaml'],
+     ['the ROS arguments are not valid', 'malformed.yaml']),
+    ('plant_node', ['-p', 'command_topic:=bad topic!'],
+     ['command_topic must be a valid ROS topic name', "'bad topic!'"]),
+    ('player_node', ['-p', 'command_topic:=bad topic!'],
+     ['command_topic must be a valid ROS topic name']),
+    ('player_node', ['-p', 'trajectory_file:={tmp}/ff.csv'],
+     ['trajectory_file must be a .npz result or a .mcap recording']),
+    ('recorder_node', ['-p', 'output:={tmp}/a_file/run.mcap'],
+     ['output: cannot write the MCAP file', 'a_file/run.mcap']),
+    ('recorder_node', ['-p', 'output:={tmp}'], ['output: cannot write', 'Is a directory']),
+    ('recorder_node', ['-p', 'output:=/dev/full'], ['output: cannot write', 'No space left']),
+    ('recorder_node', ['--params-file', '{tmp}/empty_topics.yaml', '-p', 'output:={tmp}/x.mcap'],
+     ['topics has no value', "write ['']"]),
+])
+def test_a_node_started_with_bad_arguments_says_why_in_one_line(ros_env, tmp_path, node, args,
+                                                                 words):
+    """A params file rcl cannot read, an invalid topic name, an output it cannot write:
+    one line naming the cause, exit code 2, no traceback (each was a traceback, exit 1;
+    the player with a bad command_topic died only when its first feedforward came)."""
+    (tmp_path / 'malformed.yaml').write_text('solver_node:\n  ros__parameters:\n    step: [0.01\n')
+    (tmp_path / 'empty_topics.yaml').write_text(
+        'recorder_node:\n  ros__parameters:\n    topics: []\n')
+    (tmp_path / 'a_file').write_text('')
+    (tmp_path / 'ff.csv').write_text('t,u\n')
+    cmd = [sys.executable, '-m', f'stableinv_ros.nodes.{node}', '--ros-args'] + [
+        a.format(tmp=tmp_path) for a in args]
+    proc = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, (proc.returncode, proc.stderr)
+    assert 'Traceback' not in proc.stderr, proc.stderr
+    line = [ln for ln in proc.stderr.splitlines() if ': error: ' in ln]
+    assert len(line) == 1 and line[0].startswith(f'{node}: error: '), proc.stderr
+    for w in words:
+        assert w in line[0], (w, line[0])
+    assert f'{node}: error: {node}:' not in line[0]          # its name once

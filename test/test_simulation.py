@@ -110,6 +110,34 @@ def test_stepping_api_equals_batch_zoh():
     assert np.allclose(sim.q, res.q[-1], atol=1e-9)
 
 
+def test_restore_goes_back_to_a_state_and_a_failed_advance_leaves_none_behind():
+    """state()/restore(): the same steps from a restored state give bitwise the same
+    motion (its Newton matrix is restored too), and after an advance that fails (1e6
+    rad/s) the simulator goes on from the state before it."""
+    model = AncfManipulator(2)
+    sim = Simulator(model, step=2.5e-3).reset(model.equilibrium(np.zeros(1)))
+    sim.advance(0.2, [0.3])
+    saved = sim.state()
+    sim.advance(0.3, [0.3])
+    q_ref, t_ref = sim.q, sim.t
+    sim.restore(saved)
+    assert sim.t == pytest.approx(0.2) and not np.array_equal(sim.q, q_ref)
+    sim.advance(0.3, [0.3])
+    assert sim.t == t_ref and np.array_equal(sim.q, q_ref)
+    saved = sim.state()
+    with pytest.raises(SimulationError):
+        sim.advance(0.31, [1e6])
+    sim.restore(saved)
+    sim.advance(0.4, [0.3])
+    plain = Simulator(model, step=2.5e-3).reset(model.equilibrium(np.zeros(1)))
+    for t in (0.2, 0.3, 0.4):
+        plain.advance(t, [0.3])
+    assert np.array_equal(sim.q, plain.q)     # as if the failed advance had not been
+    with pytest.raises(ParameterError, match='same model'):
+        Simulator(AncfManipulator(3)).reset(AncfManipulator(3).equilibrium(np.zeros(1))
+                                            ).restore(saved)
+
+
 def test_corotated_reuse_does_not_change_the_solution():
     model = AncfManipulator(3)
     t_u, u = RigidBeamInverse(TRAJ).samples()

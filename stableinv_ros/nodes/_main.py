@@ -6,8 +6,9 @@ signal that arrived while the node was still being built (the solver's start-up
 takes a second) was lost, and the node spun on until SIGKILL (measured: a
 solver_node still running 20 s after SIGTERM). Here a signal at any moment after
 ``rclpy.init`` ends the node with exit code 0. A parameter or model error at
-start-up ends with its message and exit code 2; ``finally`` shuts the executor
-down, destroys the node and shuts rclpy down.
+start-up ends with its message and exit code 2, and so do ROS arguments rcl refuses (a
+params file missing or malformed); ``finally`` shuts the executor down, destroys the
+node and shuts rclpy down.
 """
 from __future__ import annotations
 
@@ -23,6 +24,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from ..errors import StableInvError
 from ..params import Param
+from ._params import RCLError, rcl_reason
 
 
 #: the executors a streaming node can spin (its ``executor`` parameter)
@@ -44,6 +46,25 @@ def chosen_executor(node):
     return EXECUTORS[node.get_parameter('executor').value](context=node.context)
 
 
+def init(name: str, args=None) -> bool:
+    """rclpy.init without rclpy's signal handlers; False (and one line on stderr) where
+    rcl refuses the ROS arguments (a params file missing or malformed: a traceback
+    before)."""
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except RCLError as exc:
+        print(f'{name}: error: the ROS arguments are not valid: {rcl_reason(exc)}',
+              file=sys.stderr)
+        return False
+    return True
+
+
+def error_line(name: str, exc: BaseException) -> str:
+    """'name: error: what', without the node's name twice (the parameter checks name
+    the node for in-process use)."""
+    return f"{name}: error: {str(exc).removeprefix(f'{name}: ')}"
+
+
 def stop_on_signals() -> threading.Event:
     """rclpy without its signal handlers; SIGINT/SIGTERM set the returned event."""
     stop = threading.Event()
@@ -55,7 +76,8 @@ def stop_on_signals() -> threading.Event:
 def run_node(name, make_node, make_executor, before_spin=None, args=None) -> int:
     """Create the node, its executor ``make_executor(node)``, call ``before_spin(node)``,
     spin until SIGINT/SIGTERM; exit code."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    if not init(name, args):
+        return 2
     stop = stop_on_signals()
     node = executor = None
     try:
@@ -72,7 +94,7 @@ def run_node(name, make_node, make_executor, before_spin=None, args=None) -> int
         if rclpy.ok():   # a take racing the SIGINT/SIGTERM shutdown is no error
             raise
     except (StableInvError, ParameterException) as exc:
-        print(f'{name}: error: {exc}', file=sys.stderr)
+        print(error_line(name, exc), file=sys.stderr)
         return 2
     finally:
         if executor is not None:

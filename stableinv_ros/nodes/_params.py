@@ -8,8 +8,12 @@ values with the reason ``Param.check`` gives (e.g. "step must be >= 0.0001 and
 """
 from __future__ import annotations
 
+import re
+
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
+from rclpy.exceptions import ParameterUninitializedException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.parameter import Parameter
 
 from ..errors import ParameterError
@@ -18,6 +22,28 @@ from ..params import Param
 _TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
           float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING,
           list: ParameterType.PARAMETER_STRING_ARRAY}
+
+
+#: what rcl raises for ROS arguments it refuses (a --params-file it cannot open or
+#: parse) and for an invalid topic name
+RCLError = _rclpy.RCLError
+
+
+def rcl_reason(exc: BaseException) -> str:
+    """rcl's message without its C source locations (', at /project/src/...c:271')."""
+    return re.sub(r',? at /\S+:\d+', '', str(exc)).strip()
+
+
+def check_topic_name(node, name: str) -> None:
+    """ParameterError unless the string parameter ``name`` is '' or a topic name rcl
+    can resolve (an invalid one killed the node when its publisher was made)."""
+    value = node.get_parameter(name).value
+    if value:
+        try:
+            node.resolve_topic_name(value)
+        except RCLError as exc:
+            raise ParameterError(f'{node.get_name()}: {name} must be a valid ROS topic name '
+                                 f"('' = the default), got {value!r}: {rcl_reason(exc)}") from None
 
 
 def descriptor(p: Param, read_only=False) -> ParameterDescriptor:
@@ -93,7 +119,13 @@ def declare(node, params, read_only=(), on_change=None):
     node.add_on_set_parameters_callback(_on_set)
     # Values given at start-up (--params-file, -p) bypass the callback: check them now.
     for p in table.values():
-        value = node.get_parameter(p.name).value
+        try:
+            value = node.get_parameter(p.name).value
+        except ParameterUninitializedException:
+            # a params file's empty list has no type in ROS 2, so rclpy leaves it unset
+            empty = " (an empty list [] has no type in ROS 2: write [''])" if p.type is list \
+                else ''
+            raise ParameterError(f'{node.get_name()}: {p.name} has no value{empty}') from None
         try:
             check(p, value)
         except ParameterError as exc:

@@ -61,7 +61,7 @@ objects are frozen; see ``stableinv_ros.nodes._rt``.
 """
 from __future__ import annotations
 
-import collections
+import bisect
 import json
 import math
 import sys
@@ -88,7 +88,7 @@ from ..recording.stream import command_sample_time
 from ..recording.views import joint_view, shape_points
 from ..simulation import Simulator, default_step
 from ._main import EXECUTORS, chosen_executor, executor_param, run_node
-from ._params import declare
+from ._params import check_topic_name, declare
 from ._qos import LATCHED, STREAM
 from ._rt import PRIORITY_HELP, realtime_node, set_fifo, set_ordinary
 
@@ -100,6 +100,10 @@ LATE_LIMIT = 1e-3     # [s] wall time: later than this (or a step) restarts the 
 LATE_LIMIT_STAMPED = 0.05
 COMMAND_DEPTH = 100   # reliable KEEP_LAST queue of the command subscription
 STOP_SLICE = 0.1      # [s] longest wait for a command between two looks at the stop flag
+#: [s] a stamped command for a sample time further than this after the plant's time is
+#: refused (the player sends at most ``lead`` <= 10000 samples ahead, 10 s at 1 kHz);
+#: one stamped for 2e9 s had taken the queue's front, so that no later command applied
+STAMP_AHEAD_MAX = 60.0
 COMMAND_TOPICS = {'velocity': '/velocity_controller/commands',
                   'torque': '/effort_controller/commands'}
 
@@ -150,6 +154,7 @@ class PlantNode(Node):
         ro = ('model', 'elements', 'command_topic', 'step', 'substeps', 'frame_id',
               'thread_priority', 'executor') + tuple(p.name for p in ARM)
         self._table = declare(self, PARAMS + ARM, read_only=ro)
+        check_topic_name(self, 'command_topic')
         if self.get_parameter('use_sim_time').value:
             self.get_logger().warn('plant_node owns the clock: use_sim_time is ignored')
             self.set_parameters([rclpy.parameter.Parameter('use_sim_time', value=False)])
@@ -167,7 +172,8 @@ class PlantNode(Node):
         self.commands_rejected = 0
         self._streaming = False
         self._entering = False
-        self._queue = collections.deque()   # stamped commands (sample time [s], u), in order
+        self._queue = []   # stamped commands (sample time [s], u), sorted by sample time
+        self._u_good = np.zeros(self.model.m)   # the command of the last step that worked
         self._latest_stamp = -np.inf        # newest stamped sample time of this stream [s]
         self._last_cmd_wall = time.monotonic()
         self._reset_state(0.0)
@@ -204,6 +210,7 @@ class PlantNode(Node):
         z0 = np.radians(np.full(self.model.m, self.get_parameter('z0_deg').value))
         self._sim.reset(self.model.equilibrium(z0), None, t0)
         self._u = np.zeros(self.model.m)
+        self._u_good = self._u
         self._queue.clear()
         self._latest_stamp = -np.inf
         self._next_pub = t0
@@ -222,21 +229,27 @@ class PlantNode(Node):
         with self._lock:
             return self._sim.z.copy()
 
+    def _reject(self, why: str):
+        self.commands_rejected += 1
+        self.get_logger().warn(f'command rejected ({why}); holding the last good command',
+                               throttle_duration_sec=1.0)
+
     def _on_command(self, msg):
         u = np.asarray(msg.data, dtype=float)
         if u.shape != (self.model.m,) or not np.all(np.isfinite(u)):
-            self.commands_rejected += 1
-            why = (f'{len(msg.data)} values, expected {self.model.m}'
-                   if u.shape != (self.model.m,) else f'non-finite values {list(msg.data)}')
-            self.get_logger().warn(f'command rejected ({why}); holding the last good command',
-                                   throttle_duration_sec=1.0)
+            self._reject(f'{len(msg.data)} values, expected {self.model.m}'
+                         if u.shape != (self.model.m,) else f'non-finite values {list(msg.data)}')
             return
         stamp = command_sample_time(msg)
         with self._lock:
+            if stamp is not None and stamp * 1e-9 > self._sim.t + STAMP_AHEAD_MAX:
+                self._reject(f'stamped for t = {stamp * 1e-9:.6g} s, more than '
+                             f'{STAMP_AHEAD_MAX:g} s after the plant time {self._sim.t:.6g} s')
+                return
             if stamp is None:
                 self._u = u
             else:            # sent ahead (player lead): applied at its sample time
-                self._queue.append((stamp * 1e-9, u))
+                bisect.insort(self._queue, (stamp * 1e-9, u), key=lambda e: e[0])
                 self._latest_stamp = max(self._latest_stamp, stamp * 1e-9)
             self._last_cmd_wall = time.monotonic()
             self.commands_received += 1
@@ -290,8 +303,12 @@ class PlantNode(Node):
     def _apply_stamped(self):
         """Take the newest queued command whose sample time has come (<= t + h/2)."""
         t = self._sim.t + 0.5 * self.h
-        while self._queue and self._queue[0][0] <= t:
-            self._u = self._queue.popleft()[1]
+        k = 0
+        while k < len(self._queue) and self._queue[k][0] <= t:
+            k += 1
+        if k:
+            self._u = self._queue[k - 1][1]
+            del self._queue[:k]
 
     def _idle_span(self) -> float:
         """Sim time between the ticks of an idle plant: publish_period in whole steps."""
@@ -382,23 +399,43 @@ class PlantNode(Node):
                 # a stream a tick is a wall-clock tick: there a late one restarts.
                 anchor_wall, anchor_sim = now, self._sim.t + span
             self._cmd_event.clear()
-            try:
-                with self._lock:
-                    if idle:
-                        self._sim.hold(self._sim.t + span)
-                    else:
-                        self._apply_stamped()
-                        self._sim.advance(self._sim.t + self.h, self._u)
-            except StableInvError as exc:
-                self.get_logger().error(f'simulation failed ({exc}); resetting to rest')
-                with self._lock:
-                    self._reset_state(self._sim.t + self.h)
+            with self._lock:
+                if idle:
+                    self._sim.hold(self._sim.t + span)
+                else:
+                    self._apply_stamped()
+                    self._advance()
             self._publish()
             now = time.monotonic()
             if now - rtf_wall >= 1.0:
                 self.rtf = (self._sim.t - rtf_sim) / (now - rtf_wall)
                 rtf_wall, rtf_sim = now, self._sim.t
                 self._report()
+
+    def _advance(self):
+        """One plant step under the held command (the lock held). A step that fails
+        (a command the arm cannot follow, e.g. 1e6 rad/s: the integrator diverges) is
+        undone: the state goes back to before it and the command of the last step that
+        worked is held again, the failed one counted as rejected. Only when that one fails
+        too does the plant go back to rest (it lost the state before, whatever the cause)."""
+        before = self._sim.state()
+        try:
+            self._sim.advance(self._sim.t + self.h, self._u)
+            self._u_good = self._u
+            return
+        except StableInvError as exc:
+            failed = exc
+        self._sim.restore(before)
+        if not np.array_equal(self._u, self._u_good):
+            self._reject(f'the arm cannot follow u = {list(self._u)}: {failed}')
+            self._u = self._u_good
+            try:
+                self._sim.advance(self._sim.t + self.h, self._u)
+                return
+            except StableInvError as exc:
+                failed = exc
+        self.get_logger().error(f'simulation failed ({failed}); resetting to rest')
+        self._reset_state(self._sim.t + self.h)
 
     def _publish(self, force=False):
         with self._lock:

@@ -39,13 +39,13 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from ..errors import StableInvError
+from ..errors import ParameterError, StableInvError
 from ..params import Param
 from ..recording.convert import feedforward_from_msg, feedforward_from_npz, output_names
 from ..recording.stream import (RATE_MAX_HZ, RATE_MIN_HZ, StreamSchedule, period_stats,
                                 sample_time_label)
 from ._main import chosen_executor, executor_param, run_node
-from ._params import declare
+from ._params import check_topic_name, declare
 from ._qos import LATCHED, STREAM
 from ._rt import PRIORITY_HELP, realtime_node
 
@@ -82,8 +82,10 @@ def _time_msg(seconds: float) -> Time:
 class PlayerNode(Node):
     def __init__(self, **kwargs):
         super().__init__('player_node', **kwargs)
+        # read-only: what is read once here (lead: set at start-up, like the clock mode)
         self._table = declare(self, PARAMS, read_only=('command_topic', 'trajectory_file',
-                                                      'thread_priority', 'executor'))
+                                                      'thread_priority', 'executor', 'lead'))
+        check_topic_name(self, 'command_topic')
         self._lock = threading.Lock()
         self._ff = None
         self._schedule = None
@@ -122,6 +124,9 @@ class PlayerNode(Node):
 
     # -- trajectory in ---------------------------------------------------------
     def _load_file(self, path):
+        if not path.endswith(('.mcap', '.npz')):
+            raise ParameterError(f'trajectory_file must be a .npz result or a .mcap recording '
+                                 f"('' = the ~/feedforward topic), got {path!r}")
         if path.endswith('.mcap'):
             from ..recording.reader import read_recording
             rec = read_recording(path)

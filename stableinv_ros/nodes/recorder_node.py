@@ -33,14 +33,13 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.exceptions import ParameterException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
-from ..errors import StableInvError
+from ..errors import ParameterError, StableInvError
 from ..params import Param
 from ..recording.bag import BagWriter
 from ..recording.ros import message_class, qos_to_dict, subscription_qos
-from ._main import stop_on_signals
+from ._main import error_line, init, stop_on_signals
 from ._params import declare
 from ._qos import STREAM
 from ._rt import PRIORITY_HELP, realtime_node
@@ -77,10 +76,15 @@ PARAMS = (
 class RecorderNode(Node):
     def __init__(self, **kwargs):
         super().__init__('recorder_node', **kwargs)
-        self._table = declare(self, PARAMS, read_only=('output', 'chunk_size', 'thread_priority'))
+        # read-only: what builds the file and the timers once, here
+        self._table = declare(self, PARAMS, read_only=('output', 'chunk_size', 'thread_priority',
+                                                       'discovery_period', 'flush_period'))
         p = {n: self.get_parameter(n).value for n in self._table}
-        self._writer = BagWriter(p['output'], chunk_size=p['chunk_size'],
-                                 flush_period=p['flush_period'])
+        try:
+            self._writer = BagWriter(p['output'], chunk_size=p['chunk_size'],
+                                     flush_period=p['flush_period'])
+        except ParameterError as exc:     # a missing or unwritable folder, a full disk
+            raise ParameterError(f'output: {exc}') from None
         self._subs = {}
         self._stop_requested = threading.Event()
         self._discovery_group = MutuallyExclusiveCallbackGroup()
@@ -198,7 +202,8 @@ def main(args=None) -> int:
     message still queued in the subscriptions would be lost: this main installs
     its own, which only ask the spin loop to end.
     """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    if not init('recorder_node', args):
+        return 2
     stop = stop_on_signals()
     node = executor = None
     code = 0
@@ -211,7 +216,7 @@ def main(args=None) -> int:
             executor.spin_once(timeout_sec=0.1)
         node.drain(executor)
     except (StableInvError, ParameterException) as exc:
-        print(f'recorder_node: error: {exc}', file=sys.stderr)
+        print(error_line('recorder_node', exc), file=sys.stderr)
         code = 2
     finally:
         if node is not None:

@@ -114,13 +114,25 @@ class BagWriter:
             raise ParameterError(f'flush_period must be a finite number of seconds >= 0, got '
                                  f'{flush_period!r}')
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         comp = COMPRESSIONS[compression]
         self._compression = '' if comp == CompressionType.NONE else compression
-        self._file = open(self.path, 'wb')
-        self._writer = Writer(self._file, chunk_size=chunk_size, compression=comp)
-        self._writer.start(profile='ros2', library='stableinv_ros recorder (rosbag2 mcap layout)')
-        self._writer.flush()
+        self._file = None
+        try:     # the header reaches the disk here: a full disk shows now, not mid-run
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = open(self.path, 'wb')
+            self._writer = Writer(self._file, chunk_size=chunk_size, compression=comp)
+            self._writer.start(profile='ros2',
+                               library='stableinv_ros recorder (rosbag2 mcap layout)')
+            self._writer.flush()
+            self._file.flush()
+        except OSError as exc:
+            if self._file is not None:
+                try:
+                    self._file.close()
+                except OSError:
+                    pass
+            raise ParameterError(f'cannot write the MCAP file {str(self.path)!r}: '
+                                 f'{exc.strerror or exc}') from None
         self._lock = threading.Lock()
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}

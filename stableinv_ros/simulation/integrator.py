@@ -269,6 +269,31 @@ class Simulator:
         self._ready = True
         return self
 
+    def state(self) -> tuple:
+        """The state for ``restore``: time, history, reactions, drive and the Newton
+        matrix in use (a factor is never changed in place, so its reference is kept)."""
+        if not self._ready:
+            raise SimulationError('call reset(q0) before taking the state')
+        matrix = (self._lu, self._lu_h, getattr(self, '_lu_solve', None),
+                  getattr(self, '_lu_angle', 0.0), self._theta, self._fresh_left,
+                  self._fresh_run)
+        return (self._t, self._H.copy(), self._h_prev, self._lam.copy(), self._gref.copy(),
+                self._tau.copy(), matrix)
+
+    def restore(self, state: tuple) -> 'Simulator':
+        """Go back to exactly a ``state()`` of this simulator, its Newton matrix included
+        (e.g. to before a step that failed): the steps from there are the same steps.
+        Returns self."""
+        t, H, h_prev, lam, gref, tau, matrix = state
+        if H.shape != (5, self.model.n):
+            raise ParameterError('restore takes a state() of a simulator of the same model')
+        self._t, self._H, self._h_prev = t, H.copy(), h_prev
+        self._lam, self._gref, self._tau = lam.copy(), gref.copy(), tau.copy()
+        (self._lu, self._lu_h, self._lu_solve, self._lu_angle, self._theta,
+         self._fresh_left, self._fresh_run) = matrix
+        self._ready = True
+        return self
+
     def _consistent_acceleration(self, q, v, t, u, du):
         """Solve the index-1 system for v'(t0) and lam(t0) (paper eqs. 2-3 differentiated)."""
         m = self.model
