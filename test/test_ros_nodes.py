@@ -400,26 +400,33 @@ def test_idle_plant_neither_integrates_nor_ticks_every_step(ros_context, spinner
     assert np.allclose(np.diff(ticks[n1:n1 + 20]), 0.001, atol=1e-9)
 
 
+def _two_arm_plant_and_publisher(ros_context, spinner):
+    """A two-link plant at real time and a matched publisher of its torque commands."""
+    import rclpy
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Float64MultiArray
+    from stableinv_ros.nodes.plant_node import PlantNode
+    from stableinv_ros.nodes.solver_node import STREAM
+    plant = PlantNode(context=ros_context, parameter_overrides=[
+        Parameter('model', value='two_arm'), Parameter('real_time_factor', value=1.0)])
+    client = rclpy.create_node('command_client', context=ros_context)
+    pub = client.create_publisher(Float64MultiArray, '/effort_controller/commands', STREAM)
+    spinner(plant, client)
+    assert wait_until(lambda: pub.get_subscription_count() > 0, 10.0)
+    return plant, pub
+
+
 def test_plant_applies_a_stamped_command_at_its_sample_time(ros_context, spinner):
     """A command stamped with a future sample time (player lead mode) waits in the queue
     and takes effect at the step that starts at that time, not when it arrives."""
-    import rclpy
-    from rclpy.parameter import Parameter
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-    from stableinv_ros.nodes.plant_node import PlantNode
-    from stableinv_ros.nodes.solver_node import STREAM
     from stableinv_ros.recording.stream import command_sample_time, sample_time_label
     msg = Float64MultiArray(data=[0.02])
     assert command_sample_time(msg) is None
     msg.layout.dim = [MultiArrayDimension(label=sample_time_label(1_234_000_000), size=1,
                                           stride=1)]
     assert command_sample_time(msg) == 1_234_000_000
-    plant = PlantNode(context=ros_context, parameter_overrides=[
-        Parameter('model', value='two_arm'), Parameter('real_time_factor', value=1.0)])
-    client = rclpy.create_node('stamp_client', context=ros_context)
-    pub = client.create_publisher(Float64MultiArray, '/effort_controller/commands', STREAM)
-    spinner(plant, client)
-    assert wait_until(lambda: pub.get_subscription_count() > 0, 10.0)
+    plant, pub = _two_arm_plant_and_publisher(ros_context, spinner)
     t_apply = plant.t + 0.5
     msg.layout.dim[0].label = sample_time_label(int(round(t_apply * 1e9)))
     pub.publish(msg)
@@ -458,11 +465,8 @@ def test_stamped_commands_apply_in_sample_time_order_and_far_future_ones_are_ref
         ros_context, spinner):
     """Stamps out of order are sorted; one stamped far in the future (it used to take
     the queue's front, so that no later command applied) is refused and counted."""
-    import rclpy
-    from rclpy.parameter import Parameter
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-    from stableinv_ros.nodes.plant_node import STAMP_AHEAD_MAX, PlantNode
-    from stableinv_ros.nodes.solver_node import STREAM
+    from stableinv_ros.nodes.plant_node import STAMP_AHEAD_MAX
     from stableinv_ros.recording.stream import sample_time_label
 
     def stamped(u, t):
@@ -470,12 +474,7 @@ def test_stamped_commands_apply_in_sample_time_order_and_far_future_ones_are_ref
         m.layout.dim = [MultiArrayDimension(label=sample_time_label(int(round(t * 1e9))),
                                             size=1, stride=1)]
         return m
-    plant = PlantNode(context=ros_context, parameter_overrides=[
-        Parameter('model', value='two_arm'), Parameter('real_time_factor', value=1.0)])
-    client = rclpy.create_node('order_client', context=ros_context)
-    pub = client.create_publisher(Float64MultiArray, '/effort_controller/commands', STREAM)
-    spinner(plant, client)
-    assert wait_until(lambda: pub.get_subscription_count() > 0, 10.0)
+    plant, pub = _two_arm_plant_and_publisher(ros_context, spinner)
     t = plant.t
     pub.publish(stamped(9.0, t + STAMP_AHEAD_MAX + 100.0))      # refused
     pub.publish(stamped(0.03, t + 0.6))
