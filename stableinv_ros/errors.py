@@ -70,6 +70,11 @@ class DivergenceError(ConvergenceError):
         self.attempts = list(attempts or [])
 
 
+class SolveCancelled(StableInvError):
+    """A running solve was cancelled (the solver node's ~/cancel, or its shutdown); it
+    is raised from the solve's progress callback, between Newton iterations."""
+
+
 class ActuatorLimitError(StableInvError):
     """The feedforward exists but needs more than the actuator can give."""
 

@@ -252,6 +252,37 @@ def test_second_request_during_a_solve_is_busy_and_parameters_still_answer(
     assert wait_until(first.done, 60.0) and first.result().success
 
 
+def test_cancel_ends_a_running_solve_and_its_request_is_answered(ros_context, spinner,
+                                                                 tmp_path):
+    """~/cancel during a long solve (a soft ANCF arm that fails after ~45 s): the solve
+    stops at its next Newton iteration and ~/compute answers 'SolveCancelled'; the node
+    then solves the next request as usual. Without a solve ~/cancel says so."""
+    import rclpy
+    from rclpy.parameter import Parameter
+    from std_srvs.srv import Trigger
+    solver = _solver(ros_context, tmp_path, model='ancf', elements=4, youngs_modulus=1e5,
+                     use_cache=False)
+    client = rclpy.create_node('cancel_client', context=ros_context)
+    spinner(solver, client, threads=6)
+    compute = client.create_client(Trigger, '/solver_node/compute')
+    cancel = client.create_client(Trigger, '/solver_node/cancel')
+    assert compute.wait_for_service(timeout_sec=10) and cancel.wait_for_service(timeout_sec=10)
+    idle = _call(client, cancel)
+    assert not idle.success and 'no solve' in idle.message
+    first = compute.call_async(Trigger.Request())
+    assert wait_until(lambda: solver.busy, 10.0)
+    time.sleep(1.0)                        # into its Newton iterations
+    t0 = time.monotonic()
+    r = _call(client, cancel)
+    assert r.success and 'cancelling' in r.message
+    assert wait_until(first.done, 20.0)
+    assert not first.result().success and 'SolveCancelled' in first.result().message
+    assert time.monotonic() - t0 < 20.0 and not solver.busy
+    solver.set_parameters([Parameter('model', value='two_arm')])
+    second = _call(client, compute)
+    assert second.success, second.message     # the cancel was for that solve only
+
+
 def test_failing_solve_gives_the_reason_and_the_node_keeps_working(ros_context, spinner,
                                                                    tmp_path):
     import rclpy

@@ -401,3 +401,37 @@ def test_a_node_started_with_bad_arguments_says_why_in_one_line(ros_env, tmp_pat
     for w in words:
         assert w in line[0], (w, line[0])
     assert f'{node}: error: {node}:' not in line[0]          # its name once
+
+
+def test_sigterm_during_a_solve_answers_the_request_and_exits_cleanly(ros_env, ros_context,
+                                                                      spinner, tmp_path):
+    """SIGTERM while solver_node runs a long solve (a soft arm that fails after ~45 s):
+    the solve is cancelled at its next iteration, the pending ~/compute is answered
+    (success false, SolveCancelled), and the node exits 0 with nothing but its own lines
+    (it used to leave the request unanswered and print 'exception was never retrieved')."""
+    import rclpy
+    from std_srvs.srv import Trigger
+    from conftest import wait_until
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'stableinv_ros.nodes.solver_node', '--ros-args',
+         '-p', 'model:=ancf', '-p', 'elements:=4', '-p', 'youngs_modulus:=100000.0',
+         '-p', 'use_cache:=false', '-p', f'cache_dir:={tmp_path}'],
+        env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        client = rclpy.create_node('sigterm_client', context=ros_context)
+        spinner(client)
+        cli = client.create_client(Trigger, '/solver_node/compute')
+        assert cli.wait_for_service(timeout_sec=30.0)
+        fut = cli.call_async(Trigger.Request())
+        time.sleep(3.0)                       # into the solve
+        assert not fut.done()
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=30)
+        assert proc.returncode == 0, out
+        assert wait_until(fut.done, 10.0), 'the pending request was not answered'
+        assert not fut.result().success and 'SolveCancelled' in fut.result().message
+        assert 'never retrieved' not in out and 'Traceback' not in out, out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()

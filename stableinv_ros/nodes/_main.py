@@ -88,6 +88,8 @@ def run_node(name, make_node, make_executor, before_spin=None, args=None) -> int
             before_spin(node)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=SPIN_PERIOD)
+        if hasattr(node, 'before_shutdown'):
+            node.before_shutdown()      # e.g. the solver: cancel a running solve, answer it
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:

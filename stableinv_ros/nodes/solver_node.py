@@ -12,6 +12,10 @@ request during a solve is answered at once with ``busy``. The response carries
 success or the exact reason of a failure, plus a one-line summary (Newton
 iterations, final residual, error estimate, solve time, pre/post-actuation dT). Identical
 requests (same parameter values) are answered from a cache in memory and on disk.
+Service ``~/cancel`` (std_srvs/Trigger): ends the running solve at its next progress
+report (between Newton iterations); its ~/compute is answered with success false and
+'SolveCancelled'. SIGINT/SIGTERM cancel a running solve the same way, so that its
+request is answered before the node goes.
 
 Topic in: ``~/desired_output`` (trajectory_msgs/JointTrajectory, one joint: the
 output z_d [rad] at ``time_from_start``): checked at once (a bad one is refused
@@ -30,6 +34,7 @@ from __future__ import annotations
 import json
 import sys
 import threading
+import time
 
 import numpy as np
 
@@ -43,7 +48,7 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from .. import params as P
-from ..errors import ParameterError, StableInvError
+from ..errors import ParameterError, SolveCancelled, StableInvError
 from ..inversion.runtime import keep_freed_memory
 from ..params import Param
 from ..recording.cache import ResultCache, summary_line
@@ -52,6 +57,10 @@ from ._main import run_node
 from ._params import declare
 from ._qos import LATCHED, STREAM
 
+#: [s] on SIGINT/SIGTERM: how long the node waits for a running solve to take its cancel
+#: (one Newton iteration; N = 20: ~1.5 s), and then for the worker to send its answer
+CANCEL_WAIT = 5.0
+ANSWER_GRACE = 0.1
 #: every parameter of the problem table (params.py), so a new one shows up here by itself
 PROBLEM = tuple(p.name for p in P.PARAMS)
 NODE_PARAMS = (
@@ -72,6 +81,7 @@ class SolverNode(Node):
         self._table = declare(self, [P.get(n) for n in PROBLEM] + list(NODE_PARAMS),
                              read_only=('cache_dir', 'keep_memory'))
         self._busy = threading.Lock()
+        self._cancel = threading.Event()
         self._group = ReentrantCallbackGroup()
         self._pub = self.create_publisher(JointTrajectory, '~/feedforward', LATCHED)
         self._problem_pub = self.create_publisher(String, '~/problem', LATCHED)
@@ -80,6 +90,7 @@ class SolverNode(Node):
                                  LATCHED)
         self._diag = self.create_publisher(DiagnosticArray, '/diagnostics', STREAM)
         self.create_service(Trigger, '~/compute', self._on_compute, callback_group=self._group)
+        self.create_service(Trigger, '~/cancel', self._on_cancel, callback_group=self._group)
         self._cache = ResultCache(self.get_parameter('cache_dir').value or None)
         self.last_result = None
         self.solves = 0
@@ -133,6 +144,7 @@ class SolverNode(Node):
         """Solve (or take from the cache) and publish; returns (success, message)."""
         if not self._busy.acquire(blocking=False):
             return False, 'busy: a solve is running; try again when it has finished'
+        self._cancel.clear()
         try:
             values = self.problem_values()
             samples = self._samples if values['trajectory'] == 'samples' else None
@@ -148,6 +160,9 @@ class SolverNode(Node):
                 from ..inversion.solve import problem_from_params, solve
 
                 def progress(stage, fraction):
+                    if self._cancel.is_set():
+                        raise SolveCancelled('the solve was cancelled (~/cancel or the '
+                                             f'node stopping) at {stage} {100 * fraction:.0f} %')
                     self._diagnose(DiagnosticStatus.OK, stage, f'{stage} {100 * fraction:.0f} %',
                                    fraction)
                 self._diagnose(DiagnosticStatus.OK, 'setup', 'solving', 0.0)
@@ -177,6 +192,36 @@ class SolverNode(Node):
             return False, reason
         finally:
             self._busy.release()
+
+    @property
+    def busy(self) -> bool:
+        return self._busy.locked()
+
+    def cancel(self, wait: float = 0.0) -> bool:
+        """Ask a running solve to stop at its next progress report; with ``wait`` > 0
+        wait up to that long for it to end. Whether no solve runs (any more)."""
+        if not self._busy.locked():
+            return True
+        self._cancel.set()
+        end = time.monotonic() + wait
+        while self._busy.locked() and time.monotonic() < end:
+            time.sleep(0.01)
+        return not self._busy.locked()
+
+    def before_shutdown(self):
+        """run_node's hook on SIGINT/SIGTERM: cancel a running solve and wait for it,
+        so that its ~/compute is answered ('SolveCancelled') before the node goes."""
+        if self.cancel(wait=CANCEL_WAIT):
+            time.sleep(ANSWER_GRACE)     # the worker thread sends the response after this
+
+    def _on_cancel(self, request, response):
+        response.success = self._busy.locked()
+        if response.success:
+            self._cancel.set()
+            response.message = 'cancelling the running solve at its next progress report'
+        else:
+            response.message = 'no solve is running'
+        return response
 
     def destroy_node(self):
         if self._memory is not None:
