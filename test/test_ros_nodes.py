@@ -93,6 +93,16 @@ def test_every_arm_and_trajectory_parameter_is_validated_over_dds(ros_context, s
         assert not r.successful and why in r.reason, (name, value, r.reason)
     assert _set(call, 'waypoints_deg', [0.0, 20.0, -10.0]).successful
     assert list(solver.get_parameter('waypoints_deg').value) == [0.0, 20.0, -10.0]
+    # whole numbers for float parameters (`ros2 param set ... 20`): taken as floats, and
+    # still range-checked with the project's reason (rclpy refused them by type)
+    assert _set(call, 'z_end_deg', 20).successful
+    v = solver.get_parameter('z_end_deg').value
+    assert v == 20.0 and isinstance(v, float)
+    assert _set(call, 'waypoints_deg', [0, 10, 5]).successful
+    assert list(solver.get_parameter('waypoints_deg').value) == [0.0, 10.0, 5.0]
+    r = _set(call, 'z_end_deg', 400)
+    assert not r.successful and 'z_end_deg' in r.reason, r.reason
+    assert solver.get_parameter('z_end_deg').value == 20.0
 
 
 def test_plant_is_its_own_arm_and_says_so_on_a_latched_topic(ros_context, spinner):

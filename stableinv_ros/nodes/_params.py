@@ -4,7 +4,8 @@
 (type, description with unit, integer/floating-point range, read-only flag) and
 installs one on-set-parameters callback that rejects wrong types and out-of-range
 values with the reason ``Param.check`` gives (e.g. "step must be >= 0.0001 and
-<= 0.2 s, got 0.5").
+<= 0.2 s, got 0.5"), and a pre-set callback that takes an integer for a float
+parameter as that float (rclpy would refuse ``rate := 500`` by its type).
 """
 from __future__ import annotations
 
@@ -116,6 +117,22 @@ def declare(node, params, read_only=(), on_change=None):
                 return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 
+    def _int_to_double(parameters):
+        # `ros2 param set /player_node rate 500` sends an INTEGER, which rclpy refuses for a
+        # DOUBLE parameter before any callback sees it; a whole number is a float here
+        out = []
+        for param in parameters:
+            p = table.get(param.name)
+            if p is not None and param.type_ == Parameter.Type.INTEGER and p.type is float:
+                param = Parameter(param.name, Parameter.Type.DOUBLE, float(param.value))
+            elif (p is not None and p.type is list and p.item is float
+                  and param.type_ == Parameter.Type.INTEGER_ARRAY):
+                param = Parameter(param.name, Parameter.Type.DOUBLE_ARRAY,
+                                  [float(v) for v in param.value])
+            out.append(param)
+        return out
+
+    node.add_pre_set_parameters_callback(_int_to_double)
     node.add_on_set_parameters_callback(_on_set)
     # Values given at start-up (--params-file, -p) bypass the callback: check them now.
     for p in table.values():
