@@ -219,3 +219,56 @@ def test_recorder_exits_0_with_a_closed_file_on_every_stop(ros_env, ros_context,
         assert rc == 0 and 'Traceback' not in out, (i, sig, rc, out)
         rec = read_recording(path)
         assert not rec.truncated and rec.count('/velocity_controller/commands') > 0, i
+
+
+def test_drain_takes_a_backlog_whole_and_ends_when_each_topic_caught_up(ros_context,
+                                                                        tmp_path):
+    """After a stop the recorder takes what is queued topic by topic: a burst of 3000
+    queued while it was not spun is recorded whole, and a topic that keeps publishing
+    at 1 kHz (the plant's /clock) ends its drain by catching up with the stop, not at
+    the limit (the old drain waited for 0.2 s of quiet over all topics, which never
+    came, and always ran its 1 s limit)."""
+    import threading
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray
+    from stableinv_ros.nodes._qos import STREAM
+    from stableinv_ros.nodes.recorder_node import RecorderNode
+    path = tmp_path / 'drain.mcap'
+    rec = RecorderNode(context=ros_context, parameter_overrides=[
+        Parameter('output', value=str(path)), Parameter('flush_period', value=0.2)])
+    pub_node = rclpy.create_node('drain_publisher', context=ros_context)
+    burst = pub_node.create_publisher(Float64MultiArray, '/burst', STREAM)
+    clock = pub_node.create_publisher(Clock, '/clock_1khz', STREAM)
+    stop = threading.Event()
+
+    def tick():
+        while not stop.is_set():
+            clock.publish(Clock())
+            time.sleep(1e-3)
+    ticker = threading.Thread(target=tick, daemon=True)
+    ticker.start()
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(rec)
+    try:
+        assert wait_until(lambda: (ex.spin_once(timeout_sec=0.05) or True) and
+                          {'/burst', '/clock_1khz'} <= set(rec.matched_topics()), 15.0)
+        for k in range(3000):            # queued: the recorder is not spun now
+            burst.publish(Float64MultiArray(data=[float(k)]))
+        rec.request_stop()
+        out = rec.drain()
+        assert out['ended']['/burst'] == 'quiet'
+        assert out['ended']['/clock_1khz'] == 'caught up'
+        assert 'limit' not in out['ended'].values()
+        rec.close()
+    finally:
+        stop.set()
+        ticker.join(5.0)
+        ex.shutdown()
+        rec.destroy_node()
+        pub_node.destroy_node()
+    data = [m for m in read_recording(path).messages('/burst')]
+    assert len(data) == 3000

@@ -14,8 +14,9 @@ takes a message in ~3 us against ~50 us for the SingleThreadedExecutor (a 1 kHz 
 offers ~3000 messages per second).
 
 Ending: SIGINT and SIGTERM (or ``~/stop``) stop discovery, take what is still queued
-(until nothing new arrived for DRAIN_QUIET s, at most DRAIN_LIMIT s), then close
-the file with its summary and exit 0. After SIGKILL the file still reads up to its
+(each topic until it has caught up with the stop or been quiet for DRAIN_QUIET s, at
+most DRAIN_LIMIT s: ``RecorderNode.drain``), then close the file with its summary
+and exit 0. After SIGKILL the file still reads up to its
 last flushed chunk (``stableinv repair`` makes it whole).
 Diagnostics: ``/diagnostics`` status ``recorder_node: recording``: one key per
 topic whose subscription has matched a publisher (the topic is recorded from then
@@ -44,11 +45,15 @@ from ._params import declare
 from ._qos import STREAM
 from ._rt import PRIORITY_HELP, realtime_node
 
-# The drain at stop takes what is queued: at ~3 us a message even 5000 queued ones
-# take 15 ms, so it ends at the first quiet DRAIN_QUIET, or after DRAIN_LIMIT while
-# publishers go on publishing (what arrives then is recorded too).
-DRAIN_QUIET = 0.2   # [s] wall time without a new message that ends the drain
-DRAIN_LIMIT = 1.0   # [s] longest drain
+# The drain at stop (``RecorderNode.drain``) takes what is queued, topic by topic, until
+# each has caught up with the moment of the stop (a message published after it: a
+# reliable writer delivers in order, so all it published before is in) or has been
+# quiet for DRAIN_QUIET; at most DRAIN_LIMIT. A drain that ended at the first 0.2 s of
+# quiet over all topics never saw it while the plant published /clock at 1 kHz, always
+# ran its 1 s and could cut a longer backlog.
+DRAIN_QUIET = 0.2   # [s] wall time without a new message on a topic that ends its drain
+DRAIN_LIMIT = 5.0   # [s] longest drain
+DRAIN_POLL = 0.002  # [s] pause between two rounds that took nothing
 
 PARAMS = (
     Param('output', str, 'out/run.mcap', help='MCAP file to write', group='recorder'),
@@ -168,18 +173,53 @@ class RecorderNode(Node):
         response.message = f'stopping: taking what is queued, then closing {self._writer.path}'
         return response
 
-    def drain(self, executor, quiet=DRAIN_QUIET, limit=DRAIN_LIMIT) -> int:
-        """Spin until no message arrived for ``quiet`` s (at most ``limit`` s); how many came."""
-        total = lambda: sum(self._writer.message_counts.values())  # noqa: E731
-        first = last = total()
-        end = time.monotonic() + limit
-        quiet_since = time.monotonic()
-        while time.monotonic() < end and time.monotonic() - quiet_since < quiet:
-            executor.spin_once(timeout_sec=0.05)
-            now = total()
-            if now != last:
-                last, quiet_since = now, time.monotonic()
-        return last - first
+    def drain(self, quiet=DRAIN_QUIET, limit=DRAIN_LIMIT) -> dict:
+        """Take what the subscriptions still hold after a stop: {'taken': messages,
+        'ended': {topic: 'caught up' | 'quiet' | 'limit'}}.
+
+        The messages are taken from each subscription directly (the executor is no longer
+        spun: the take returns the message info with the publish time, which rclpy's
+        EventsExecutor does not pass on). A topic is done when its queue is empty and
+        either its newest message was published after the drain began (one publisher:
+        DDS delivers a reliable writer's messages in order, so everything it published
+        before the stop is in) or nothing came on it for ``quiet`` s (a publisher that
+        has stopped; a topic of several publishers, whose order across them is not
+        known). At most ``limit`` s.
+        """
+        t_stop = time.time_ns()               # the publishers' clock (same machine)
+        start = time.monotonic()
+        pending = {t: s for t, s in self._subs.items() if s is not None}
+        last_seen = dict.fromkeys(pending, start)
+        taken, ended = 0, {}
+        while pending and time.monotonic() - start < limit:
+            took = False
+            for topic, sub in list(pending.items()):
+                caught_up = False
+                while True:
+                    with sub.handle:
+                        got = sub.handle.take_message(sub.msg_type, sub.raw)
+                    if got is None:
+                        break
+                    data, info = got
+                    self._writer.write(topic, data, self.get_clock().now().nanoseconds)
+                    taken += 1
+                    took = True
+                    last_seen[topic] = time.monotonic()
+                    caught_up = caught_up or info.get('source_timestamp', 0) >= t_stop
+                if caught_up and sub.get_publisher_count() <= 1:
+                    ended[topic] = 'caught up'
+                elif time.monotonic() - last_seen[topic] >= quiet:
+                    ended[topic] = 'quiet'
+                else:
+                    continue
+                del pending[topic]
+            if not took:
+                time.sleep(DRAIN_POLL)
+        if pending:
+            self.get_logger().warn(f'drain ended after {limit:g} s with {sorted(pending)} '
+                                   'still delivering')
+            ended.update(dict.fromkeys(pending, 'limit'))
+        return {'taken': taken, 'ended': ended}
 
     def close(self):
         if not self._writer.closed:
@@ -214,7 +254,7 @@ def main(args=None) -> int:
         realtime_node(node)
         while not (stop.is_set() or node.stop_requested) and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
-        node.drain(executor)
+        node.drain()
     except (StableInvError, ParameterException) as exc:
         print(error_line('recorder_node', exc), file=sys.stderr)
         code = 2
