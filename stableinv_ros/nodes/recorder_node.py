@@ -186,7 +186,9 @@ class RecorderNode(Node):
         has stopped; a topic of several publishers, whose order across them is not
         known). At most ``limit`` s.
         """
-        t_stop = time.time_ns()               # the publishers' clock (same machine)
+        # the publish times are the publishers' system clocks: on this machine the same
+        # clock; a remote publisher's clock ahead by d cuts what it sent in the last d
+        t_stop = time.time_ns()
         start = time.monotonic()
         pending = {t: s for t, s in self._subs.items() if s is not None}
         last_seen = dict.fromkeys(pending, start)
