@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,6 +44,34 @@ def npz_path(path) -> Path:
     return path if path.suffix == '.npz' else path.with_name(path.name + '.npz')
 
 
+def _umask() -> int:
+    """The process's umask, read without setting it (os.umask sets it, for every thread)."""
+    try:
+        for line in Path('/proc/self/status').read_text().splitlines():
+            if line.startswith('Umask:'):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    return 0o022
+
+
+def _nearest_folder(path: Path) -> Path:
+    """``path`` itself or its nearest ancestor that exists."""
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    return path
+
+
+def _can_create_in(folder: Path) -> bool:
+    """Whether a file can be created in ``folder``: tried, not asked (``os.access`` says
+    yes to root for /proc and for read-only mounts)."""
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            return True
+    except OSError:
+        return False
+
+
 def check_writable(path, name: str = '--out') -> Path:
     """The ``.npz`` path a result will be written to (``npz_path``), checked before the
     work that makes it: ParameterError naming ``name`` where it is a folder or its
@@ -51,12 +80,33 @@ def check_writable(path, name: str = '--out') -> Path:
         if p.is_dir():
             raise ParameterError(f'{name} {str(p)!r} is a folder, give a file name')
     path = npz_path(path)
-    parent = path.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+    parent = _nearest_folder(path.parent)
+    if not parent.is_dir() or not _can_create_in(parent):
         raise ParameterError(f'{name} {str(path)!r} cannot be written ({str(parent)!r} is '
                              'not a writable folder)')
+    return path
+
+
+def check_not_input(out: Path, name: str, inputs: dict) -> None:
+    """ParameterError where the output ``out`` (flag ``name``) is one of the input files
+    {flag: path or None}: the input would be overwritten by the result."""
+    for flag, inp in inputs.items():
+        if inp and Path(inp).is_file() and out.exists() and os.path.samefile(inp, out):
+            raise ParameterError(f'{name} {str(out)!r} is the input file of {flag}: give '
+                                 'another name (it would be overwritten)')
+
+
+def check_folder_writable(path, name: str = '--plot') -> Path:
+    """A folder figures will be written into, checked before the work: ParameterError
+    naming ``name`` where it is a file, or it (or the folder it would be made in) cannot
+    be written. Nothing is created."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ParameterError(f'{name} {str(path)!r} is a file, give a folder')
+    near = _nearest_folder(path)
+    if not near.is_dir() or not _can_create_in(near):
+        raise ParameterError(f'{name} {str(path)!r} cannot be written ({str(near)!r} is not '
+                             'a writable folder)')
     return path
 
 
@@ -114,7 +164,9 @@ class Result:
     def save_npz(self, path) -> Path:
         """Write the ``.npz`` contract to ``path`` (``.npz`` appended where it has another
         suffix, as numpy does: the path returned is the file written); ParameterError
-        where it cannot be written."""
+        where it cannot be written. Written to a temporary file beside it and renamed at
+        the end: a failed write (a full disk) leaves no broken file, and an old one as it
+        was."""
         path = npz_path(path)
         arrays = {k: getattr(self, k) for k in CORE_KEYS}
         for k, val in self.extras.items():
@@ -122,11 +174,26 @@ class Result:
                 raise ValueError(f'extra array name {k!r} collides with a core key')
             arrays[k] = np.asarray(val)
         arrays['meta'] = np.array(json.dumps(_jsonable(self.meta)))
+        if path.exists() and not path.is_file():
+            raise ParameterError(f'cannot write {str(path)!r}: it exists and is not a file')
+        tmp = None
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            np.savez_compressed(path, **arrays)
+            fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.partial',
+                                       dir=path.parent)
+            with os.fdopen(fd, 'wb') as f:
+                np.savez_compressed(f, **arrays)
+            os.chmod(tmp, 0o666 & ~_umask())       # mkstemp makes 0600; savez made 0666 - umask
+            os.replace(tmp, path)
+            tmp = None
         except OSError as exc:
             raise ParameterError(f'cannot write {str(path)!r}: {exc.strerror or exc}') from None
+        finally:
+            if tmp is not None:
+                try:
+                    os.unlink(tmp)
+                except OSError:
+                    pass
         return path
 
     @classmethod
@@ -151,8 +218,17 @@ class Result:
             why = ('not a .npz archive' if 'allow_pickle' in str(exc) or
                    isinstance(exc, (EOFError, zipfile.BadZipFile)) else str(exc))
             raise ParameterError(f'{path}: cannot read as .npz ({why})') from None
-        meta = json.loads(str(arrays.pop('meta'))) if 'meta' in arrays else {}
+        try:
+            meta = json.loads(str(arrays.pop('meta'))) if 'meta' in arrays else {}
+        except ValueError:
+            raise ParameterError(f"{path}: its 'meta' is not the JSON a result holds") from None
+        if not isinstance(meta, dict):
+            raise ParameterError(f"{path}: its 'meta' is not the JSON a result holds")
         core = {k: arrays.pop(k) for k in CORE_KEYS}
+        for k in CORE_KEYS:
+            if core[k].dtype.kind not in 'fiu':
+                raise ParameterError(f'{path}: array {k!r} holds {core[k].dtype} values, not '
+                                     'real numbers')
         for k in ('u', 'q', 'v', 'z', 'z_d'):
             if not np.all(np.isfinite(core[k])):
                 raise ParameterError(f'{path}: array {k!r} holds non-finite values')

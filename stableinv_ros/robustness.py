@@ -242,6 +242,11 @@ def _plant(nominal: dict, plant_elements: int, **changes):
     return make_model({**nominal, 'model': 'ancf', 'elements': plant_elements, **changes})
 
 
+#: plants (frequency ratios + payload changes) of one study at most: each costs a
+#: simulation of every method (500 ran for minutes before anything was printed)
+MAX_CASES = 100
+
+
 def robustness_study(values: dict | None = None, ratios=FREQUENCY_RATIOS,
                      payload_changes=PAYLOAD_CHANGES, plant_elements=10, t_after=3.0,
                      methods=METHODS, samples=None, keep_traces=(), progress=None):
@@ -276,6 +281,12 @@ def robustness_study(values: dict | None = None, ratios=FREQUENCY_RATIOS,
     for c in payload_changes:
         if not (np.isfinite(c) and -1.0 <= c <= 10.0):
             raise ParameterError(f'payload changes must be in [-1, 10], got {c!r}')
+    cases = len(ratios) + len(payload_changes)
+    if not 1 <= cases <= MAX_CASES:
+        raise ParameterError(f'ratios and payload_changes must hold 1 to {MAX_CASES} plants in '
+                             f'all, got {cases}' + (' (nothing to study)' if not cases else
+                                                    ': each is a 10-element simulation per '
+                                                    'method'))
     full = P.defaults()
     full.update(P.validate(values))
     nominal = model_params(full, 'ancf')

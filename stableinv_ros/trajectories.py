@@ -140,8 +140,10 @@ def _real_samples(name, value, unit) -> np.ndarray:
     except ValueError:          # a ragged list
         a = np.asarray(None)
     if a.dtype.kind not in 'biuf':
-        raise ParameterError(f'{name} must be real numbers [{unit}], got {value!r} '
-                             f'({a.dtype})')
+        # one line: an array's repr is many (a complex file's ran to 34 lines)
+        shown = (f'{a.size} values of dtype {a.dtype}' if a.ndim and a.size > 3
+                 else f'{value!r} ({a.dtype})')
+        raise ParameterError(f'{name} must be real numbers [{unit}], got {shown}')
     return a.astype(float)
 
 

@@ -278,3 +278,42 @@ def test_an_unwritable_out_is_refused_before_the_solve_and_npz_is_appended(tmp_p
     assert Result.load_npz(res.save_npz(tmp_path / 'again')).t.size == res.t.size
     with pytest.raises(ParameterError, match='cannot write'):
         res.save_npz(tmp_path / 'afile' / 'x.npz')
+
+
+def test_a_write_that_fails_half_way_leaves_no_broken_file_and_the_old_one_intact(
+        tmp_path, monkeypatch, capsys):
+    """The disk fills while the .npz is written: save_npz raises ParameterError, no file
+    is left at the path (a broken one was, BadZipFile), no temporary file beside it, and
+    an older result there stays as it was. Also: --out under /proc is refused before the
+    solve (os.access says yes to root there), and a --plot folder that cannot be made."""
+    import errno
+
+    from stableinv_ros.errors import ParameterError
+    from stableinv_ros.results import Result
+    res = solve(Problem(TwoArm(), RestToRest.from_degrees(0.0, 30.0, 1.0)))
+    old = res.save_npz(tmp_path / 'old.npz')
+    before = old.read_bytes()
+    real = np.savez_compressed
+
+    def full_disk(f, **arrays):
+        real(f, **{k: arrays[k] for k in list(arrays)[:2]})    # part of it, then ENOSPC
+        raise OSError(errno.ENOSPC, 'No space left on device')
+    monkeypatch.setattr(np, 'savez_compressed', full_disk)
+    for name in ('new.npz', 'old.npz'):
+        with pytest.raises(ParameterError, match='No space left'):
+            res.save_npz(tmp_path / name)
+    monkeypatch.undo()
+    assert not (tmp_path / 'new.npz').exists()
+    assert old.read_bytes() == before and Result.load_npz(old).t.size == res.t.size
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['old.npz']
+
+    def no_solve(*a, **k):
+        raise AssertionError('solved before the output was checked')
+    monkeypatch.setattr(solve_module, 'solve', no_solve)
+    for args, text in ((['--out', '/proc/x.npz'], "--out '/proc/x.npz' cannot be written"),
+                       (['--out', str(tmp_path / 'r.npz'), '--plot', '/proc/x'],
+                        "--plot '/proc/x' cannot be written"),
+                       (['--out', str(tmp_path / 'r.npz'), '--plot', str(old)], 'is a file')):
+        assert cli_main(['solve', 'two-arm', *args]) == 2
+        err = capsys.readouterr().err
+        assert text in err and 'Traceback' not in err, err

@@ -3,12 +3,16 @@
 Each sub-command lives in its own module of this package and exposes
 ``register(subparsers)``; the module adds its parser and sets ``func`` to a
 callable ``func(args) -> int``. Errors derived from StableInvError end the
-command with their message on stderr and a non-zero exit code, never a traceback.
+command with their message on stderr and a non-zero exit code, never a traceback;
+with ``--json`` stdout then holds {"error", "error_type", "exit_code"}. A flag given
+that the request would ignore (another arm's, another desired output's) is refused
+(``given_flags``).
 """
 from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import sys
 
 from ..errors import StableInvError
@@ -17,25 +21,66 @@ from ..errors import StableInvError
 _COMMANDS = ('solve', 'study', 'modes', 'simulate', 'replay', 'report', 'repair')
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors on one line (its default prints the whole usage block
+    first: 22 lines for one bad flag of solve)."""
+
+    def error(self, message):
+        self.exit(2, f'{self.prog}: error: {message} (see {self.prog} --help)\n')
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog='stableinv',
         description='Stable inversion of flexible non-minimum-phase manipulators '
                     '(Druecker & Seifried), with simulation, replay and reports.')
-    sub = parser.add_subparsers(dest='command', metavar='COMMAND')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND', parser_class=_Parser)
     sub.required = True
     for name in _COMMANDS:
         importlib.import_module(f'{__name__}.{name}').register(sub)
     return parser
 
 
+def given_flags(parser: argparse.ArgumentParser, argv) -> set:
+    """The destinations of the options given on the command line (not defaulted): the
+    parse again with every default suppressed. A flag that the request does not use
+    can then be refused instead of ignored."""
+    saved = []
+
+    def suppress(p):
+        for a in p._actions:
+            if isinstance(a, argparse._SubParsersAction):
+                for sp in a.choices.values():
+                    suppress(sp)
+            elif a.option_strings and a.dest != 'help':
+                saved.append((a, a.default))
+                a.default = argparse.SUPPRESS
+    suppress(parser)
+    try:
+        ns = parser.parse_args(argv)
+    finally:
+        for a, d in saved:
+            a.default = d
+    flags = {a.dest for a, _ in saved}
+    return {k for k in vars(ns) if k in flags}
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.given = given_flags(parser, argv)
     try:
+        if getattr(args, 'plot', None):
+            # every command's --plot folder, before its work (a traceback after it before)
+            from ..results import check_folder_writable
+            check_folder_writable(args.plot, '--plot')
         return int(args.func(args) or 0)
     except StableInvError as exc:
         print(f'stableinv {args.command}: error: {exc}', file=sys.stderr)
+        if getattr(args, 'json', False):
+            # a --json caller reads stdout: the failure as JSON too (it was empty)
+            print(json.dumps({'error': str(exc), 'error_type': type(exc).__name__,
+                              'exit_code': exc.exit_code}))
         return exc.exit_code
     except KeyboardInterrupt:
         print(f'stableinv {args.command}: interrupted', file=sys.stderr)

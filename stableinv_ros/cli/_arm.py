@@ -28,8 +28,25 @@ def add_arm_arguments(parser, elements_default=None, models=('ancf', 'two_arm'))
     P.add_cli_arguments(parser, names, group_titles=GROUPS)
 
 
+def flag(name: str) -> str:
+    """The command-line flag of a params.py name."""
+    return '--' + name.replace('_', '-')
+
+
+def refuse_given(args, names, why: str) -> None:
+    """ParameterError where one of the flags ``names`` was given on the command line
+    (``args.given``, set by ``cli.main``): it would be ignored (``why`` says why)."""
+    given = sorted(n for n in names if n in getattr(args, 'given', ()))
+    if given:
+        raise ParameterError(f"{', '.join(flag(n) for n in given)}: {why}")
+
+
 def arm_values(args, model: str) -> dict:
-    """The arm flags of ``args`` for ``model`` ('ancf' | 'two_arm'), validated."""
+    """The arm flags of ``args`` for ``model`` ('ancf' | 'two_arm'), validated; a flag of
+    the other arm refused (``solve two-arm --length 5`` solved the default arm)."""
+    other = [n for n in P.ARM_NAMES if n not in P.ARM_PARAMS[model]]
+    label = {'ancf': 'the ANCF arm (ancf)', 'two_arm': 'the two-link arm (two-arm)'}
+    refuse_given(args, other, f'not a parameter of {label[model]}')
     values = {n: getattr(args, n) for n in P.ARM_PARAMS[model] if hasattr(args, n)}
     return {'model': model, **P.validate(values)}
 
@@ -44,12 +61,47 @@ def add_trajectory_arguments(parser):
                             '.csv (header t,z_deg or t,z); selects trajectory samples')
 
 
+#: the flags of each kind of desired output
+_KIND_FLAGS = {'rest_to_rest': ('z_start_deg', 'z_end_deg', 'duration'),
+               'waypoints': _WAYPOINTS, 'samples': ('trajectory_file',)}
+TRAJECTORY_FLAGS = ('trajectory',) + tuple(n for f in _KIND_FLAGS.values() for n in f)
+
+
+def _check_trajectory_flags(args) -> None:
+    """ParameterError where the desired-output flags given contradict each other (each
+    was settled silently: '--trajectory waypoints' alone solved the default waypoints,
+    --z-end-deg beside waypoints and a file beside waypoints were dropped)."""
+    given = set(getattr(args, 'given', ()))
+    if 'trajectory_file' not in given and getattr(args, 'trajectory_file', None):
+        given.add('trajectory_file')          # set without cli.main (tests, the API)
+    for n in _WAYPOINTS:
+        if getattr(args, n, None) is not None:
+            given.add(n)
+    kinds = sorted(k for k, names in _KIND_FLAGS.items() if given & set(names))
+    if len(kinds) > 1:
+        used = [flag(n) for k in kinds for n in _KIND_FLAGS[k] if n in given]
+        raise ParameterError(f"{', '.join(used)}: flags of different desired outputs "
+                             f"({' and '.join(kinds)}); give those of one")
+    if given & {'segment_durations', 'dwell_times'} and 'waypoints_deg' not in given:
+        raise ParameterError('--segment-durations and --dwell-times belong to '
+                             '--waypoints-deg: give the waypoints too')
+    if 'trajectory' in given:
+        kind = args.trajectory
+        if kinds and kinds[0] != kind:
+            used = [flag(n) for n in _KIND_FLAGS[kinds[0]] if n in given]
+            raise ParameterError(f"--trajectory {kind} with {', '.join(used)}, flags of "
+                                 f'{kinds[0]}: give those of one')
+        if kind == 'waypoints' and 'waypoints_deg' not in given:
+            raise ParameterError('--trajectory waypoints needs --waypoints-deg DEG DEG ...')
+
+
 def trajectory_values(args):
     """(validated trajectory values, samples trajectory or None) from the flags.
 
     Giving --waypoints-deg selects 'waypoints' and --trajectory-file 'samples'
     unless --trajectory says otherwise.
     """
+    _check_trajectory_flags(args)
     v = {n: getattr(args, n) for n in P.TRAJECTORY_NAMES}
     given = [n for n in _WAYPOINTS if v[n] is not None]
     for n in _WAYPOINTS:

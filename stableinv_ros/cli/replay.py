@@ -12,22 +12,33 @@ import sys
 
 from ..errors import ParameterError
 
+#: playback speed factors taken (1e-9 turned a 5 s recording into 160 years)
+RATE_RANGE = (1e-3, 1e3)
+#: [s] longest wait for subscribers before the first message (inf waited forever)
+WAIT_MAX = 60.0
+
 
 def register(sub):
     p = sub.add_parser('replay', help='republish a recorded run (MCAP) with its timing and QoS',
                        description=__doc__.split('\n\n', 1)[1])
     p.add_argument('file', metavar='FILE.mcap')
-    p.add_argument('--rate', type=float, default=1.0, help='playback speed factor (default 1)')
+    p.add_argument('--rate', type=float, default=1.0,
+                   help=f'playback speed factor in [{RATE_RANGE[0]:g}, {RATE_RANGE[1]:g}] '
+                        '(default 1)')
     p.add_argument('--topics', nargs='*', default=None, help='only these topics')
     p.add_argument('--loop', action='store_true', help='start again at the end')
     p.add_argument('--wait', type=float, default=0.5,
-                   help='seconds to wait for subscribers before the first message (default 0.5)')
+                   help=f'seconds to wait for subscribers before the first message, 0 to '
+                        f'{WAIT_MAX:g} (default 0.5)')
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    if not (args.rate > 0 and args.rate < 1e6):
-        raise ParameterError(f'--rate must be > 0, got {args.rate!r}')
+    if not RATE_RANGE[0] <= args.rate <= RATE_RANGE[1]:     # NaN fails too
+        raise ParameterError(f'--rate must be in [{RATE_RANGE[0]:g}, {RATE_RANGE[1]:g}], '
+                             f'got {args.rate!r}')
+    if not 0.0 <= args.wait <= WAIT_MAX:
+        raise ParameterError(f'--wait must be in [0, {WAIT_MAX:g}] s, got {args.wait!r}')
     from ..recording.reader import read_recording   # here: the other commands start without mcap
     from ..recording.replay import replay
     rec = read_recording(args.file)

@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ParameterError
-from ._arm import add_arm_arguments, add_trajectory_arguments, arm_values, trajectory_values
+from ._arm import (TRAJECTORY_FLAGS, add_arm_arguments, add_trajectory_arguments, arm_values,
+                   refuse_given, trajectory_values)
 from .progress import Progress
 
 MODELS = {'ancf': 'ancf', 'two-arm': 'two_arm'}
@@ -64,6 +65,8 @@ def _input(args, model):
         tr = trajectory_from_params(vals, samples)
         t_u, u = RigidBeamInverse(tr).samples()
         return t_u, u, tr, tr.tf, 'rigid', tr.describe()
+    refuse_given(args, TRAJECTORY_FLAGS, "the desired output of --input FILE is the result's "
+                 "own; these flags are for --input rigid")
     path = Path(args.input)
     if path.suffix != '.npz':
         raise ParameterError(f"input must be 'rigid' or a .npz result file, got {args.input!r}")
@@ -96,18 +99,24 @@ def summary(res, tf):
 
 
 def run(args) -> int:
-    from ..results import check_writable
+    from ..results import check_not_input, check_writable
     from ..simulation import simulate
+    from ..simulation.integrator import MIN_STEP
 
     out = check_writable(args.out)          # before the simulation, not after it
+    if args.gif and not args.plot:
+        raise ParameterError('--gif is written into the --plot folder: give --plot DIR too')
+    check_not_input(out, '--out', {'--input': args.input if args.input != 'rigid' else None,
+                                   '--trajectory-file': getattr(args, 'trajectory_file', None)})
     model = _model(args)
     t_u, u, z_d, tf, source, traj = _input(args, model)
     t_end = tf + 2.0 if args.t_end is None else float(args.t_end)
     if not (np.isfinite(t_end) and t_end > t_u[0]):
         raise ParameterError(f't_end must be > the first input time {t_u[0]:g} s, '
                              f'got {args.t_end!r}')
-    if args.step is not None and not (np.isfinite(args.step) and 0 < args.step <= 0.1):
-        raise ParameterError(f'step must be > 0 and <= 0.1 s, got {args.step!r}')
+    if args.step is not None and not (np.isfinite(args.step) and MIN_STEP <= args.step <= 0.1):
+        # one range for the flag (the Simulator's own is [MIN_STEP, 1] s)
+        raise ParameterError(f'--step must be in [{MIN_STEP:g}, 0.1] s, got {args.step!r}')
     if not 0.0 <= args.rho_inf <= 1.0:
         raise ParameterError(f'rho_inf must be in [0, 1], got {args.rho_inf!r}')
     progress = Progress(f'simulate {model.name}')

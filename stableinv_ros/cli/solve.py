@@ -61,9 +61,10 @@ def summary(res) -> dict:
 
 def run(args) -> int:
     from ..inversion.solve import problem_from_params, solve
-    from ..results import check_writable
+    from ..results import check_not_input, check_writable
 
     out = check_writable(args.out)          # before the solve, not after it
+    check_not_input(out, '--out', {'--trajectory-file': args.trajectory_file})
     values = {k: getattr(args, k) for k in _FLAGS}
     values.update(arm_values(args, MODELS[args.model]))
     traj, samples = trajectory_values(args)

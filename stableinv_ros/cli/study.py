@@ -6,7 +6,8 @@ import sys
 import json
 
 from .. import params as P
-from ._arm import add_arm_arguments, add_trajectory_arguments, arm_values, trajectory_values
+from ._arm import (TRAJECTORY_FLAGS, add_arm_arguments, add_trajectory_arguments, arm_values,
+                   refuse_given, trajectory_values)
 from .progress import Progress
 
 STUDIES = ('two-arm-convergence', 'robustness')
@@ -54,6 +55,12 @@ def run(args) -> int:
     from ..models.two_arm import TwoArm
     from ..trajectories import RestToRest
 
+    # the paper's study: the two-link arm of Tab. 2 and a rest-to-rest motion
+    refuse_given(args, [*P.ARM_NAMES, 'ratios', 'payload_changes', 'plant_elements',
+                        'methods', 'json'] + [n for n in TRAJECTORY_FLAGS if n not in
+                                             ('z_start_deg', 'z_end_deg', 'duration')],
+                 'not a setting of two-arm-convergence (the paper\'s two-link arm, '
+                 'rest to rest; --dT, --step, --z-start-deg, --z-end-deg, --duration, --plot)')
     for v in args.dT:
         P.get('pre').check(v)
         if v < 0:
@@ -79,6 +86,9 @@ def run(args) -> int:
 
 def run_robustness(args) -> int:
     from ..robustness import FREQUENCY_RATIOS, METHODS, PAYLOAD_CHANGES, robustness_study
+
+    refuse_given(args, ('dT', 'elements'), 'not a setting of robustness (its stable inversions '
+                 'are SI4 and SI10, 4 and 10 elements; --dT is two-arm-convergence\'s)')
 
     values = {**arm_values(args, 'ancf'), 'step': P.get('step').check(args.step)}
     traj, samples = trajectory_values(args)

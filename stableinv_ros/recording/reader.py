@@ -85,7 +85,12 @@ def read_recording(path) -> Recording:
     profile = ''
     truncated = False
     error = ''
-    with open(path, 'rb') as f:
+    try:
+        f = open(path, 'rb')
+    except OSError as exc:          # unreadable (permissions): a traceback before
+        raise RecordingError(f'recording {str(path)!r} cannot be read: '
+                             f'{exc.strerror or exc}') from None
+    with f:
         try:
             reader = StreamReader(f, validate_crcs=True, record_size_limit=1 << 30)
             records = reader.records

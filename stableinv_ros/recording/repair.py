@@ -164,6 +164,10 @@ def _resolve_output(path: Path, out) -> Path:
     if out.resolve() == path.resolve() or (out.exists() and os.path.samefile(out, path)):
         raise ParameterError(f'--out {str(out)!r} is the input file itself; repair never '
                              f'overwrites its input: choose another output path')
+    if out.exists() and not out.is_file() and not out.is_symlink():
+        # the rename at the end would replace it: as root even a device (/dev/full)
+        raise ParameterError(f'--out {str(out)!r} exists and is not a regular file: choose '
+                             'another output path')
     return out
 
 

@@ -14,7 +14,7 @@ import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-from ..errors import StableInvError
+from ..errors import ParameterError, StableInvError
 from ..nodes._qos import STREAM_DEPTH
 from .reader import Recording
 from .ros import message_class, qos_from_dict
@@ -24,7 +24,13 @@ ACK_TIMEOUT = 5.0   # [s] longest wait per publisher for its subscribers' acknow
 
 
 def replay(rec: Recording, rate=1.0, topics=None, loop=False, wait=0.5, context=None) -> int:
-    """Publish every message of ``rec`` (or of ``topics``); returns the number published."""
+    """Publish every message of ``rec`` (or of ``topics``); returns the number published.
+    A topic that the recording does not hold is refused (ParameterError naming those it
+    holds) before anything is published."""
+    missing = sorted(set(topics or ()) - set(rec.topics))
+    if missing:
+        raise ParameterError(f"--topics {' '.join(missing)}: not in the recording; it holds "
+                             f"{' '.join(sorted(rec.topics))}")
     own = context is None
     ctx = context or rclpy.context.Context()
     if own:
