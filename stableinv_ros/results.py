@@ -13,6 +13,7 @@ their own names.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import tempfile
@@ -53,6 +54,25 @@ def _umask() -> int:
     except (OSError, ValueError, IndexError):
         pass
     return 0o022
+
+
+@contextlib.contextmanager
+def atomic_write(path: Path, mode: int | None = None):
+    """A binary file whose content becomes ``path`` only when the block ends without an
+    error: written to a temporary file beside it and renamed over ``path`` at the end;
+    on any error the temporary file goes and ``path`` stays as it was (a full disk left
+    a broken file). ``mode``: its permissions (default 0666 less the umask, as open()
+    makes them; mkstemp makes 0600). Raises OSError."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.partial', dir=path.parent)
+    try:
+        with os.fdopen(fd, 'wb') as f:
+            yield f
+        os.chmod(tmp, 0o666 & ~_umask() if mode is None else mode)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def _nearest_folder(path: Path) -> Path:
@@ -176,24 +196,11 @@ class Result:
         arrays['meta'] = np.array(json.dumps(_jsonable(self.meta)))
         if path.exists() and not path.is_file():
             raise ParameterError(f'cannot write {str(path)!r}: it exists and is not a file')
-        tmp = None
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.partial',
-                                       dir=path.parent)
-            with os.fdopen(fd, 'wb') as f:
+            with atomic_write(path) as f:
                 np.savez_compressed(f, **arrays)
-            os.chmod(tmp, 0o666 & ~_umask())       # mkstemp makes 0600; savez made 0666 - umask
-            os.replace(tmp, path)
-            tmp = None
         except OSError as exc:
             raise ParameterError(f'cannot write {str(path)!r}: {exc.strerror or exc}') from None
-        finally:
-            if tmp is not None:
-                try:
-                    os.unlink(tmp)
-                except OSError:
-                    pass
         return path
 
     @classmethod

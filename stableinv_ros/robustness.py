@@ -285,8 +285,8 @@ def robustness_study(values: dict | None = None, ratios=FREQUENCY_RATIOS,
     if not 1 <= cases <= MAX_CASES:
         raise ParameterError(f'ratios and payload_changes must hold 1 to {MAX_CASES} plants in '
                              f'all, got {cases}' + (' (nothing to study)' if not cases else
-                                                    ': each is a 10-element simulation per '
-                                                    'method'))
+                                                    f': each is a {plant_elements}-element '
+                                                    'simulation per method'))
     full = P.defaults()
     full.update(P.validate(values))
     nominal = model_params(full, 'ancf')

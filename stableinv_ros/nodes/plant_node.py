@@ -173,7 +173,6 @@ class PlantNode(Node):
         self._streaming = False
         self._entering = False
         self._queue = []   # stamped commands (sample time [s], u), sorted by sample time
-        self._u_good = np.zeros(self.model.m)   # the command of the last step that worked
         self._latest_stamp = -np.inf        # newest stamped sample time of this stream [s]
         self._last_cmd_wall = time.monotonic()
         self._reset_state(0.0)
@@ -210,7 +209,7 @@ class PlantNode(Node):
         z0 = np.radians(np.full(self.model.m, self.get_parameter('z0_deg').value))
         self._sim.reset(self.model.equilibrium(z0), None, t0)
         self._u = np.zeros(self.model.m)
-        self._u_good = self._u
+        self._u_good = self._u      # the command of the last step that worked
         self._queue.clear()
         self._latest_stamp = -np.inf
         self._next_pub = t0
@@ -302,10 +301,7 @@ class PlantNode(Node):
 
     def _apply_stamped(self):
         """Take the newest queued command whose sample time has come (<= t + h/2)."""
-        t = self._sim.t + 0.5 * self.h
-        k = 0
-        while k < len(self._queue) and self._queue[k][0] <= t:
-            k += 1
+        k = bisect.bisect_right(self._queue, self._sim.t + 0.5 * self.h, key=lambda e: e[0])
         if k:
             self._u = self._queue[k - 1][1]
             del self._queue[:k]

@@ -215,12 +215,10 @@ class SolverNode(Node):
             time.sleep(ANSWER_GRACE)     # the worker thread sends the response after this
 
     def _on_cancel(self, request, response):
-        response.success = self._busy.locked()
-        if response.success:
-            self._cancel.set()
-            response.message = 'cancelling the running solve at its next progress report'
-        else:
-            response.message = 'no solve is running'
+        response.success = self.busy
+        self.cancel()
+        response.message = ('cancelling the running solve at its next progress report'
+                            if response.success else 'no solve is running')
         return response
 
     def destroy_node(self):

@@ -15,7 +15,6 @@ crash (even SIGKILL) the file still reads up to its last flushed chunk.
 """
 from __future__ import annotations
 
-import numbers
 import threading
 import time
 from pathlib import Path
@@ -24,24 +23,15 @@ import yaml
 from mcap.writer import CompressionType, Writer
 
 from ..errors import ParameterError
+from ..params import finite_number, whole_number
 from .schema import schema_text, type_hash
 
 _INFINITE = {'sec': 9223372036, 'nsec': 854775807}
 #: the chunk compressions of rosbag2's mcap plugin ('none' and '' store chunks as they are)
 COMPRESSIONS = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
                 'none': CompressionType.NONE, '': CompressionType.NONE}
-#: MCAP stores times as unsigned 64-bit nanoseconds
+#: MCAP stores times as unsigned 64-bit nanoseconds (-1 raised struct.error in the writer)
 _TIME_MAX_NS = 2 ** 64 - 1
-
-
-def _time_ns(name: str, value) -> int:
-    """``value`` as MCAP's uint64 nanoseconds; ParameterError naming ``name`` otherwise
-    (a negative or too large time raised struct.error deep in the writer)."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise ParameterError(f'{name} must be an integer number of nanoseconds, got {value!r}')
-    if not 0 <= int(value) <= _TIME_MAX_NS:
-        raise ParameterError(f'{name} must be in [0, 2^64 - 1] ns, got {value}')
-    return int(value)
 
 
 def qos_profile_dict(history='keep_last', depth=10, reliability='reliable',
@@ -105,14 +95,9 @@ class BagWriter:
         if not isinstance(compression, str) or compression not in COMPRESSIONS:
             raise ParameterError(f"compression must be one of 'zstd', 'lz4', 'none', got "
                                  f'{compression!r}')
-        if isinstance(chunk_size, bool) or not isinstance(chunk_size, numbers.Integral) \
-                or not 1 <= chunk_size <= 2 ** 31:
-            raise ParameterError(f'chunk_size must be an integer in [1, 2^31] bytes, got '
-                                 f'{chunk_size!r}')
-        if isinstance(flush_period, bool) or not isinstance(flush_period, numbers.Real) \
-                or not 0.0 <= flush_period < float('inf'):
-            raise ParameterError(f'flush_period must be a finite number of seconds >= 0, got '
-                                 f'{flush_period!r}')
+        whole_number('chunk_size', chunk_size, 1, 2 ** 31)
+        if finite_number('flush_period', flush_period, 's') < 0.0:
+            raise ParameterError(f'flush_period must be >= 0 s, got {flush_period!r}')
         self.path = Path(path)
         comp = COMPRESSIONS[compression]
         self._compression = '' if comp == CompressionType.NONE else compression
@@ -174,9 +159,9 @@ class BagWriter:
         """Append one serialized (CDR) message of a registered topic. ParameterError for
         an unregistered topic, data that is not bytes-like, or a time outside MCAP's
         uint64 nanoseconds."""
-        log_time_ns = _time_ns('log_time_ns', log_time_ns)
+        log_time_ns = whole_number('log_time_ns', log_time_ns, 0, _TIME_MAX_NS)
         publish_time_ns = (log_time_ns if publish_time_ns is None
-                           else _time_ns('publish_time_ns', publish_time_ns))
+                           else whole_number('publish_time_ns', publish_time_ns, 0, _TIME_MAX_NS))
         if not isinstance(data, (bytes, bytearray, memoryview)):
             # bytes(5) would be five zero bytes
             raise ParameterError(f'data must be the serialized message as bytes, got '

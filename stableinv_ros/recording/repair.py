@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import os
 import stat
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,6 +25,7 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
 from ..errors import ParameterError
+from ..results import atomic_write
 from .bag import rosbag2_metadata
 from .reader import RecordingError
 
@@ -189,23 +189,11 @@ def repair(path, out=None) -> RepairResult:
     except OSError as exc:
         raise RecordingError(f'recording {str(path)!r} cannot be read: {exc.strerror}') from exc
     with src:
-        try:
-            out.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f'.{out.name}.', suffix='.partial',
-                                       dir=out.parent)
-        except OSError as exc:
-            raise RecordingError(f'cannot write {str(out)!r}: {exc.strerror}') from exc
-        try:
-            with os.fdopen(fd, 'wb') as dst:
+        try:      # the input's own permissions
+            with atomic_write(out, stat.S_IMODE(os.fstat(src.fileno()).st_mode)) as dst:
                 result = _copy(path, src, dst, out)
-            os.chmod(tmp, stat.S_IMODE(os.fstat(src.fileno()).st_mode))  # mkstemp: 0600
-            os.replace(tmp, out)
         except OSError as exc:
-            Path(tmp).unlink(missing_ok=True)
             raise RecordingError(f'cannot write {str(out)!r}: {exc.strerror or exc}') from exc
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
     return result
 
 
