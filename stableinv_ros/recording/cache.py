@@ -84,11 +84,8 @@ class ResultCache:
         result.meta['cache_key'] = key
         with self._lock:
             self._memory[key] = result
-        try:
-            path = self.path(values)
-            tmp = path.with_suffix('.tmp.npz')
-            result.save_npz(tmp)
-            os.replace(tmp, path)
+        try:     # save_npz writes atomically: a reader never sees half a file
+            result.save_npz(self.path(values))
         except (OSError, StableInvError):
             pass  # a read-only cache directory (save_npz: ParameterError): memory only
 
