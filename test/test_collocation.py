@@ -101,3 +101,17 @@ def test_a_kept_block_map_gives_the_block_jacobian_of_a_fresh_one(monkeypatch):
         np.testing.assert_array_equal(B1, B0)
         assert not cached._block_map[1].flags.writeable
     assert len(kept) == collocation.STRUCTURE_CACHE_SIZE
+
+
+def test_a_grid_makes_its_points_on_first_use_only():
+    """The memory check sizes a grid from K: a grid of 1e10 intervals (160 GB of points)
+    is made without its points, and a small one's points are the same as before."""
+    from stableinv_ros.inversion.collocation import SimpsonGrid
+    huge = SimpsonGrid(0.0, 1e6, 10 ** 10)
+    assert huge.K == 10 ** 10 and huge.npts == 2 * 10 ** 10 + 1 and 't' not in vars(huge)
+    g = SimpsonGrid(-0.5, 1.5, 200)
+    assert g.t.size == 401 and g.t[0] == -0.5 and g.t[-1] == 1.5
+    expected = -0.5 + 0.5 * g.h * np.arange(401)
+    expected[-1] = 1.5
+    np.testing.assert_array_equal(g.t, expected)
+    assert g.t is g.t                      # made once

@@ -27,6 +27,8 @@ structure, no sparse layout or sort).
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -86,8 +88,14 @@ class SimpsonGrid:
             raise ValueError('the grid needs at least one interval')
         self.T0, self.Tf, self.K = float(T0), float(Tf), int(K)
         self.h = (self.Tf - self.T0) / self.K
-        self.t = self.T0 + 0.5 * self.h * np.arange(2 * self.K + 1)
-        self.t[-1] = self.Tf
+
+    @functools.cached_property
+    def t(self) -> np.ndarray:
+        """(2K + 1,) nodes and midpoints, made on first use: the memory check sizes a
+        grid from K alone (a 99e6-interval request spent 5 s building t to be refused)."""
+        t = self.T0 + 0.5 * self.h * np.arange(2 * self.K + 1)
+        t[-1] = self.Tf
+        return t
 
     @property
     def nodes(self) -> np.ndarray:
