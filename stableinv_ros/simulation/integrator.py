@@ -559,9 +559,12 @@ class Simulator:
                                  'or give a larger step')
         h = span / k
         t0 = self._t
-        for i in range(1, k + 1):
-            t1 = t0 + i * h if i < k else float(t_next)
-            self._step(h, t1, drive)
+        # a diverging step ends in SimulationError (non-finite state, no convergence):
+        # numpy's overflow warnings on the way only printed lines before that error
+        with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
+            for i in range(1, k + 1):
+                t1 = t0 + i * h if i < k else float(t_next)
+                self._step(h, t1, drive)
         return self
 
     def at_rest(self, v_tol: float = 1e-8, a_tol: float = 1e-4) -> bool:
