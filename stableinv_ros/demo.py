@@ -120,15 +120,15 @@ def main(argv=None) -> int:
     except StableInvError as exc:
         print(f'demo: ROS run failed: {exc}', file=sys.stderr)
         return exc.exit_code
+    if not rep['complete']:      # no plots of a broken run (they were drawn before this)
+        print('demo: the ROS run is incomplete: ' + '; '.join(rep['incomplete_reasons']),
+              file=sys.stderr)
+        return IncompleteRunError.exit_code
     from .plots.run import plot_run
     from .recording.analysis import run_data
 
     for path in plot_run(run_data(rep['output']), out / 'ros_run'):
         print(f'figure: {path}')
-    if not rep['complete']:
-        print('demo: the ROS run is incomplete: ' + '; '.join(rep['incomplete_reasons']),
-              file=sys.stderr)
-        return IncompleteRunError.exit_code
     return 0
 
 

@@ -297,3 +297,21 @@ def test_writer_refuses_bad_messages_and_keeps_the_good_ones(tmp_path, args, nam
     with open(path, 'rb') as f:
         msgs = [(m.log_time, m.data) for _, _, m in make_reader(f).iter_messages()]
     assert msgs == [(1, good), (2, good)]     # the bad one left no trace, sequence intact
+
+
+def test_the_demo_draws_no_figures_of_an_incomplete_run(tmp_path, monkeypatch):
+    """make demo: an incomplete ROS run ends with exit 8 and no run figures (they were
+    drawn before the completeness check). The offline parts are stubbed here."""
+    import stableinv_ros.demo as demo
+    import stableinv_ros.pipeline as pipeline
+    import stableinv_ros.plots.run as plots_run
+    monkeypatch.setattr(demo, 'two_arm_part', lambda out: [])
+    monkeypatch.setattr(demo, 'ancf_part', lambda out: [])
+    monkeypatch.setattr(pipeline, 'run_pipeline', lambda output: {
+        'complete': False, 'incomplete_reasons': ['3 of 1701 samples lost'],
+        'output': str(tmp_path / 'run.mcap')})
+
+    def no_plot(*a, **k):
+        raise AssertionError('plotted an incomplete run')
+    monkeypatch.setattr(plots_run, 'plot_run', no_plot)
+    assert demo.main(['--out', str(tmp_path / 'demo'), '--bag', str(tmp_path / 'run.mcap')]) == 8
