@@ -178,6 +178,8 @@ class Simulator:
         self._M = model.mass_matrix(np.zeros((1, model.n)))[0] if model.constant_mass else None
         self._lu = None
         self._lu_h = None
+        self._lu_solve = None           # set with _lu (the factor's solve)
+        self._lu_angle = 0.0            # the frame angle _lu was made at (co-rotated reuse)
         self._theta = 0.5
         # co-rotated reuse of the Newton matrix for models whose coordinates and joint
         # constraints are planar vectors (they expose frame_angle(q), e.g. the ANCF arm)
@@ -274,9 +276,8 @@ class Simulator:
         matrix in use (a factor is never changed in place, so its reference is kept)."""
         if not self._ready:
             raise SimulationError('call reset(q0) before taking the state')
-        matrix = (self._lu, self._lu_h, getattr(self, '_lu_solve', None),
-                  getattr(self, '_lu_angle', 0.0), self._theta, self._fresh_left,
-                  self._fresh_run)
+        matrix = (self._lu, self._lu_h, self._lu_solve, self._lu_angle, self._theta,
+                  self._fresh_left, self._fresh_run)
         return (self._t, self._H.copy(), self._h_prev, self._lam.copy(), self._gref.copy(),
                 self._tau.copy(), matrix)
 
