@@ -768,6 +768,36 @@ def test_coarser_meshes_start_from_the_quasi_static_guess_unless_it_deflects_too
     assert orig.meta['newton']['factorisations'] == 1
 
 
+def test_the_quasi_static_guess_is_solved_at_the_nodes(monkeypatch):
+    """guesses.QUASI_STATIC_STRIDE = 2: the point equations at the nodes, the midpoints
+    from the nodes' spline. Solved at the midpoints too (stride 1) they impose the servo
+    row there, which the discretisation does not: q zig-zags and its spline derivative
+    v is twice as far from the converged solution (measured N = 4: 0.84 against 0.38
+    m/s), and the 2-element arm took 3 factorisations instead of 1."""
+    from dataclasses import replace
+    from stableinv_ros.inversion import guesses
+    assert guesses.QUASI_STATIC_STRIDE == 2
+    problem = Problem(model=AncfManipulator(elements=4), z_d=Z_D)
+    res = solve(problem)
+    inv, _, grid, _, info = prepare(problem)
+    n = inv.n
+
+    def v_error():
+        X0, note = guesses.initial_guess(replace(problem, guess='quasi-static'), inv,
+                                         grid, info)
+        assert note['guess'] == 'quasi-static'
+        return float(np.abs(X0.reshape(grid.npts, inv.nx)[:, n:2 * n] - res.v).max())
+    nodes = v_error()
+    monkeypatch.setattr(guesses, 'QUASI_STATIC_STRIDE', 1)
+    every = v_error()
+    print(f'\nquasi-static guess, max |v0 - v*|: nodes {nodes:.3f}, every point {every:.3f} m/s')
+    assert nodes < 0.6 * every
+    two = Problem(model=AncfManipulator(elements=2), z_d=Z_D)
+    assert solve(two).meta['newton']['factorisations'] == 3
+    monkeypatch.setattr(guesses, 'QUASI_STATIC_STRIDE', 2)
+    assert solve(two).meta['newton']['factorisations'] == 1
+
+
 def test_a_failed_quasi_static_start_falls_back_to_the_rigid_motion(monkeypatch):
     from stableinv_ros.inversion import guesses
 

@@ -44,6 +44,13 @@ QUASI_STATIC_SWEEPS = 2
 #: At 10 % some requests took more factorisations (0 -> 60 deg in 1 s, 0.080 m: 5
 #: instead of 3); below 5 % none on N = 4 and 6 in the sweeps of README "Initial guess".
 QUASI_STATIC_MAX_DEFLECTION = 0.05
+#: ... solved at every QUASI_STATIC_STRIDE-th grid point, the correction splined between
+#: them. 2 = the nodes. Solved at a midpoint too, the point equations impose the servo
+#: row there, which the discretisation imposes at the nodes only (``collocation``): q
+#: then zig-zags between nodes and midpoints (N = 4: 3.7e-3 against 2.3e-3 m off the
+#: solution) and the spline's v = q' carries that over 1/h (0.84 against 0.38 m/s off).
+#: From the nodes, Newton takes fewer steps (README "Initial guess")
+QUASI_STATIC_STRIDE = 2
 #: 'coarse': one quasi-static sweep corrects the interpolated coarse solution on the
 #: fine mesh, at every COARSE_SWEEP_STRIDE-th grid point (the correction is
 #: interpolated between them)
@@ -142,14 +149,16 @@ def initial_guess(problem: Problem, inv: InverseModel, grid: SimpsonGrid, info: 
         if inv.level != 'position':
             raise ParameterError("guess 'quasi-static' needs the position-level servo rows")
         X0 = inv.rigid_guess(grid.t)
-        X = quasi_static(inv, grid.t, X0, sweeps=1)     # the static deflection
+        X = quasi_static(inv, grid.t, X0, sweeps=1,      # the static deflection
+                         stride=QUASI_STATIC_STRIDE)
         deflection = float(np.abs(X[:, :inv.n] - X0[:, :inv.n]).max())
         limit = QUASI_STATIC_MAX_DEFLECTION * model.length
         if deflection > limit:     # decided before the second sweep: a skip costs less
             raise GuessNotUsed(f'quasi-static guess not used: it deflects the arm by '
                                f'{deflection:.3g} m, more than {limit:.3g} m '
                                f'({QUASI_STATIC_MAX_DEFLECTION:g} of its length)')
-        X = quasi_static(inv, grid.t, X, sweeps=QUASI_STATIC_SWEEPS - 1)
+        X = quasi_static(inv, grid.t, X, sweeps=QUASI_STATIC_SWEEPS - 1,
+                         stride=QUASI_STATIC_STRIDE)
         return X.ravel(), {'guess': 'quasi-static', 'sweeps': QUASI_STATIC_SWEEPS,
                            'deflection_m': deflection}
     if kind == 'coarse':
