@@ -571,13 +571,16 @@ def test_approx_bcs_with_a_given_horizon_need_no_zero_dynamics(monkeypatch, tmp_
 
 
 def test_cli_says_when_newton_stops_at_the_round_off_floor(tmp_path, capsys):
-    """ANCF N = 2 asked for tol 1e-12 (xtol 1e-11): the error estimate levels off at
-    ~1e-10, above xtol, and the summary says u_ffw is settled only to about that."""
-    rc = cli_main(['solve', 'ancf', '--elements', '2', '--tol', '1e-12',
+    """ANCF N = 2 asked for tol 1e-13 (xtol 1e-12): the error estimate levels off at
+    4.6-5.4e-11 (measured with OpenBLAS's Haswell, Sandybridge and Nehalem kernels),
+    above xtol, and the summary says u_ffw is settled only to about that. (At tol 1e-12
+    the floor and xtol are too close: with the Sandybridge kernels the estimate reached
+    9.1e-12 < xtol.)"""
+    rc = cli_main(['solve', 'ancf', '--elements', '2', '--tol', '1e-13',
                    '--out', str(tmp_path / 'r.npz')])
     assert rc == 0
     line = next(ln for ln in capsys.readouterr().out.splitlines() if 'Newton:' in ln)
-    est = float(line.split('error estimate ')[1].split()[0])
+    est = float(line.split('error estimate ')[1].split()[0].rstrip(';'))
     assert 1e-11 < est < 1e-8
     assert 'round-off floor' in line
 
