@@ -32,10 +32,39 @@ from ..errors import ParameterError
 
 def unit_vector(name: str, value) -> np.ndarray:
     """A non-zero finite 2-vector scaled to length 1 (e.g. the direction of gravity)."""
-    v = np.asarray(value, dtype=float)
-    if v.shape != (2,) or not np.all(np.isfinite(v)) or np.linalg.norm(v) == 0:
-        raise ParameterError(f'{name} must be a non-zero finite 2-vector, got {value!r}')
+    try:
+        v = np.asarray(value)
+        ok = v.dtype.kind in 'iuf' and v.shape == (2,)
+    except (TypeError, ValueError):
+        ok = False
+    if ok:
+        v = v.astype(float)
+        ok = bool(np.all(np.isfinite(v))) and np.abs(v).max() > 0
+    if not ok:
+        raise ParameterError(f'{name} must be a non-zero finite 2-vector of real numbers, '
+                             f'got {value!r}')
+    v = v / np.abs(v).max()          # first to max 1: the norm of (1e200, 1e200) overflows
     return v / np.linalg.norm(v)
+
+
+def arm_number(name: str, value, table_name: str) -> float:
+    """Constructor argument ``name`` as a float in the range of the ``params.py``
+    parameter ``table_name`` (the range the CLI and the nodes take; a bool is no
+    number); ParameterError naming both otherwise."""
+    from .. import params as P
+
+    p = P.get(table_name)
+    alias = '' if name == table_name else f' ({table_name} in params.py)'
+    unit = f' {p.unit}' if p.unit else ''
+    try:
+        if isinstance(value, bool):
+            raise TypeError
+        v = float(value)
+        p.check(v)
+    except (TypeError, ValueError, ParameterError):
+        raise ParameterError(f'{name} must be a number {p.range_text()}{unit}{alias}, '
+                             f'got {value!r}') from None
+    return v
 
 
 @dataclass(frozen=True)
@@ -199,6 +228,19 @@ class MultibodyModel(ABC):
     @abstractmethod
     def equilibrium(self, z: np.ndarray) -> np.ndarray:
         """Rest configuration q_eq (n,) whose output is z (m,), with v = 0, u = 0."""
+
+    def output_value(self, z) -> np.ndarray:
+        """z as the model's m finite output values (m,) [rad]; ParameterError otherwise
+        (the rest states take one output value per output, not any array)."""
+        try:
+            a = np.atleast_1d(np.asarray(z))
+            ok = a.dtype.kind in 'iuf' and a.shape == (self.m,)
+        except (TypeError, ValueError):
+            ok = False
+        if not ok or not np.all(np.isfinite(a)):
+            raise ParameterError(f'the output z must be {self.m} finite value(s) [rad], '
+                                 f'got {z!r}')
+        return a.astype(float)
 
     def static_state(self, z) -> tuple[np.ndarray, np.ndarray]:
         """(q (n,), mu = [lam (nc), tau (m)]) at rest with output z: the equilibrium

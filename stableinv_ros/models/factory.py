@@ -8,6 +8,7 @@ parameter means the same thing everywhere. SI units inside; the only angle,
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 from .. import params as P
 from ..errors import ParameterError
@@ -15,13 +16,20 @@ from ..errors import ParameterError
 
 def gravity_direction(angle_deg: float) -> tuple:
     """Unit vector (cos a, sin a) of gravity in the plane of motion."""
-    a = math.radians(angle_deg)
+    a = math.radians(P.finite_number('gravity_angle_deg', angle_deg, 'deg'))
     return (math.cos(a), math.sin(a))
+
+
+def _check_mapping(values):
+    if not isinstance(values, Mapping):
+        raise ParameterError('the parameter values must be a dict of params.py names '
+                             f"(e.g. {{'model': 'ancf', 'elements': 4}}), got {values!r}")
 
 
 def model_params(values: dict, model: str | None = None) -> dict:
     """The validated physical parameters of ``model`` (default values['model']), with
     defaults for those not given. A key that is no ``params.py`` name is refused."""
+    _check_mapping(values)
     unknown = [k for k in values if k not in P.BY_NAME]
     if unknown:
         P.validate({unknown[0]: values[unknown[0]]})    # its message lists the known names
@@ -42,6 +50,7 @@ def make_model(values: dict, model: str | None = None):
     ``params.py`` name at all (a typo such as 'youngs_modulos') is refused. Raises
     ParameterError naming the parameter and its range.
     """
+    _check_mapping(values)
     name = model or values.get('model', P.get('model').default)
     v = model_params(values, name)
     g = dict(gravity=v['gravity'], gravity_direction=gravity_direction(v['gravity_angle_deg']))
@@ -64,6 +73,9 @@ def make_model(values: dict, model: str | None = None):
 
 def params_of(model) -> dict:
     """The ``params.py`` values that rebuild ``model`` with ``make_model`` (inverse of it)."""
+    from .base import MultibodyModel
+    if not isinstance(model, MultibodyModel):
+        raise ParameterError(f'model must be a model (AncfManipulator or TwoArm), got {model!r}')
     d = model.describe()
     gx, gy = d['gravity_direction']
     g = {'gravity': d['gravity'], 'gravity_angle_deg': math.degrees(math.atan2(gy, gx))}

@@ -25,21 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ParameterError
-from .base import MultibodyModel, Sparsity, unit_vector
-
-
-def _positive(name, value, unit):
-    value = float(value)
-    if not np.isfinite(value) or value <= 0.0:
-        raise ParameterError(f'{name} must be a finite number > 0 {unit}, got {value!r}')
-    return value
-
-
-def _non_negative(name, value, unit):
-    value = float(value)
-    if not np.isfinite(value) or value < 0.0:
-        raise ParameterError(f'{name} must be a finite number >= 0 {unit}, got {value!r}')
-    return value
+from .base import MultibodyModel, Sparsity, arm_number, unit_vector
 
 
 class TwoArm(MultibodyModel):
@@ -55,16 +41,16 @@ class TwoArm(MultibodyModel):
 
     def __init__(self, L1=0.5, L2=0.5, m1=0.05, m2=0.05, k=0.5, d=2.5e-5, gravity=0.0,
                  gravity_direction=(0.0, -1.0)):
-        self.L1 = _positive('L1', L1, 'm')
-        self.L2 = _positive('L2', L2, 'm')
-        self.m1 = _positive('m1', m1, 'kg')
-        self.m2 = _positive('m2', m2, 'kg')
-        self.k = _positive('k', k, 'N m/rad')
-        self.d = _non_negative('d', d, 'N m s/rad')
+        self.L1 = arm_number('L1', L1, 'link1_length')
+        self.L2 = arm_number('L2', L2, 'link2_length')
+        self.m1 = arm_number('m1', m1, 'link1_mass')
+        self.m2 = arm_number('m2', m2, 'link2_mass')
+        self.k = arm_number('k', k, 'joint_stiffness')
+        self.d = arm_number('d', d, 'joint_damping')
         self.I1 = self.m1 * self.L1 ** 2 / 3.0
         self.I2 = self.m2 * self.L2 ** 2 / 3.0
         self.p = self.m2 * self.L1 * self.L2 / 2.0
-        self.gravity = _non_negative('gravity', gravity, 'm/s^2')
+        self.gravity = arm_number('gravity', gravity, 'gravity')
         self.gravity_direction = unit_vector('gravity_direction', gravity_direction)
         self._g = self.gravity * self.gravity_direction
         # lever arms of the weights: G(alpha) and G(alpha + beta) terms
@@ -75,6 +61,10 @@ class TwoArm(MultibodyModel):
         """A copy with some constructor parameters changed."""
         kw = dict(L1=self.L1, L2=self.L2, m1=self.m1, m2=self.m2, k=self.k, d=self.d,
                   gravity=self.gravity, gravity_direction=tuple(self.gravity_direction))
+        unknown = sorted(set(changes) - set(kw))
+        if unknown:
+            raise ParameterError(f'{unknown[0]!r} is no parameter of TwoArm; it takes '
+                                 f"{', '.join(kw)}")
         kw.update(changes)
         return TwoArm(**kw)
 
@@ -198,7 +188,7 @@ class TwoArm(MultibodyModel):
         F(beta) = (m2 L2 / 2) G(alpha + beta) - k beta = 0 with alpha = z - phi(beta),
         and the holding torque tau = -Q_alpha.
         """
-        z = float(np.atleast_1d(z)[0])
+        z = float(self.output_value(z)[0])
         if not self.gravity:
             return np.array([z, 0.0]), np.zeros(1)
         beta = 0.0

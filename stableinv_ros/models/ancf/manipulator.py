@@ -25,35 +25,13 @@ import math
 import numpy as np
 
 from ...errors import ParameterError
-from ..base import MultibodyModel, Sparsity, unit_vector
+from ..base import MultibodyModel, Sparsity, arm_number, unit_vector
 from . import element as el
 
 #: static solves per tip-angle range for the rest shapes under gravity (initial guesses)
 REST_SPLINE_NODES = 16
 #: Largest mesh accepted: dense per-point Jacobians of n = 6(N+1) are stored (K, n, n).
 MAX_ELEMENTS = 200
-
-
-def _number(name, value, unit, lo=None, lo_open=True, hi=None):
-    """Validate a finite float in (lo, hi] (or [lo, hi] when lo_open is False)."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f'{name} must be a number [{unit}], got {value!r}') from None
-    bad = not np.isfinite(v)
-    if lo is not None:
-        bad |= (v <= lo) if lo_open else (v < lo)
-    if hi is not None:
-        bad |= v > hi
-    if bad:
-        rng = []
-        if lo is not None:
-            rng.append(('> ' if lo_open else '>= ') + f'{lo:g}')
-        if hi is not None:
-            rng.append(f'<= {hi:g}')
-        raise ParameterError(f'{name} must be a finite number {" and ".join(rng)} {unit}, '
-                             f'got {value!r}')
-    return v
 
 
 def _angle_derivatives(x, y):
@@ -114,17 +92,19 @@ class AncfManipulator(MultibodyModel):
             raise ParameterError(f'elements must be an integer >= 1 and <= {MAX_ELEMENTS}, '
                                  f'got {elements!r}')
         self.N = int(elements)
-        self.length = _number('length', length, 'm', 0.0)
-        self.height = _number('height', height, 'm', 0.0)
-        self.thickness = _number('thickness', thickness, 'm', 0.0)
-        self.E = _number('E', E, 'Pa', 0.0)
-        self.rho = _number('rho', rho, 'kg/m^3', 0.0)
-        self.gravity = _number('gravity', gravity, 'm/s^2', 0.0, lo_open=False)
+        # the ranges of params.py (the CLI's and the nodes'): beyond them the element
+        # integrals overflow (length 1e300 gave an inf/nan mass matrix)
+        self.length = arm_number('length', length, 'length')
+        self.height = arm_number('height', height, 'height')
+        self.thickness = arm_number('thickness', thickness, 'thickness')
+        self.E = arm_number('E', E, 'youngs_modulus')
+        self.rho = arm_number('rho', rho, 'density')
+        self.gravity = arm_number('gravity', gravity, 'gravity')
         self.gravity_direction = unit_vector('gravity_direction', gravity_direction)
-        self.alpha_M = _number('alpha_M', alpha_M, '1/s', 0.0, lo_open=False)
-        self.beta_K = _number('beta_K', beta_K, 's', 0.0, lo_open=False)
-        self.tip_mass = _number('tip_mass', tip_mass, 'kg', 0.0, lo_open=False)
-        self.tip_inertia = _number('tip_inertia', tip_inertia, 'kg m^2', 0.0, lo_open=False)
+        self.alpha_M = arm_number('alpha_M', alpha_M, 'rayleigh_alpha')
+        self.beta_K = arm_number('beta_K', beta_K, 'rayleigh_beta')
+        self.tip_mass = arm_number('tip_mass', tip_mass, 'tip_mass')
+        self.tip_inertia = arm_number('tip_inertia', tip_inertia, 'tip_inertia')
         if self.height > self.length:
             raise ParameterError(f'height must be <= length ({self.length:g} m) for a beam '
                                  f'element, got {self.height!r} m')
@@ -157,6 +137,10 @@ class AncfManipulator(MultibodyModel):
                   thickness=self.thickness, E=self.E, rho=self.rho, gravity=self.gravity,
                   gravity_direction=tuple(self.gravity_direction), alpha_M=self.alpha_M,
                   beta_K=self.beta_K, tip_mass=self.tip_mass, tip_inertia=self.tip_inertia)
+        unknown = sorted(set(changes) - set(kw))
+        if unknown:
+            raise ParameterError(f'{unknown[0]!r} is no parameter of AncfManipulator; it takes '
+                                 f"{', '.join(kw)}")
         kw.update(changes)
         return AncfManipulator(**kw)
 
@@ -445,7 +429,7 @@ class AncfManipulator(MultibodyModel):
         static equilibrium Q + f_g + C^T lam + B tau = 0, c = 0, z(q) = z
         (``statics.static_equilibrium``), cached per angle.
         """
-        z = float(np.atleast_1d(z)[0])
+        z = float(self.output_value(z)[0])
         if self.gravity == 0.0:
             return self.straight(z), np.zeros(self.nc + self.m)
         key = round(z, 14)

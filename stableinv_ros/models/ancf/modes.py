@@ -90,6 +90,8 @@ def held_modes(model: AncfManipulator, angle=0.0, count=None):
 
 def first_of_kind(modes: Modes, kind, index=0):
     """Frequency [Hz] of the ``index``-th mode labelled ``kind``."""
+    if not isinstance(modes, Modes):
+        raise ParameterError(f'modes must be the Modes of held_modes or free_modes, got {modes!r}')
     index = whole_number('index', index, 0)
     f = [fr for fr, kd in zip(modes.frequencies_hz, modes.kinds) if kd == kind]
     if len(f) <= index:
