@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import csv
 import io
+import os
 import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -39,8 +40,21 @@ from .params import finite_number, whole_number
 _POLY7 = np.array([0.0, 0.0, 0.0, 0.0, 35.0, -84.0, 70.0, -20.0])
 
 
+#: times [s] within +-TIME_LIMIT (t0, tf, samples): beyond it double precision no longer
+#: resolves the grid's half steps (at t0 = 1e15 s adjacent knots were equal)
+TIME_LIMIT = 1e6
+#: shortest move, segment or sample spacing [s]: the derivatives of z_d scale as
+#: 1 / duration^order (a 1e-300 s move gave inf and NaN)
+MIN_DURATION = 1e-6
+#: derivatives above this order of the degree-7 pieces are zero (returned at once: an
+#: order of 1e8 ran the polynomial derivative loop for minutes)
+MAX_NONZERO_ORDER = 7
+
+
 def _poly7(tau, order):
     """The ``order``-th derivative of p(tau) at tau (K,) -> (K,), in units of 1/tau^order."""
+    if order > MAX_NONZERO_ORDER:
+        return np.zeros_like(tau)
     c = _POLY7.copy()
     for _ in range(order):
         c = c[1:] * np.arange(1, c.size)
@@ -49,6 +63,32 @@ def _poly7(tau, order):
 
 def _check_order(order) -> int:
     return whole_number('order', order, 0)
+
+
+def _times(t) -> np.ndarray:
+    """Evaluation times: a time or a 1-D array of them, finite [s] -> (K,) floats;
+    ParameterError naming t otherwise (a string was numpy's ValueError, NaN gave NaN,
+    a 2-D array was flattened)."""
+    a = np.atleast_1d(_real_samples('t', t, 's'))
+    if a.ndim != 1:
+        raise ParameterError(f't must be a time or a 1-D array of times [s], got shape '
+                             f'{a.shape}')
+    bad = np.flatnonzero(~np.isfinite(a))
+    if bad.size:
+        raise ParameterError(f't[{bad[0]}] must be finite, got {float(a[bad[0]])!r} s')
+    return a
+
+
+def _check_span(t0: float, tf: float, shortest: float, what: str) -> None:
+    """t0 and tf within +-TIME_LIMIT, the shortest move at least MIN_DURATION."""
+    for name, v in (('t0', t0), ('tf', tf)):
+        if not abs(v) <= TIME_LIMIT:
+            raise ParameterError(f'{name} = {v:g} s is outside [-{TIME_LIMIT:g}, '
+                                 f'{TIME_LIMIT:g}] s (double precision resolves the grid '
+                                 'only there)')
+    if not shortest >= MIN_DURATION:
+        raise ParameterError(f'{what} is {shortest:g} s, shorter than {MIN_DURATION:g} s '
+                             "(z_d's derivatives grow as 1 / duration^order)")
 
 
 @dataclass(frozen=True)
@@ -74,8 +114,11 @@ class RestToRest:
         object.__setattr__(self, 'tf', finite_number('tf', self.tf, 's'))
         if z0.shape != zf.shape:
             raise ParameterError('z_start and z_end must have the same length')
+        if z0.size == 0:
+            raise ParameterError('z_start and z_end need at least one output value')
         if not self.tf - self.t0 > 0.0:
             raise ParameterError(f'duration must be > 0 s, got {self.tf - self.t0!r} s')
+        _check_span(self.t0, self.tf, self.tf - self.t0, 'the duration')
 
     @classmethod
     def from_degrees(cls, z_start_deg=0.0, z_end_deg=30.0, duration=1.0, t0=0.0):
@@ -101,7 +144,9 @@ class RestToRest:
     def __call__(self, t, order: int = 0) -> np.ndarray:
         """The ``order``-th time derivative of z_d at times t (K,) -> (K, m)."""
         order = _check_order(order)
-        t = np.atleast_1d(np.asarray(t, dtype=float))
+        t = _times(t)
+        if order > MAX_NONZERO_ORDER:
+            return np.zeros((t.size, self.m))
         T = self.tf - self.t0
         tau = np.clip((t - self.t0) / T, 0.0, 1.0)
         inside = (t > self.t0) & (t < self.tf)
@@ -139,7 +184,7 @@ def _real_samples(name, value, unit) -> np.ndarray:
         a = np.asarray(value)
     except ValueError:          # a ragged list
         a = np.asarray(None)
-    if a.dtype.kind not in 'biuf':
+    if a.dtype.kind not in 'iuf':       # a bool is no number (True was taken as 1)
         # one line: an array's repr is many (a complex file's ran to 34 lines)
         shown = (f'{a.size} values of dtype {a.dtype}' if a.ndim and a.size > 3
                  else f'{value!r} ({a.dtype})')
@@ -227,8 +272,11 @@ class Waypoints(_SingleOutput):
                             ('t0', t0)):
             object.__setattr__(self, name, value)
         # move i starts after moves 0..i-1 and the dwells between them
-        object.__setattr__(self, 'starts',
-                           t0 + np.concatenate([[0.0], np.cumsum(T[:-1] + dwell)]))
+        with np.errstate(over='ignore', invalid='ignore'):   # a huge sum is refused below
+            object.__setattr__(self, 'starts',
+                               t0 + np.concatenate([[0.0], np.cumsum(T[:-1] + dwell)]))
+            tf = self.tf
+        _check_span(t0, tf, float(T.min()), 'the shortest segment')
 
     @classmethod
     def from_degrees(cls, waypoints_deg, segment_durations, dwell_times=None, t0=0.0):
@@ -252,7 +300,9 @@ class Waypoints(_SingleOutput):
     def __call__(self, t, order: int = 0) -> np.ndarray:
         """The ``order``-th time derivative of z_d at times t (K,) -> (K, 1)."""
         order = _check_order(order)
-        t = np.atleast_1d(np.asarray(t, dtype=float))
+        t = _times(t)
+        if order > MAX_NONZERO_ORDER:
+            return np.zeros((t.size, 1))
         T = self.segment_durations
         # the move that started last; before t0 move 0 (tau = 0), in a dwell the move
         # just ended (tau = 1)
@@ -320,6 +370,8 @@ def _check_samples(t, z):
         raise ParameterError(f't must be strictly increasing: sample {k} has '
                              f't = {float(t[k])!r} s <= t = {float(t[k - 1])!r} s of sample '
                              f'{k - 1}')
+    _check_span(float(t[0]), float(t[-1]), float(np.diff(t).min()),
+                'the closest spacing of the samples')
     bad = np.flatnonzero(~np.isfinite(z))
     if bad.size:
         k = bad[0]
@@ -443,6 +495,9 @@ class SampledTrajectory(_SingleOutput):
         ``.csv``: comma separated with a header row naming the columns ``t`` and either
         ``z_deg`` or ``z``; other columns are ignored.
         """
+        if not isinstance(path, (str, os.PathLike)):
+            raise ParameterError(f'the trajectory file must be a path (str or Path), got '
+                                 f'{path!r}')
         path = Path(path)
         suffix = path.suffix.lower()
         if suffix not in ('.npz', '.csv'):
@@ -480,7 +535,7 @@ class SampledTrajectory(_SingleOutput):
     def __call__(self, t, order: int = 0) -> np.ndarray:
         """The ``order``-th time derivative of z_d at times t (K,) -> (K, 1)."""
         order = _check_order(order)
-        t = np.atleast_1d(np.asarray(t, dtype=float))
+        t = _times(t)
         if order > _DEGREE:
             return np.zeros((t.size, 1))
         s = self.spline(np.clip(t, self.t0, self.tf), nu=order)
