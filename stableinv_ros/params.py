@@ -7,6 +7,7 @@ angles at this edge carry a ``_deg`` suffix.
 """
 from __future__ import annotations
 
+import inspect
 import math
 import numbers
 from dataclasses import dataclass
@@ -37,6 +38,24 @@ def whole_number(name: str, value, lo: int, hi: int | None = None) -> int:
         rng = f'>= {lo}' + ('' if hi is None else f' and <= {hi}')
         raise ParameterError(f'{name} must be an integer {rng}, got {value!r}')
     return int(value)
+
+
+def check_progress(progress) -> None:
+    """``progress``: None or a callable taking (stage: str, fraction: float), as the
+    long-running API functions call it; ParameterError otherwise (a callable of no
+    arguments failed only at its first call, inside the work)."""
+    if progress is None:
+        return
+    if not callable(progress):
+        raise ParameterError(f'progress must be a callable progress(stage, fraction) or None, '
+                             f'got {progress!r}')
+    try:
+        inspect.signature(progress).bind('setup', 0.0)
+    except TypeError:
+        raise ParameterError(f'progress must take two arguments (stage: str, fraction: '
+                             f'float), got {progress!r}') from None
+    except ValueError:      # no signature to read (some builtins): called as it is
+        pass
 
 
 @dataclass(frozen=True)

@@ -216,7 +216,7 @@ def test_a_problem_of_the_wrong_pieces_is_a_parameter_error():
                        (lambda: solve(Problem(TwoArm(), RestToRest([0.0, 0.0], [0.5, 0.5]))),
                         'z_d has 2 outputs, the model two_arm has 1'),
                        (lambda: solve(Problem(TwoArm(), Z_D, initial_guess='abc')),
-                        'initial_guess must be an array of 2891 numbers'),
+                        'initial_guess must be an array of 2891 real numbers'),
                        (lambda: solve(Problem(TwoArm(), Z_D, initial_guess=np.full(2891, np.nan))),
                         'initial_guess must be finite'),
                        (lambda: solve(Problem(TwoArm(), Z_D, progress=5)),
@@ -225,9 +225,13 @@ def test_a_problem_of_the_wrong_pieces_is_a_parameter_error():
                        (lambda: problem_from_params(None), 'the parameter values must be a dict'),
                        (lambda: trajectory_from_params({'trajectory': 'samples'}, 'abc'),
                         'samples must be a trajectory'),
-                       # 1e-300 s overflowed z_d's derivatives into a non-finite residual
+                       # 1e-300 s overflowed z_d's derivatives into a non-finite residual:
+                       # refused by the trajectory itself now, and a move shorter than two
+                       # steps by the solve
                        (lambda: solve(Problem(TwoArm(), RestToRest.from_degrees(0, 30, 1e-300))),
-                        'the motion lasts 1e-300 s, less than two steps of 0.01 s')):
+                        'the duration is 1e-300 s, shorter than 1e-06 s'),
+                       (lambda: solve(Problem(TwoArm(), RestToRest.from_degrees(0, 30, 1e-5))),
+                        'the motion lasts 1e-05 s, less than two steps of 0.01 s')):
         with pytest.raises(ParameterError, match=text):
             call()
 

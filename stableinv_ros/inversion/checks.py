@@ -99,8 +99,8 @@ def check_memory(problem: Problem, inv: InverseModel, grid: SimpsonGrid,
     mesh = f', {elements} elements' if elements is not None else ''
     auto = [name for name in ('pre', 'post') if getattr(problem, name) < 0]
     not_yet = (f', without the automatic {" and ".join(auto)}' if shortest and auto else '')
-    detail = (f'{grid.K} intervals of step {grid.h:g} s over T0..Tf = {grid.T0:.3f}..'
-              f'{grid.Tf:.3f} s{not_yet}, {inv.nx} unknowns a point{mesh}')
+    detail = (f'{grid.K:.4g} intervals of step {grid.h:g} s over T0..Tf = {grid.T0:.6g}..'
+              f'{grid.Tf:.6g} s{not_yet}, {inv.nx} unknowns a point{mesh}')
     advice = 'give a larger step, fewer elements, or a shorter duration or pre/post'
     refuse_beyond_free_memory('this request' + (' (at least)' if not_yet else ''), need,
                               detail, advice)

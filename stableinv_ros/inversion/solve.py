@@ -25,6 +25,7 @@ initial guess.
 """
 from __future__ import annotations
 
+import json
 import math
 import time
 from dataclasses import replace
@@ -45,7 +46,7 @@ from .checks import (INPUT_FLOOR, check_memory, check_rate_bound,  # noqa: F401
 from .collocation import Discretisation, SimpsonGrid
 from .guesses import (COARSE_ELEMENTS, GUESSES, GuessNotUsed, coarse_first,  # noqa: F401
                       initial_guess, quasi_static_first)
-from .inverse_model import InverseModel, check_model_and_output
+from .inverse_model import LEVELS, InverseModel, check_model_and_output
 from .newton import newton
 # the request and its parameter mapping, re-exported: solve.Problem, solve.problem_from_params
 from .problem import Problem, problem_from_params, trajectory_from_params  # noqa: F401
@@ -96,16 +97,47 @@ def _input_from_solution(inv: InverseModel, grid: SimpsonGrid, P: np.ndarray):
     return knot_derivatives(grid.t, np.unwrap(gamma, axis=0))
 
 
+#: meta keys the solver writes itself (``_attempt``, ``solve``): a Problem's own meta may
+#: not name them (it used to overwrite the solver's, e.g. meta={'pre': ...})
+SOLVER_META = ('model', 'trajectory', 'input_kind', 'solver', 'pre', 'post', 'T0', 'Tf',
+               'step', 'intervals', 'level', 'bc', 'bc_rows', 'zero_dynamics',
+               'zero_dynamics_end', 'unknowns', 'lu_nnz', 'newton', 'setup_time_s',
+               'continuation', 'condition_estimate', 'solve_time_s',
+               'midpoint_servo_error_deg', 'attempts', 'guesses_not_used')
+
+
 def _check_problem(problem):
-    """ParameterError unless ``problem`` is a Problem of a model and a desired output."""
+    """ParameterError unless ``problem`` is a Problem of a model and a desired output.
+    Its scalar settings are checked against the ranges of params.py (the CLI's and the
+    nodes') and set to the checked values: '0.5' given for pre is 0.5 from here on
+    (the check used to pass it and the solve to fail on the string)."""
     if not isinstance(problem, Problem):
         raise ParameterError(f'solve takes a Problem(model, z_d, ...), got {problem!r}')
     check_model_and_output(problem.model, problem.z_d)
-    if problem.progress is not None and not callable(problem.progress):
-        raise ParameterError(f'progress must be a callable progress(stage, fraction) or None, '
-                             f'got {problem.progress!r}')
+    for name in ('pre', 'post', 'step', 'bc', 'tol', 'max_iter', 'u_max'):
+        setattr(problem, name, P.get(name).check(getattr(problem, name)))
+    if not isinstance(problem.estimate_condition, (bool, np.bool_)):
+        raise ParameterError(f'estimate_condition must be True or False, got '
+                             f'{problem.estimate_condition!r}')
+    if problem.level is not None and problem.level not in LEVELS:
+        raise ParameterError(f"level must be None (the model's default) or one of "
+                             f"{', '.join(LEVELS)}, got {problem.level!r}")
+    if problem.bc == 'original' and (problem.select_start is not None
+                                     or problem.select_end is not None):
+        raise ParameterError("select_start and select_end choose the pinned states of "
+                             "bc='approx'; bc='original' takes the eigenspace rows instead")
+    P.check_progress(problem.progress)
     if not isinstance(problem.meta, dict):
         raise ParameterError(f'meta must be a dict, got {type(problem.meta).__name__}')
+    taken = sorted(k for k in problem.meta if k in SOLVER_META)
+    if taken:
+        raise ParameterError(f'meta key {taken[0]!r} is written by the solver; name your '
+                             f'entries otherwise (the solver writes {", ".join(SOLVER_META)})')
+    try:
+        json.dumps(problem.meta, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f'meta must be JSON-serialisable (it is saved with the '
+                             f'result): {exc}') from None
 
 
 def prepare(problem: Problem):
@@ -295,6 +327,13 @@ def _solve(problem: Problem) -> Result:
         raise MemoryLimitError(
             f'the solve ran out of memory ({str(exc) or "MemoryError"}): give a larger step, '
             'fewer elements, or a shorter duration or pre/post') from None
+    except np.linalg.LinAlgError as exc:
+        # a dense point system of the model singular to working precision (e.g. a link
+        # of 1e-300 m, whose mass matrix is 0): not a traceback from numpy
+        raise SingularInverseError(
+            f'the model is numerically singular for this request ({exc}): its mass matrix '
+            'or point equations cannot be solved; check the arm parameters (lengths, '
+            'masses, stiffness) for values far from a real arm') from None
 
 
 # The process settings of an attempt, setup and coarse guess included (runtime.py):
@@ -319,10 +358,12 @@ def _attempt(problem: Problem) -> Result:
     continuation = None
     if problem.initial_guess is not None:
         try:
+            if np.iscomplexobj(problem.initial_guess):
+                raise TypeError
             X0 = np.asarray(problem.initial_guess, dtype=float).ravel()
         except (TypeError, ValueError):
             kind = type(problem.initial_guess).__name__
-            raise ParameterError(f'initial_guess must be an array of {disc.size} numbers '
+            raise ParameterError(f'initial_guess must be an array of {disc.size} real numbers '
                                  f"(the grid's unknowns), got {kind}") from None
         if not np.all(np.isfinite(X0)):
             raise ParameterError('initial_guess must be finite')
