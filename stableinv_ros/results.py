@@ -38,10 +38,18 @@ def output_error(z, z_d):
     return np.where(np.abs(d) > np.pi, (d + np.pi) % (2.0 * np.pi) - np.pi, d)
 
 
+def as_path(path, what: str = 'path') -> Path:
+    """``path`` (a str or os.PathLike with a file name) as a Path; ParameterError naming
+    ``what`` otherwise (None was pathlib's TypeError, '' a ValueError about '.')."""
+    if not isinstance(path, (str, os.PathLike)) or not str(path) or not Path(path).name:
+        raise ParameterError(f'{what} must be a file path (str or Path), got {path!r}')
+    return Path(path)
+
+
 def npz_path(path) -> Path:
     """``path`` with ``.npz`` appended where it has another suffix (numpy's savez does
     so itself: this is the name of the file it writes)."""
-    path = Path(path)
+    path = as_path(path, 'the result file')
     return path if path.suffix == '.npz' else path.with_name(path.name + '.npz')
 
 
@@ -161,12 +169,18 @@ class Result:
     def __post_init__(self):
         for k in CORE_KEYS:
             try:
+                if np.iscomplexobj(getattr(self, k)):   # numpy would drop the imaginary part
+                    raise TypeError
                 a = np.asarray(getattr(self, k), dtype=float)
             except (TypeError, ValueError):
-                raise ParameterError(f'Result.{k} must be an array of numbers') from None
+                raise ParameterError(f'Result.{k} must be an array of real numbers') from None
             setattr(self, k, a[:, None] if k != 't' and a.ndim == 1 else a)
         if self.t.ndim != 1:
             raise ParameterError(f'Result.t must have shape (K,), got {self.t.shape}')
+        if np.any(np.diff(self.t) < 0.0):
+            k = int(np.argmax(np.diff(self.t) < 0.0)) + 1
+            raise ParameterError(f'Result.t must not decrease: t[{k}] = {self.t[k]:g} s < '
+                                 f't[{k - 1}] = {self.t[k - 1]:g} s')
         if not isinstance(self.meta, dict) or not isinstance(self.extras, dict):
             raise ParameterError('Result.meta and Result.extras must be dicts')
         K = self.t.shape[0]
@@ -189,11 +203,25 @@ class Result:
         was."""
         path = npz_path(path)
         arrays = {k: getattr(self, k) for k in CORE_KEYS}
+        for k in CORE_KEYS:      # load_npz refuses such a file: none is written
+            if not np.all(np.isfinite(arrays[k])):
+                raise ParameterError(f'Result.{k} holds non-finite values: a result with '
+                                     'NaN or inf is not written')
         for k, val in self.extras.items():
+            if not isinstance(k, str) or not k:
+                raise ParameterError(f'extra array names must be non-empty strings, got {k!r}')
             if k in arrays or k == 'meta':
-                raise ValueError(f'extra array name {k!r} collides with a core key')
-            arrays[k] = np.asarray(val)
-        arrays['meta'] = np.array(json.dumps(_jsonable(self.meta)))
+                raise ParameterError(f'extra array name {k!r} collides with a core key')
+            a = np.asarray(val)
+            if a.dtype.kind not in 'biufcSU':
+                # an object array is written pickled, and load_npz reads no pickles
+                raise ParameterError(f'extra {k!r} must be an array of numbers or strings, '
+                                     f'got {type(val).__name__} ({a.dtype})')
+            arrays[k] = a
+        try:
+            arrays['meta'] = np.array(json.dumps(_jsonable(self.meta)))
+        except (TypeError, ValueError) as exc:
+            raise ParameterError(f'Result.meta must be JSON-serialisable: {exc}') from None
         if path.exists() and not path.is_file():
             raise ParameterError(f'cannot write {str(path)!r}: it exists and is not a file')
         try:
@@ -206,13 +234,17 @@ class Result:
     @classmethod
     def load_npz(cls, path) -> 'Result':
         """Read a result written by ``save_npz``; clear error for a bad file."""
-        path = Path(path)
+        path = as_path(path, 'the result file')
         if path.is_dir():
             raise ParameterError(f'input file {str(path)!r} is a directory, not a .npz result')
         if not path.is_file():
             raise ParameterError(f'input file {str(path)!r} does not exist')
         try:
-            with np.load(path, allow_pickle=False) as data:
+            data = np.load(path, allow_pickle=False)
+            if not isinstance(data, np.lib.npyio.NpzFile):     # a .npy file: one array
+                raise ParameterError(f'{path}: not a .npz result (a single array, as '
+                                     '.npy holds)')
+            with data:
                 missing = [k for k in CORE_KEYS if k not in data.files]
                 if missing:
                     raise ParameterError(f'{path}: not a stableinv result, missing keys {missing}')
@@ -236,7 +268,7 @@ class Result:
             if core[k].dtype.kind not in 'fiu':
                 raise ParameterError(f'{path}: array {k!r} holds {core[k].dtype} values, not '
                                      'real numbers')
-        for k in ('u', 'q', 'v', 'z', 'z_d'):
+        for k in CORE_KEYS:
             if not np.all(np.isfinite(core[k])):
                 raise ParameterError(f'{path}: array {k!r} holds non-finite values')
         return cls(**core, meta=meta, extras=arrays)
