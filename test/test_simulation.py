@@ -233,7 +233,7 @@ def test_bad_simulator_arguments():
         with pytest.raises(ParameterError, match=text):
             make()
     # input samples and results of the wrong kind (ValueError, IndexError before)
-    for make, text in ((lambda: InputSignal('abc', [0.0]), 'input samples must be numbers'),
+    for make, text in ((lambda: InputSignal('abc', [0.0]), 'input samples must be real numbers'),
                        (lambda: InputSignal([0.0], 1.0), r'u must have shape \(K,\) or \(K, m\)'),
                        (lambda: Result(t=np.zeros(3), u=np.zeros(2), q=np.zeros(3),
                                        v=np.zeros(3), z=np.zeros(3), z_d=np.zeros(3)),

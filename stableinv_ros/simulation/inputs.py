@@ -20,8 +20,23 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ParameterError
+from ..params import finite_number
 
 INTERPOLATIONS = ('simpson', 'linear', 'zoh')
+
+
+def _times(t) -> np.ndarray:
+    """Evaluation times (J,): real and finite (NaN read u = 0, silently); ParameterError
+    otherwise."""
+    try:
+        if np.iscomplexobj(t):
+            raise TypeError
+        a = np.atleast_1d(np.asarray(t, dtype=float))
+    except (TypeError, ValueError):
+        raise ParameterError(f't must be real times [s], got {t!r}') from None
+    if not np.all(np.isfinite(a)):
+        raise ParameterError('t must be finite times [s]')
+    return a
 
 
 def _fits_simpson(t):
@@ -42,10 +57,12 @@ class InputSignal:
 
     def __init__(self, t, u, interpolation='simpson'):
         try:
+            if np.iscomplexobj(t) or np.iscomplexobj(u):    # numpy drops the imaginary part
+                raise TypeError
             t = np.asarray(t, dtype=float).ravel()
             u = np.asarray(u, dtype=float)
         except (TypeError, ValueError):
-            raise ParameterError('input samples must be numbers: t (K,) [s] and u (K,) or '
+            raise ParameterError('input samples must be real numbers: t (K,) [s] and u (K,) or '
                                  '(K, m)') from None
         if u.ndim == 0 or u.ndim > 2:
             raise ParameterError(f'input samples u must have shape (K,) or (K, m), got '
@@ -114,7 +131,7 @@ class InputSignal:
     def __call__(self, t):
         """u(t), (J,) -> (J, m); zero outside [t0, t_last] (zoh: u_last held on its
         sample only, i.e. zero after t_last)."""
-        t = np.atleast_1d(np.asarray(t, dtype=float))
+        t = _times(t)
         out = np.zeros((t.size, self.m))
         inside = (t >= self.t0) & (t <= self.t_last)
         if not inside.any():
@@ -136,7 +153,7 @@ class InputSignal:
 
     def integral(self, t):
         """int_{t0}^t u ds, (J,) -> (J, m); constant after t_last, zero before t0."""
-        t = np.atleast_1d(np.asarray(t, dtype=float))
+        t = _times(t)
         s = np.clip(t, self.t0, self.t_last)
         if self.t.size == 1:
             return np.zeros((t.size, self.m))
@@ -146,5 +163,7 @@ class InputSignal:
     def derivative(self, t, dt=1e-7):
         """du/dt from the right by a forward difference (only for consistent initial
         accelerations at the start time)."""
-        t = np.atleast_1d(np.asarray(t, dtype=float))
+        t = _times(t)
+        if not finite_number('dt', dt, 's') > 0.0:
+            raise ParameterError(f'dt must be > 0 s, got {dt!r}')
         return (self(t + dt) - self(t)) / dt

@@ -68,15 +68,24 @@ from ..params import finite_number, whole_number
 from ..models.base import MultibodyModel
 from ..results import output_error
 
+#: largest Newton tolerance of a step (relative to 1 + max |q|)
+MAX_TOL = 1e-4
 #: systems up to this size use dense LU, larger ones sparse LU (SuperLU, COLAMD)
 DENSE_MAX = 400
 _getrf = scipy.linalg.lapack.dgetrf
 _getrs = scipy.linalg.lapack.dgetrs
 
 
+def _rho_inf(rho_inf) -> float:
+    r = finite_number('rho_inf', rho_inf)
+    if not 0.0 <= r <= 1.0:
+        raise ParameterError(f'rho_inf must be in [0, 1], got {rho_inf!r}')
+    return r
+
+
 def alpha_parameters(rho_inf):
     """(alpha_m, alpha_f, gamma, beta) of generalized-alpha for rho_inf in [0, 1]."""
-    r = float(rho_inf)
+    r = _rho_inf(rho_inf)
     am = (2.0 * r - 1.0) / (r + 1.0)
     af = r / (r + 1.0)
     gam = 0.5 + af - am
@@ -89,8 +98,16 @@ def spectral_radius(rho_inf, omega_h):
     Builds the amplification matrix of (x, v, v', a) column by column.
     """
     am, af, gam, beta = alpha_parameters(rho_inf)
+    try:
+        if np.iscomplexobj(omega_h):
+            raise TypeError
+        wh_all = np.atleast_1d(np.asarray(omega_h, dtype=float))
+    except (TypeError, ValueError):
+        raise ParameterError(f'omega_h must be real numbers, got {omega_h!r}') from None
+    if not (np.all(np.isfinite(wh_all)) and np.all(wh_all >= 0.0)):
+        raise ParameterError(f'omega_h must be finite and >= 0, got {omega_h!r}')
     out = []
-    for wh in np.atleast_1d(np.asarray(omega_h, dtype=float)):
+    for wh in wh_all:
         h, w2 = 1.0, wh * wh
         A = np.zeros((4, 4))
         for k in range(4):
@@ -160,13 +177,12 @@ class Simulator:
         if not MIN_STEP <= self.h <= 1.0:
             raise ParameterError(f'step must be a finite number >= {MIN_STEP:g} and <= 1 s, '
                                  f'got {step!r}')
-        r = finite_number('rho_inf', rho_inf)
-        if not 0.0 <= r <= 1.0:
-            raise ParameterError(f'rho_inf must be in [0, 1], got {rho_inf!r}')
+        r = _rho_inf(rho_inf)
         self.rho_inf = r
         self.am, self.af, self.gam, self.beta = alpha_parameters(r)
-        if not finite_number('tol', tol) > 0:
-            raise ParameterError(f'tol must be > 0, got {tol!r}')
+        if not 0.0 < finite_number('tol', tol) <= MAX_TOL:
+            # above it Newton "converges" on a wrong state or fails as if it diverged
+            raise ParameterError(f'tol must be > 0 and <= {MAX_TOL:g}, got {tol!r}')
         self.tol, self.max_iter = float(tol), whole_number('max_iter', max_iter, 1, 100)
         #: largest accepted contraction rate of the (modified) Newton increments
         self.max_rate = 0.25
@@ -547,6 +563,9 @@ class Simulator:
         """
         if not self._ready:
             raise SimulationError('call reset(q0) before advancing the simulator')
+        if not callable(drive):
+            raise ParameterError(f'drive must be a callable drive(t) -> Gamma_ref or tau, '
+                                 f'got {drive!r}')
         span = finite_number('t_next', t_next, 's') - self._t
         if span < -1e-12:
             raise ParameterError(f't_next must be >= the current time {self._t:.6g} s, '

@@ -13,6 +13,7 @@ import time
 import numpy as np
 
 from ..errors import ParameterError
+from ..params import check_progress, finite_number, whole_number
 from ..models.base import MultibodyModel
 from ..resources import refuse_beyond_free_memory
 from ..results import Result
@@ -44,18 +45,40 @@ def check_steps(model: MultibodyModel, steps: int, h: float, t0: float, t_end: f
                               'give a larger step, fewer elements or an earlier t_end')
 
 
-def _desired_output(z_d, m):
-    """z_d as a callable t (K,) -> (K, m): callable, (t, z) samples, or None."""
-    if z_d is None or callable(z_d):
+def _desired_output(z_d, m, t0):
+    """z_d as a callable t (K,) -> (K, m): callable (checked at t0), (t, z) samples (t
+    (K,) finite and increasing, z (K,) or (K, m) finite), or None; ParameterError naming
+    z_d otherwise."""
+    if z_d is None:
+        return z_d
+    if callable(z_d):
+        try:
+            z0 = np.asarray(z_d(np.array([t0])), dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ParameterError(f'z_d(t) failed at t0 = {t0:g} s: {exc}') from None
+        if z0.shape != (1, m) or not np.all(np.isfinite(z0)):
+            raise ParameterError(f'z_d(t) must return finite values of shape (K, {m}) for '
+                                 f'times (K,), got {z0!r} at t0 = {t0:g} s')
         return z_d
     try:
         tz, zz = z_d
+        if np.iscomplexobj(tz) or np.iscomplexobj(zz):
+            raise TypeError
+        tz = np.asarray(tz, dtype=float)
+        zz = np.asarray(zz, dtype=float)
     except (TypeError, ValueError):
-        raise ParameterError('z_d must be a callable or a pair (t (K,), z (K, m))') from None
-    tz = np.asarray(tz, dtype=float).ravel()
-    zz = np.asarray(zz, dtype=float).reshape(tz.size, -1)
+        raise ParameterError('z_d must be a callable or a pair (t (K,), z (K, m)) of real '
+                             'numbers') from None
+    if tz.ndim != 1 or tz.size < 1 or zz.shape[:1] != tz.shape or zz.ndim > 2:
+        raise ParameterError(f'z_d samples must be t (K,) and z (K,) or (K, {m}) with K >= 1, '
+                             f'got shapes {tz.shape} and {zz.shape}')
+    zz = zz.reshape(tz.size, -1)
     if zz.shape[1] != m:
         raise ParameterError(f'z_d has {zz.shape[1]} columns, the model has m = {m} outputs')
+    if not (np.all(np.isfinite(tz)) and np.all(np.isfinite(zz))):
+        raise ParameterError('z_d samples must be finite')
+    if np.any(np.diff(tz) <= 0.0):
+        raise ParameterError('z_d sample times must be strictly increasing')
 
     def f(t):   # linear between samples, held constant outside
         t = np.atleast_1d(t)
@@ -63,6 +86,9 @@ def _desired_output(z_d, m):
     return f
 
 
+#: the most beam shapes a Result stores, and the most points drawn along an element
+MAX_SHAPE_SAMPLES = 100_000
+MAX_POINTS_PER_ELEMENT = 1000
 #: ``progress`` is called this many times over a run (and at its end)
 PROGRESS_CALLS = 200
 
@@ -121,16 +147,25 @@ def simulate(model: MultibodyModel, t_u, u, t_end, interpolation='simpson', step
     'shapes' (S, P, 2) at 'shapes_t' (S,) (about ``shape_samples`` instants).
     Raises SimulationError on Newton failure or a non-finite state.
     """
+    if not isinstance(model, MultibodyModel):
+        raise ParameterError(f'model must be a MultibodyModel (e.g. AncfManipulator(...), '
+                             f'TwoArm()), got {model!r}')
     signal = InputSignal(t_u, u, interpolation)
     if signal.m != model.m:
         raise ParameterError(f'input has {signal.m} columns, the model has m = {model.m} inputs')
     t0 = signal.t0
-    t_end = float(t_end)
-    if not (np.isfinite(t_end) and t_end > t0):
+    t_end = finite_number('t_end', t_end, 's')
+    if not t_end > t0:
         raise ParameterError(f't_end must be > the first input time {t0:g} s, got {t_end!r}')
     if not isinstance(extrapolate, (bool, np.bool_)):
         raise ParameterError(f'extrapolate must be True or False, got {extrapolate!r}')
-    zfun = _desired_output(z_d, model.m)
+    # checked before the run, not after it (points_per_element = 1e7 asked for 45 GiB
+    # once the integration was done)
+    shape_samples = whole_number('shape_samples', shape_samples, 0, MAX_SHAPE_SAMPLES)
+    points_per_element = whole_number('points_per_element', points_per_element, 1,
+                                      MAX_POINTS_PER_ELEMENT)
+    check_progress(progress)
+    zfun = _desired_output(z_d, model.m, t0)
     if q0 is None:
         q0 = model.equilibrium(zfun(np.array([t0]))[0] if zfun else np.zeros(model.m))
 
