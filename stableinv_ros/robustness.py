@@ -28,12 +28,14 @@ inversion's pre-actuation) to the last time |z - z_d(tf)| exceeds SETTLE_BAND_DE
 from __future__ import annotations
 
 import dataclasses
+import numbers
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .errors import ParameterError
+from .params import finite_number
 from .results import output_error
 
 METHODS = ('SI4', 'SI10', 'rigid', 'ZV', 'ZVD', 'EI')
@@ -78,10 +80,28 @@ def first_bending_mode(model):
     return f1, float(min(zeta, 0.99))
 
 
+def _check_trajectory(z_d):
+    from .trajectories import TRAJECTORIES
+    if not isinstance(z_d, TRAJECTORIES):
+        raise ParameterError(f'z_d must be a trajectory (RestToRest, Waypoints or '
+                             f'SampledTrajectory), got {z_d!r}')
+
+
+def _check_start(z_d, t_start) -> float:
+    """t_start: finite, at most the start of the motion (a command starts before it)."""
+    _check_trajectory(z_d)
+    t = finite_number('t_start', t_start, 's')
+    if t > z_d.t0:
+        raise ParameterError(f't_start must be <= the start of the motion, t0 = {z_d.t0:g} '
+                             f's, got {t_start!r}')
+    return t
+
+
 def stable_inversion(values: dict, elements: int, z_d) -> Feedforward:
     """u_ffw of the nominal arm with ``elements`` elements (``values``: params.py names)."""
     from .inversion.solve import problem_from_params, solve
 
+    _check_trajectory(z_d)
     v = {**values, 'elements': elements, 'model': 'ancf'}
     res = solve(problem_from_params(v, samples=z_d if v.get('trajectory') == 'samples'
                                     else None))
@@ -94,6 +114,7 @@ def rigid(z_d, t_start: float) -> Feedforward:
     """u = z_d' on [t_start, tf]: zero before t0."""
     from .models.rigid_beam import RigidBeamInverse
 
+    t_start = _check_start(z_d, t_start)
     t, u = RigidBeamInverse(z_d).samples(t_start, z_d.tf, step=INPUT_STEP)
     return Feedforward('rigid', t, u, float(z_d.tf))
 
@@ -101,10 +122,19 @@ def rigid(z_d, t_start: float) -> Feedforward:
 def shaped(z_d, t_start: float, shaper) -> Feedforward:
     """The rigid input through ``shaper``, evaluated exactly (``Shaper.apply_function``)."""
     from .models.rigid_beam import RigidBeamInverse
+    from .shaping import MAX_SAMPLES, Shaper
 
+    t_start = _check_start(z_d, t_start)
+    if not isinstance(shaper, Shaper):
+        raise ParameterError(f'shaper must be a Shaper (e.g. shaping.zv(f_hz)), got {shaper!r}')
     u_rigid = RigidBeamInverse(z_d)
     t_end = z_d.tf + shaper.duration
-    k = int(np.ceil((t_end - t_start) / INPUT_STEP))
+    k = (t_end - t_start) / INPUT_STEP
+    if k > MAX_SAMPLES:     # zv(1e-6 Hz) lasts 5e5 s: 5e8 samples, it hung
+        raise ParameterError(f'the shaped command would have {k:.3g} samples of {INPUT_STEP:g} '
+                             f's (the shaper lasts {shaper.duration:.4g} s), more than '
+                             f'{MAX_SAMPLES:.0e}: check the shaper frequency')
+    k = int(np.ceil(k))
     t = np.linspace(t_start, t_start + k * INPUT_STEP, k + 1)
     u = shaper.apply_function(u_rigid)(t)
     return Feedforward(shaper.name.upper(), t, np.asarray(u).reshape(t.size, -1), float(t_end),
@@ -237,6 +267,43 @@ class RobustnessStudy:
         return '\n'.join(lines)
 
 
+def _sequence(name, value) -> list:
+    """A list from a list, tuple or array (not a string, a scalar or None)."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, '__iter__'):
+        raise ParameterError(f'{name} must be a list, got {value!r}')
+    return list(value)
+
+
+def _numbers(name, value) -> list:
+    """A list of real numbers (a bool, a string or a complex number is none)."""
+    out = []
+    for v in _sequence(name, value):
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (numbers.Real, np.floating,
+                                                                 np.integer)):
+            raise ParameterError(f'{name} must be a list of real numbers, got {v!r} in it')
+        out.append(float(v))
+    return out
+
+
+def _trace_keys(value) -> set:
+    """keep_traces: None or pairs (sweep 'frequency' | 'payload', mismatch)."""
+    if value is None:
+        return set()
+    out = set()
+    for item in _sequence('keep_traces', value):
+        try:
+            sweep, mismatch = item
+        except (TypeError, ValueError):
+            raise ParameterError(f'keep_traces must hold (sweep, mismatch) pairs, got '
+                                 f'{item!r}') from None
+        if sweep not in ('frequency', 'payload') or isinstance(mismatch, bool) \
+                or not isinstance(mismatch, (numbers.Real, np.floating, np.integer)):
+            raise ParameterError(f"keep_traces pairs are ('frequency' or 'payload', a "
+                                 f'number), got {item!r}')
+        out.add((sweep, float(mismatch)))
+    return out
+
+
 def _plant(nominal: dict, plant_elements: int, **changes):
     from .models.factory import make_model
     return make_model({**nominal, 'model': 'ancf', 'elements': plant_elements, **changes})
@@ -264,8 +331,23 @@ def robustness_study(values: dict | None = None, ratios=FREQUENCY_RATIOS,
     from .simulation import simulate
 
     t_start_clock = time.perf_counter()
+    if values is not None and not isinstance(values, dict):
+        raise ParameterError(f'values must be a dict of params.py names or None, got {values!r}')
     values = dict(values or {})
+    if values.get('model', 'ancf') != 'ancf':
+        raise ParameterError(f"the robustness study is of the ANCF arm, got model "
+                             f"{values['model']!r}")
+    other = [k for k in P.ARM_PARAMS['two_arm'] if k in values
+             and k not in P.ARM_PARAMS['ancf']]
+    if other:
+        raise ParameterError(f'{other[0]!r} is a parameter of the two-link arm; the '
+                             'robustness study is of the ANCF arm')
     values['model'] = 'ancf'
+    methods = _sequence('methods', methods)
+    ratios = _numbers('ratios', ratios)
+    payload_changes = _numbers('payload_changes', payload_changes)
+    keep_traces = _trace_keys(keep_traces)
+    P.check_progress(progress)
     if not len(methods):
         raise ParameterError(f"methods must name at least one of {', '.join(METHODS)}")
     for m in methods:

@@ -178,8 +178,14 @@ class Shaper:
         step for p = ceil(duration / dt) samples, so the tail of the shaped
         command is not cut.
         """
-        t = np.asarray(t, dtype=float)
-        u = np.asarray(u, dtype=float)
+        try:
+            if np.iscomplexobj(t) or np.iscomplexobj(u):   # numpy drops the imaginary part
+                raise TypeError
+            t = np.asarray(t, dtype=float)
+            u = np.asarray(u, dtype=float)
+        except (TypeError, ValueError):
+            raise ParameterError('t and u must be real numbers: t (K,) [s], u (K,) or '
+                                 '(K, m)') from None
         if t.ndim != 1 or t.size < 2:
             raise ParameterError(f't must be a 1-D grid of at least 2 samples, got shape {t.shape}')
         if u.ndim not in (1, 2) or u.shape[0] != t.size:
@@ -192,12 +198,14 @@ class Shaper:
             raise ParameterError('t must be increasing with a uniform step')
         # the small allowance keeps a duration that is a multiple of dt from
         # adding a sample for rounding noise alone
-        p = int(np.ceil(self.duration / dt - 1e-9))
+        with np.errstate(over='ignore'):       # a float first: 1e308 s / dt is inf
+            p = self.duration / dt - 1e-9
         if t.size + p > MAX_SAMPLES:     # zv(1e-6 Hz) made 5e7 samples in 4.8 s
             raise ParameterError(f'the shaped input would have {t.size + p:.3g} samples (the '
                                  f'shaper lasts {self.duration:.4g} s at a step of {dt:.3g} s),'
                                  f' more than {MAX_SAMPLES:.0e}: check the shaper frequency '
                                  'or give a coarser grid')
+        p = int(np.ceil(p))
         t_out = np.concatenate([t, t[-1] + dt * np.arange(1, p + 1)])
         cols = u.reshape(t.size, -1)
         out = np.zeros((t_out.size, cols.shape[1]))
@@ -213,6 +221,8 @@ class Shaper:
         is called once per impulse, so an analytic ``f`` gives the shaped
         signal exactly (``f`` itself decides its values before its start).
         """
+        if not callable(f):
+            raise ParameterError(f'f must be a callable f(t) of an array of times, got {f!r}')
         amplitudes, times = self.amplitudes, self.times
 
         def shaped(t):

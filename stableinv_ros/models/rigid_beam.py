@@ -21,7 +21,11 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ParameterError
+from ..params import finite_number
 from ..trajectories import TRAJECTORIES, Trajectory
+
+#: samples of one rigid-input table at most (as ``shaping.MAX_SAMPLES``)
+MAX_SAMPLES = 10_000_000
 
 
 class RigidBeamInverse:
@@ -42,13 +46,17 @@ class RigidBeamInverse:
         """(t (K,), u (K, m)) on a uniform grid with an odd number of points, so that
         the 'simpson' interpolation of the simulator applies (error O(step^3))."""
         tr = self.trajectory
-        t_start = tr.t0 if t_start is None else float(t_start)
-        t_end = tr.tf if t_end is None else float(t_end)
-        if not (np.isfinite(step) and step > 0):
+        t_start = tr.t0 if t_start is None else finite_number('t_start', t_start, 's')
+        t_end = tr.tf if t_end is None else finite_number('t_end', t_end, 's')
+        if not finite_number('step', step, 's') > 0:
             raise ParameterError(f'step must be > 0 s, got {step!r}')
         if not t_end > t_start:
             raise ParameterError(f't_end must be > t_start, got [{t_start}, {t_end}]')
-        k = int(np.ceil((t_end - t_start) / step))
+        k = (t_end - t_start) / step
+        if k > MAX_SAMPLES:      # t_start = -1e9 s asked numpy for 7 TiB
+            raise ParameterError(f'[{t_start:g}, {t_end:g}] s at a step of {step:g} s is '
+                                 f'{k:.3g} samples, more than {MAX_SAMPLES:.0e}')
+        k = int(np.ceil(k))
         k += k % 2                                   # even number of intervals
         t = np.linspace(t_start, t_end, k + 1)
         return t, self(t)
