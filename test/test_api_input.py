@@ -133,6 +133,10 @@ CASES = {
                                           r'^progress must be a callable'),
     'run(t, None) (TypeError)': (lambda: Simulator(TwoArm()).reset([0.0, 0.0]).run(0.01, None),
                                  r'^drive must be a callable'),
+    "restore('x') (unpack ValueError)": (
+        lambda: Simulator(TwoArm()).reset([0.0, 0.0]).restore('x'), r'^restore takes a state'),
+    "at_rest('x') (UFuncTypeError)": (lambda: Simulator(TwoArm()).reset([0.0, 0.0]).at_rest('x'),
+                                      r'^v_tol must be a number'),
     'u(NaN) (returned 0)': (lambda: InputSignal(T, U)(np.nan), r'^t must be finite'),
     'derivative(dt=0) (NaN)': (lambda: InputSignal(T, U).derivative(0.5, dt=0),
                                r'^dt must be > 0 s'),

@@ -301,8 +301,12 @@ class Simulator:
         """Go back to exactly a ``state()`` of this simulator, its Newton matrix included
         (e.g. to before a step that failed): the steps from there are the same steps.
         Returns self."""
-        t, H, h_prev, lam, gref, tau, matrix = state
-        if H.shape != (5, self.model.n):
+        try:
+            t, H, h_prev, lam, gref, tau, matrix = state
+            ok = isinstance(H, np.ndarray) and H.shape == (5, self.model.n)
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
             raise ParameterError('restore takes a state() of a simulator of the same model')
         self._t, self._H, self._h_prev = t, H.copy(), h_prev
         self._lam, self._gref, self._tau = lam.copy(), gref.copy(), tau.copy()
@@ -595,6 +599,7 @@ class Simulator:
         the round-off of its elastic forces; 1e-4 m/s^2 at the turning point of its
         first bending mode (omega^2 = 110 1/s^2) is an amplitude of 1e-6 m.
         """
+        v_tol, a_tol = finite_number('v_tol', v_tol, 'm/s'), finite_number('a_tol', a_tol, 'm/s^2')
         return bool(np.abs(self._H[1]).max(initial=0.0) <= v_tol
                     and np.abs(self._H[2]).max(initial=0.0) <= a_tol)
 
