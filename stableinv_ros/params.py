@@ -12,6 +12,8 @@ import math
 import numbers
 from dataclasses import dataclass
 
+import numpy as np
+
 from .errors import ParameterError
 
 
@@ -28,6 +30,23 @@ def finite_number(name: str, value, unit: str = '') -> float:
     if not math.isfinite(v):
         raise ParameterError(f'{name} must be finite{u}, got {value!r}')
     return v
+
+
+def real_array(name: str, value, unit: str = '') -> np.ndarray:
+    """``value`` as a float array; ParameterError naming ``name`` for strings, objects,
+    ragged lists, bools or complex numbers (numpy would drop an imaginary part with a
+    warning only, and take True as 1). The array check of the API functions."""
+    try:
+        a = np.asarray(value)
+    except ValueError:          # a ragged list
+        a = np.asarray(None)
+    if a.dtype.kind not in 'iuf':
+        # one line: an array's repr is many (a complex file's ran to 34 lines)
+        shown = (f'{a.size} values of dtype {a.dtype}' if a.ndim and a.size > 3
+                 else f'{value!r} ({a.dtype})')
+        u = f' [{unit}]' if unit else ''
+        raise ParameterError(f'{name} must be real numbers{u}, got {shown}')
+    return a.astype(float, copy=False)
 
 
 def whole_number(name: str, value, lo: int, hi: int | None = None) -> int:

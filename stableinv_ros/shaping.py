@@ -65,7 +65,7 @@ import numpy as np
 from scipy.optimize import root
 
 from .errors import ParameterError
-from .params import finite_number
+from .params import finite_number, real_array
 
 # Accepted residual of the EI defining conditions (they are O(1) quantities).
 _EI_TOL = 1e-12
@@ -178,14 +178,7 @@ class Shaper:
         step for p = ceil(duration / dt) samples, so the tail of the shaped
         command is not cut.
         """
-        try:
-            if np.iscomplexobj(t) or np.iscomplexobj(u):   # numpy drops the imaginary part
-                raise TypeError
-            t = np.asarray(t, dtype=float)
-            u = np.asarray(u, dtype=float)
-        except (TypeError, ValueError):
-            raise ParameterError('t and u must be real numbers: t (K,) [s], u (K,) or '
-                                 '(K, m)') from None
+        t, u = real_array('t', t, 's'), real_array('u', u)
         if t.ndim != 1 or t.size < 2:
             raise ParameterError(f't must be a 1-D grid of at least 2 samples, got shape {t.shape}')
         if u.ndim not in (1, 2) or u.shape[0] != t.size:

@@ -34,7 +34,7 @@ from typing import Union
 import numpy as np
 
 from .errors import ParameterError
-from .params import finite_number, whole_number
+from .params import finite_number, real_array, whole_number
 
 # Coefficients of p(tau) = sum c_k tau^k, k = 0..7.
 _POLY7 = np.array([0.0, 0.0, 0.0, 0.0, 35.0, -84.0, 70.0, -20.0])
@@ -178,18 +178,8 @@ def _vector(name, value, unit):
 
 
 def _real_samples(name, value, unit) -> np.ndarray:
-    """``value`` as a float array; ParameterError for strings, objects, ragged lists or
-    complex numbers (numpy would drop an imaginary part with a warning only)."""
-    try:
-        a = np.asarray(value)
-    except ValueError:          # a ragged list
-        a = np.asarray(None)
-    if a.dtype.kind not in 'iuf':       # a bool is no number (True was taken as 1)
-        # one line: an array's repr is many (a complex file's ran to 34 lines)
-        shown = (f'{a.size} values of dtype {a.dtype}' if a.ndim and a.size > 3
-                 else f'{value!r} ({a.dtype})')
-        raise ParameterError(f'{name} must be real numbers [{unit}], got {shown}')
-    return a.astype(float)
+    """``value`` as a float array (``params.real_array``)."""
+    return real_array(name, value, unit)
 
 
 def _check_length(name, v, n, why):

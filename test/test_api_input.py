@@ -151,7 +151,7 @@ CASES = {
         lambda: shaping.Shaper('x', [0.5, 0.5], [0.0, 1e308]).apply(T, np.ones(101)),
         r'the shaped input would have inf samples'),
     'a complex command (imaginary part dropped)': (
-        lambda: shaping.zv(1.0).apply(T, np.ones(101) + 1j), r'^t and u must be real'),
+        lambda: shaping.zv(1.0).apply(T, np.ones(101) + 1j), r'^u must be real numbers'),
     'apply_function(None) (TypeError at the call)': (
         lambda: shaping.zv(1.0).apply_function(None), r'^f must be a callable'),
     'a 1e-6 Hz ZV shaper (5e8 samples: it hung)': (

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ParameterError
-from ..params import finite_number
+from ..params import finite_number, real_array
 
 INTERPOLATIONS = ('simpson', 'linear', 'zoh')
 
@@ -28,12 +28,7 @@ INTERPOLATIONS = ('simpson', 'linear', 'zoh')
 def _times(t) -> np.ndarray:
     """Evaluation times (J,): real and finite (NaN read u = 0, silently); ParameterError
     otherwise."""
-    try:
-        if np.iscomplexobj(t):
-            raise TypeError
-        a = np.atleast_1d(np.asarray(t, dtype=float))
-    except (TypeError, ValueError):
-        raise ParameterError(f't must be real times [s], got {t!r}') from None
+    a = np.atleast_1d(real_array('t', t, 's'))
     if not np.all(np.isfinite(a)):
         raise ParameterError('t must be finite times [s]')
     return a

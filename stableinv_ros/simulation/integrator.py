@@ -64,7 +64,7 @@ import scipy.sparse
 import scipy.sparse.linalg
 
 from ..errors import ParameterError, SimulationError
-from ..params import finite_number, whole_number
+from ..params import finite_number, real_array, whole_number
 from ..models.base import MultibodyModel
 from ..results import output_error
 
@@ -98,12 +98,7 @@ def spectral_radius(rho_inf, omega_h):
     Builds the amplification matrix of (x, v, v', a) column by column.
     """
     am, af, gam, beta = alpha_parameters(rho_inf)
-    try:
-        if np.iscomplexobj(omega_h):
-            raise TypeError
-        wh_all = np.atleast_1d(np.asarray(omega_h, dtype=float))
-    except (TypeError, ValueError):
-        raise ParameterError(f'omega_h must be real numbers, got {omega_h!r}') from None
+    wh_all = np.atleast_1d(real_array('omega_h', omega_h))
     if not (np.all(np.isfinite(wh_all)) and np.all(wh_all >= 0.0)):
         raise ParameterError(f'omega_h must be finite and >= 0, got {omega_h!r}')
     out = []

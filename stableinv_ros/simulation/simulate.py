@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from ..errors import ParameterError
-from ..params import check_progress, finite_number, whole_number
+from ..params import check_progress, finite_number, real_array, whole_number
 from ..models.base import MultibodyModel
 from ..resources import refuse_beyond_free_memory
 from ..results import Result
@@ -62,13 +62,9 @@ def _desired_output(z_d, m, t0):
         return z_d
     try:
         tz, zz = z_d
-        if np.iscomplexobj(tz) or np.iscomplexobj(zz):
-            raise TypeError
-        tz = np.asarray(tz, dtype=float)
-        zz = np.asarray(zz, dtype=float)
     except (TypeError, ValueError):
-        raise ParameterError('z_d must be a callable or a pair (t (K,), z (K, m)) of real '
-                             'numbers') from None
+        raise ParameterError('z_d must be a callable or a pair (t (K,), z (K, m))') from None
+    tz, zz = real_array('z_d times', tz, 's'), real_array('z_d values', zz, 'rad')
     if tz.ndim != 1 or tz.size < 1 or zz.shape[:1] != tz.shape or zz.ndim > 2:
         raise ParameterError(f'z_d samples must be t (K,) and z (K,) or (K, {m}) with K >= 1, '
                              f'got shapes {tz.shape} and {zz.shape}')
