@@ -177,8 +177,10 @@ class Result:
             setattr(self, k, a[:, None] if k != 't' and a.ndim == 1 else a)
         if self.t.ndim != 1:
             raise ParameterError(f'Result.t must have shape (K,), got {self.t.shape}')
-        if np.any(np.diff(self.t) < 0.0):
-            k = int(np.argmax(np.diff(self.t) < 0.0)) + 1
+        with np.errstate(invalid='ignore'):     # inf - inf: not a decrease
+            down = np.diff(self.t) < 0.0
+        if np.any(down):
+            k = int(np.argmax(down)) + 1
             raise ParameterError(f'Result.t must not decrease: t[{k}] = {self.t[k]:g} s < '
                                  f't[{k - 1}] = {self.t[k - 1]:g} s')
         if not isinstance(self.meta, dict) or not isinstance(self.extras, dict):

@@ -102,6 +102,8 @@ def stable_inversion(values: dict, elements: int, z_d) -> Feedforward:
     from .inversion.solve import problem_from_params, solve
 
     _check_trajectory(z_d)
+    if not isinstance(values, dict):
+        raise ParameterError(f'values must be a dict of params.py names, got {values!r}')
     v = {**values, 'elements': elements, 'model': 'ancf'}
     res = solve(problem_from_params(v, samples=z_d if v.get('trajectory') == 'samples'
                                     else None))

@@ -219,7 +219,7 @@ class Shaper:
         amplitudes, times = self.amplitudes, self.times
 
         def shaped(t):
-            t = np.asarray(t, dtype=float)
+            t = real_array('t', t, 's')
             return sum(a * np.asarray(f(t - ti), dtype=float) for a, ti in zip(amplitudes, times))
         return shaped
 

@@ -61,6 +61,9 @@ CASES = {
         lambda: solve(Problem(TwoArm(), ZD, meta={'pre': 'mine'})), r"^meta key 'pre'"),
     'meta not JSON (TypeError at save_npz)': (
         lambda: solve(Problem(TwoArm(), ZD, meta={'x': {1, 2}})), r'JSON-serialisable'),
+    'a bool initial guess (taken as numbers)': (
+        lambda: solve(Problem(TwoArm(), ZD, initial_guess=np.zeros(2891, bool))),
+        r'initial_guess must be an array of 2891 real numbers'),
     'a complex initial guess (imaginary part dropped)': (
         lambda: solve(Problem(TwoArm(), ZD, initial_guess=np.zeros(2891) + 1j)),
         r'initial_guess must be an array of 2891 real numbers'),
@@ -137,6 +140,12 @@ CASES = {
         lambda: Simulator(TwoArm()).reset([0.0, 0.0]).restore('x'), r'^restore takes a state'),
     "at_rest('x') (UFuncTypeError)": (lambda: Simulator(TwoArm()).reset([0.0, 0.0]).at_rest('x'),
                                       r'^v_tol must be a number'),
+    'a drive of the wrong size (matmul ValueError)': (
+        lambda: Simulator(TwoArm()).reset([0.0, 0.0]).run(0.01, lambda s: np.zeros(3)),
+        r'^drive\(t\) must return 1 finite number'),
+    'input samples 1e308 s apart (an inf integral)': (
+        lambda: InputSignal([-1e308, 0, 1e308], [1, 1, 1], 'linear'),
+        r'^input sample times must be within'),
     'u(NaN) (returned 0)': (lambda: InputSignal(T, U)(np.nan), r'^t must be finite'),
     'derivative(dt=0) (NaN)': (lambda: InputSignal(T, U).derivative(0.5, dt=0),
                                r'^dt must be > 0 s'),
@@ -154,6 +163,10 @@ CASES = {
         lambda: shaping.zv(1.0).apply(T, np.ones(101) + 1j), r'^u must be real numbers'),
     'apply_function(None) (TypeError at the call)': (
         lambda: shaping.zv(1.0).apply_function(None), r'^f must be a callable'),
+    "a shaped function at 'a' (float() ValueError)": (
+        lambda: shaping.zv(1.0).apply_function(np.sin)('a'), r'^t must be real numbers'),
+    'stable_inversion of values None (TypeError)': (
+        lambda: robustness.stable_inversion(None, 2, ZD), r'^values must be a dict'),
     'a 1e-6 Hz ZV shaper (5e8 samples: it hung)': (
         lambda: robustness.shaped(ZD, 0.0, shaping.zv(1e-6)),
         r'the shaped command would have 5e\+08 samples'),

@@ -358,9 +358,7 @@ def _attempt(problem: Problem) -> Result:
     continuation = None
     if problem.initial_guess is not None:
         try:
-            if np.iscomplexobj(problem.initial_guess):
-                raise TypeError
-            X0 = np.asarray(problem.initial_guess, dtype=float).ravel()
+            X0 = P.real_array('initial_guess', problem.initial_guess).ravel()
         except (TypeError, ValueError):
             kind = type(problem.initial_guess).__name__
             raise ParameterError(f'initial_guess must be an array of {disc.size} real numbers '

@@ -21,6 +21,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..params import finite_number, real_array
+from ..trajectories import TIME_LIMIT
 
 INTERPOLATIONS = ('simpson', 'linear', 'zoh')
 
@@ -73,6 +74,9 @@ class InputSignal:
             raise ParameterError('input samples must be finite')
         if t.size > 1 and not np.all(np.diff(t) > 0):
             raise ParameterError('input sample times must be strictly increasing')
+        if np.abs(t).max() > TIME_LIMIT:    # 1e308 s overflowed the integral to inf
+            raise ParameterError(f'input sample times must be within +-{TIME_LIMIT:g} s, '
+                                 f'got {t[np.argmax(np.abs(t))]:g} s')
         if interpolation == 'simpson' and not _fits_simpson(t):
             interpolation = 'linear'
         if interpolation == 'linear' and t.size < 2:

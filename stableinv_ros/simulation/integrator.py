@@ -518,8 +518,16 @@ class Simulator:
     def _step(self, h, t1, drive, depth=0):
         """One step of size h to t1 (recursively halved on failure, 6 levels)."""
         d = drive(t1)
-        if not (isinstance(d, np.ndarray) and d.ndim == 1 and d.dtype == float):
-            d = np.atleast_1d(np.asarray(d, dtype=float))
+        if not (isinstance(d, np.ndarray) and d.ndim == 1 and d.dtype == float
+                and d.size == self.model.m):
+            try:
+                d = np.atleast_1d(np.asarray(d, dtype=float))
+            except (TypeError, ValueError):
+                d = None
+            if d is None or d.shape != (self.model.m,) or not np.all(np.isfinite(d)):
+                raise ParameterError(f'drive(t) must return {self.model.m} finite number(s) '
+                                     f'(Gamma_ref [rad] or tau [N m]), got {drive(t1)!r} at '
+                                     f't = {t1:g} s')
         gref1, tau1 = (d, self._tau) if self.velocity else (self._gref, d)
         # after a stale matrix failed, the next steps start with a fresh one (a run that
         # doubles while stale ones keep failing and halves when one works): a stiff
