@@ -138,14 +138,14 @@ def check_folder_writable(path, name: str = '--plot') -> Path:
     return path
 
 
-def _jsonable(obj):
+def jsonable(obj):
     """Convert numpy scalars/arrays inside ``obj`` for json.dumps."""
     if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
+        return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
+        return [jsonable(v) for v in obj]
     if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
+        return jsonable(obj.tolist())
     if isinstance(obj, np.generic):
         return obj.item()
     if isinstance(obj, float) and not np.isfinite(obj):
@@ -221,7 +221,7 @@ class Result:
                                      f'got {type(val).__name__} ({a.dtype})')
             arrays[k] = a
         try:
-            arrays['meta'] = np.array(json.dumps(_jsonable(self.meta)))
+            arrays['meta'] = np.array(json.dumps(jsonable(self.meta)))
         except (TypeError, ValueError) as exc:
             raise ParameterError(f'Result.meta must be JSON-serialisable: {exc}') from None
         if path.exists() and not path.is_file():

@@ -231,3 +231,14 @@ def test_keep_traces_none_means_no_traces():
     study = robustness.robustness_study(ratios=[1.0], payload_changes=[], plant_elements=2,
                                         t_after=0.1, methods=['rigid'], keep_traces=None)
     assert len(study.rows) == 1 and study.traces == {}
+
+
+def test_solver_meta_lists_every_key_the_solver_writes():
+    """solve.SOLVER_META (the keys a Problem's meta may not take) is every key a solve
+    writes itself: checked on a real result, so the list cannot fall behind _attempt;
+    the caller's own keys (numpy scalars too, as save_npz converts them) are kept."""
+    from stableinv_ros.inversion.solve import SOLVER_META
+    res = solve(Problem(TwoArm(), ZD, meta={'mine': np.int64(3)}))
+    written = set(res.meta) - {'mine'}
+    assert written <= set(SOLVER_META), written - set(SOLVER_META)
+    assert res.meta['mine'] == 3

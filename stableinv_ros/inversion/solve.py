@@ -37,7 +37,7 @@ from ..errors import (ActuatorLimitError, ConvergenceError, DivergenceError, Mem
                       ParameterError, SingularInverseError, SpuriousSolutionError,
                       UnresolvedZeroDynamicsError)
 from ..models.base import MultibodyModel
-from ..results import Result, output_error
+from ..results import Result, jsonable, output_error
 from .boundary import build_boundary_conditions
 from .spline import knot_derivatives
 from .runtime import keep_freed_memory, no_huge_pages, single_blas_thread
@@ -133,8 +133,8 @@ def _check_problem(problem):
     if taken:
         raise ParameterError(f'meta key {taken[0]!r} is written by the solver; name your '
                              f'entries otherwise (the solver writes {", ".join(SOLVER_META)})')
-    try:
-        json.dumps(problem.meta, allow_nan=False)
+    try:        # as save_npz writes it (numpy scalars and arrays converted)
+        json.dumps(jsonable(problem.meta))
     except (TypeError, ValueError) as exc:
         raise ParameterError(f'meta must be JSON-serialisable (it is saved with the '
                              f'result): {exc}') from None

@@ -53,11 +53,8 @@ class InputSignal:
 
     def __init__(self, t, u, interpolation='simpson'):
         try:
-            if np.iscomplexobj(t) or np.iscomplexobj(u):    # numpy drops the imaginary part
-                raise TypeError
-            t = np.asarray(t, dtype=float).ravel()
-            u = np.asarray(u, dtype=float)
-        except (TypeError, ValueError):
+            t, u = real_array('t', t, 's').ravel(), real_array('u', u)
+        except ParameterError:
             raise ParameterError('input samples must be real numbers: t (K,) [s] and u (K,) or '
                                  '(K, m)') from None
         if u.ndim == 0 or u.ndim > 2:
