@@ -28,14 +28,13 @@ inversion's pre-actuation) to the last time |z - z_d(tf)| exceeds SETTLE_BAND_DE
 from __future__ import annotations
 
 import dataclasses
-import numbers
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .errors import ParameterError
-from .params import finite_number
+from .params import finite_number, real_array
 from .results import output_error
 
 METHODS = ('SI4', 'SI10', 'rigid', 'ZV', 'ZVD', 'EI')
@@ -277,14 +276,12 @@ def _sequence(name, value) -> list:
 
 
 def _numbers(name, value) -> list:
-    """A list of real numbers (a bool, a string or a complex number is none)."""
-    out = []
-    for v in _sequence(name, value):
-        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (numbers.Real, np.floating,
-                                                                 np.integer)):
-            raise ParameterError(f'{name} must be a list of real numbers, got {v!r} in it')
-        out.append(float(v))
-    return out
+    """A list of real numbers (``params.real_array``: a bool, a string or a complex
+    number is none)."""
+    a = real_array(name, _sequence(name, value))
+    if a.ndim != 1:
+        raise ParameterError(f'{name} must be a flat list of numbers, got shape {a.shape}')
+    return a.tolist()
 
 
 def _trace_keys(value) -> set:
@@ -298,11 +295,10 @@ def _trace_keys(value) -> set:
         except (TypeError, ValueError):
             raise ParameterError(f'keep_traces must hold (sweep, mismatch) pairs, got '
                                  f'{item!r}') from None
-        if sweep not in ('frequency', 'payload') or isinstance(mismatch, bool) \
-                or not isinstance(mismatch, (numbers.Real, np.floating, np.integer)):
+        if sweep not in ('frequency', 'payload'):
             raise ParameterError(f"keep_traces pairs are ('frequency' or 'payload', a "
                                  f'number), got {item!r}')
-        out.add((sweep, float(mismatch)))
+        out.add((sweep, finite_number('the mismatch of keep_traces', mismatch)))
     return out
 
 

@@ -174,9 +174,9 @@ CASES = {
                                  r'^methods must be a list'),
     "ratios=['1.0'] (isfinite TypeError)": (
         lambda: robustness.robustness_study(ratios=['1.0']),
-        r"^ratios must be a list of real numbers, got '1.0'"),
+        r"^ratios must be real numbers, got \['1.0'\]"),
     'ratios=[True] (ratio 1)': (lambda: robustness.robustness_study(ratios=[True]),
-                                r'^ratios must be a list of real numbers, got True'),
+                                r'^ratios must be real numbers, got \[True\] \(bool\)'),
     "keep_traces='abc' (TypeError after the design)": (
         lambda: robustness.robustness_study(keep_traces='abc'), r'^keep_traces must be a list'),
     "the two-link arm's parameters (ignored)": (
