@@ -28,18 +28,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ParameterError
+from .. import params as P
+from ..params import real_array
 
 
 def unit_vector(name: str, value) -> np.ndarray:
     """A non-zero finite 2-vector scaled to length 1 (e.g. the direction of gravity)."""
     try:
-        v = np.asarray(value)
-        ok = v.dtype.kind in 'iuf' and v.shape == (2,)
-    except (TypeError, ValueError):
+        v = real_array(name, value)
+        ok = v.shape == (2,) and bool(np.all(np.isfinite(v))) and np.abs(v).max() > 0
+    except ParameterError:
         ok = False
-    if ok:
-        v = v.astype(float)
-        ok = bool(np.all(np.isfinite(v))) and np.abs(v).max() > 0
     if not ok:
         raise ParameterError(f'{name} must be a non-zero finite 2-vector of real numbers, '
                              f'got {value!r}')
@@ -51,8 +50,6 @@ def arm_number(name: str, value, table_name: str) -> float:
     """Constructor argument ``name`` as a float in the range of the ``params.py``
     parameter ``table_name`` (the range the CLI and the nodes take; a bool is no
     number); ParameterError naming both otherwise."""
-    from .. import params as P
-
     p = P.get(table_name)
     alias = '' if name == table_name else f' ({table_name} in params.py)'
     unit = f' {p.unit}' if p.unit else ''
@@ -233,14 +230,23 @@ class MultibodyModel(ABC):
         """z as the model's m finite output values (m,) [rad]; ParameterError otherwise
         (the rest states take one output value per output, not any array)."""
         try:
-            a = np.atleast_1d(np.asarray(z))
-            ok = a.dtype.kind in 'iuf' and a.shape == (self.m,)
-        except (TypeError, ValueError):
+            a = np.atleast_1d(real_array('z', z, 'rad'))
+            ok = a.shape == (self.m,) and bool(np.all(np.isfinite(a)))
+        except ParameterError:
             ok = False
-        if not ok or not np.all(np.isfinite(a)):
+        if not ok:
             raise ParameterError(f'the output z must be {self.m} finite value(s) [rad], '
                                  f'got {z!r}')
-        return a.astype(float)
+        return a
+
+    def _replaced(self, current: dict, changes: dict):
+        """A model of this class from its constructor arguments ``current`` with
+        ``changes``; ParameterError naming an argument it does not take."""
+        unknown = sorted(set(changes) - set(current))
+        if unknown:
+            raise ParameterError(f'{unknown[0]!r} is no parameter of {type(self).__name__}; '
+                                 f"it takes {', '.join(current)}")
+        return type(self)(**{**current, **changes})
 
     def static_state(self, z) -> tuple[np.ndarray, np.ndarray]:
         """(q (n,), mu = [lam (nc), tau (m)]) at rest with output z: the equilibrium

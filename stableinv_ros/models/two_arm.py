@@ -61,12 +61,7 @@ class TwoArm(MultibodyModel):
         """A copy with some constructor parameters changed."""
         kw = dict(L1=self.L1, L2=self.L2, m1=self.m1, m2=self.m2, k=self.k, d=self.d,
                   gravity=self.gravity, gravity_direction=tuple(self.gravity_direction))
-        unknown = sorted(set(changes) - set(kw))
-        if unknown:
-            raise ParameterError(f'{unknown[0]!r} is no parameter of TwoArm; it takes '
-                                 f"{', '.join(kw)}")
-        kw.update(changes)
-        return TwoArm(**kw)
+        return self._replaced(kw, changes)
 
     def _weight(self, phi):
         """G(phi) = g . (-sin phi, cos phi) and dG/dphi, arrays like phi."""

@@ -137,12 +137,7 @@ class AncfManipulator(MultibodyModel):
                   thickness=self.thickness, E=self.E, rho=self.rho, gravity=self.gravity,
                   gravity_direction=tuple(self.gravity_direction), alpha_M=self.alpha_M,
                   beta_K=self.beta_K, tip_mass=self.tip_mass, tip_inertia=self.tip_inertia)
-        unknown = sorted(set(changes) - set(kw))
-        if unknown:
-            raise ParameterError(f'{unknown[0]!r} is no parameter of AncfManipulator; it takes '
-                                 f"{', '.join(kw)}")
-        kw.update(changes)
-        return AncfManipulator(**kw)
+        return self._replaced(kw, changes)
 
     # -- mesh helpers ----------------------------------------------------------
     @property
