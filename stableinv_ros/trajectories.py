@@ -69,7 +69,7 @@ def _times(t) -> np.ndarray:
     """Evaluation times: a time or a 1-D array of them, finite [s] -> (K,) floats;
     ParameterError naming t otherwise (a string was numpy's ValueError, NaN gave NaN,
     a 2-D array was flattened)."""
-    a = np.atleast_1d(_real_samples('t', t, 's'))
+    a = np.atleast_1d(real_array('t', t, 's'))
     if a.ndim != 1:
         raise ParameterError(f't must be a time or a 1-D array of times [s], got shape '
                              f'{a.shape}')
@@ -168,18 +168,13 @@ class RestToRest:
 # -- waypoints ------------------------------------------------------------------------
 def _vector(name, value, unit):
     """``value`` as a finite 1-D float array (n,); the error names the first bad entry."""
-    v = np.atleast_1d(_real_samples(name, value, unit))
+    v = np.atleast_1d(real_array(name, value, unit))
     if v.ndim != 1:
         raise ParameterError(f'{name} must be a 1-D list of values, got shape {v.shape}')
     bad = np.flatnonzero(~np.isfinite(v))
     if bad.size:
         raise ParameterError(f'{name}[{bad[0]}] must be finite, got {float(v[bad[0]])!r} {unit}')
     return v
-
-
-def _real_samples(name, value, unit) -> np.ndarray:
-    """``value`` as a float array (``params.real_array``)."""
-    return real_array(name, value, unit)
 
 
 def _check_length(name, v, n, why):
@@ -462,7 +457,7 @@ class SampledTrajectory(_SingleOutput):
     spline: 'scipy.interpolate.BSpline' = field(init=False, repr=False)
 
     def __post_init__(self):
-        t, z = _real_samples('t', self.t, 's'), _real_samples('z', self.z, 'rad')
+        t, z = real_array('t', self.t, 's'), real_array('z', self.z, 'rad')
         _check_samples(t, z)
         _check_at_rest(t, z)
         from scipy.interpolate import make_interp_spline   # only sampled motions need it
@@ -475,7 +470,7 @@ class SampledTrajectory(_SingleOutput):
     @classmethod
     def from_degrees(cls, t, z_deg):
         """User-facing constructor: t (K,) [s], z_deg (K,) [deg]."""
-        return cls(t, np.radians(_real_samples('z_deg', z_deg, 'deg')))
+        return cls(t, np.radians(real_array('z_deg', z_deg, 'deg')))
 
     @classmethod
     def from_file(cls, path):
