@@ -750,20 +750,33 @@ def test_quasi_static_guess_is_the_inertia_loaded_euler_bernoulli_beam():
 
 
 def test_coarser_meshes_start_from_the_quasi_static_guess_unless_it_deflects_too_far():
-    from stableinv_ros.inversion.guesses import QUASI_STATIC_MAX_DEFLECTION
+    from stableinv_ros.inversion.guesses import (QUASI_STATIC_MAX_DEFLECTION,
+                                                 QUASI_STATIC_SCALE_LIMIT)
     res = solve(Problem(model=AncfManipulator(elements=6), z_d=Z_D))
     c = res.meta['continuation']
     assert res.meta['attempts'] == ['quasi-static: converged']
     assert c['guess'] == 'quasi-static' and 0.02 < c['deflection_m'] < 0.05
-    # 0 -> 30 deg in 0.3 s deflects the quasi-static arm by 0.44 m: the rigid motion
-    # starts instead (from the quasi-static guess Newton diverges there), and the
-    # skipped guess is no attempt
+    assert 'scaled' not in c and c['sweeps'] == 2
+    # 0 -> 30 deg in 0.3 s deflects the quasi-static arm by 0.44 m, beyond the 5 %: the
+    # guess is the rigid motion plus the deflection scaled to 0.05 m (one sweep), and
+    # Newton converges from it to the rigid start's solution
     fast = solve(Problem(model=AncfManipulator(elements=4),
                          z_d=RestToRest.from_degrees(0, 30, 0.3)))
-    assert fast.meta['attempts'] == ['rigid: converged']
-    (note,) = fast.meta['guesses_not_used']
-    assert 'deflects the arm by 0.44' in note
-    assert f'more than {QUASI_STATIC_MAX_DEFLECTION * 1.0:g} m' in note
+    c = fast.meta['continuation']
+    assert fast.meta['attempts'] == ['quasi-static: converged']
+    assert 0.43 < c['deflection_m'] < 0.45 and c['sweeps'] == 1
+    assert c['scaled'] == pytest.approx(QUASI_STATIC_MAX_DEFLECTION / c['deflection_m'])
+    rigid = solve(Problem(model=AncfManipulator(elements=4),
+                          z_d=RestToRest.from_degrees(0, 30, 0.3), guess='rigid'))
+    assert np.abs(fast.u - rigid.u).max() <= 1e-9 * np.abs(rigid.u).max()
+    # beyond half the length (0.25 s: 0.64 m) the guess is not used, and the skipped
+    # guess is no attempt
+    faster = solve(Problem(model=AncfManipulator(elements=4),
+                           z_d=RestToRest.from_degrees(0, 30, 0.25)))
+    assert faster.meta['attempts'] == ['rigid: converged']
+    (note,) = faster.meta['guesses_not_used']
+    assert 'deflects the arm by 0.64' in note
+    assert f'more than {QUASI_STATIC_SCALE_LIMIT * 1.0:g} m' in note
     # the eigenspace conditions start there too (their rows come from the grid's modes,
     # no continuation from the approximated solution): N = 2 with one factorisation
     orig = solve(Problem(model=AncfManipulator(elements=2), z_d=Z_D, bc='original'))

@@ -37,13 +37,17 @@ COARSE_STEP_MAX = 0.02
 #: 'quasi-static': sweeps of the point equations from the rigid motion (one sweep: N = 6
 #: failed twice in a sweep of 8 motions, spurious and not converging; two: none)
 QUASI_STATIC_SWEEPS = 2
-#: ... and the largest static deflection (after the first sweep) it may add, as a
-#: fraction of the arm's length, before the rigid motion is used instead: beyond it the
-#: linearised deflection is no guide (0 -> 30 deg in 0.3 s: 0.44 m, and Newton
-#: diverges from the guess where it converges from the rigid motion; 0.05 s: 16 m).
-#: At 10 % some requests took more factorisations (0 -> 60 deg in 1 s, 0.080 m: 5
+#: ... and the largest static deflection (after the first sweep) it may add as it is, as
+#: a fraction of the arm's length: beyond it the linearised deflection overshoots (0 ->
+#: 30 deg in 0.3 s: 0.44 m, and Newton diverges from that guess) and is scaled down to
+#: this. At 10 % some requests took more factorisations (0 -> 60 deg in 1 s, 0.080 m: 5
 #: instead of 3); below 5 % none on N = 4 and 6 in the sweeps of README "Initial guess".
 QUASI_STATIC_MAX_DEFLECTION = 0.05
+#: ... a larger first-sweep deflection, up to this fraction of the length, is scaled down
+#: to QUASI_STATIC_MAX_DEFLECTION (the rigid motion plus that much of the deflection, no
+#: second sweep) instead of dropping the guess; beyond it the guess is not used (a
+#: hopeless 0 -> 30 deg in 0.05 s deflects it by 16 m: its one attempt is the rigid one)
+QUASI_STATIC_SCALE_LIMIT = 0.5
 #: ... solved at every QUASI_STATIC_STRIDE-th grid point, the correction splined between
 #: them. 2 = the nodes. Solved at a midpoint too, the point equations impose the servo
 #: row there, which the discretisation imposes at the nodes only (``collocation``): q
@@ -121,8 +125,9 @@ def initial_guess(problem: Problem, inv: InverseModel, grid: SimpsonGrid, info: 
 
     'rigid': the rest shape carried along z_d (the rigid motion; no simulation).
     'quasi-static': the rigid motion with ``quasi_static`` sweeps (deflection, reactions
-             and effort under its inertia loads); GuessNotUsed where the deflection
-             exceeds QUASI_STATIC_MAX_DEFLECTION of the arm's length.
+             and effort under its inertia loads); a first-sweep deflection beyond
+             QUASI_STATIC_MAX_DEFLECTION of the arm's length is scaled down to it (one
+             sweep); GuessNotUsed beyond QUASI_STATIC_SCALE_LIMIT of it.
     'paper': the paper's guess -- u_rigid = z_d' applied to the arm with E = 1.2e9 Pa
              in a forward simulation, its states sampled on the grid.
     'coarse': mesh continuation for ANCF meshes finer than COARSE_ELEMENTS: solve on
@@ -153,10 +158,20 @@ def initial_guess(problem: Problem, inv: InverseModel, grid: SimpsonGrid, info: 
                          stride=QUASI_STATIC_STRIDE)
         deflection = float(np.abs(X[:, :inv.n] - X0[:, :inv.n]).max())
         limit = QUASI_STATIC_MAX_DEFLECTION * model.length
-        if deflection > limit:     # decided before the second sweep: a skip costs less
+        if deflection > QUASI_STATIC_SCALE_LIMIT * model.length:
+            # decided before the second sweep: a skip costs less
             raise GuessNotUsed(f'quasi-static guess not used: it deflects the arm by '
-                               f'{deflection:.3g} m, more than {limit:.3g} m '
-                               f'({QUASI_STATIC_MAX_DEFLECTION:g} of its length)')
+                               f'{deflection:.3g} m, more than '
+                               f'{QUASI_STATIC_SCALE_LIMIT * model.length:.3g} m '
+                               f'({QUASI_STATIC_SCALE_LIMIT:g} of its length)')
+        if deflection > limit:
+            # the linearised deflection overshoots: the rigid motion plus the part of it
+            # within the limit (README "Initial guess": fewer factorisations than from
+            # the rigid motion; a second sweep from there made it worse)
+            scale = limit / deflection
+            X = X0 + scale * (X - X0)
+            return X.ravel(), {'guess': 'quasi-static', 'sweeps': 1,
+                               'deflection_m': deflection, 'scaled': scale}
         X = quasi_static(inv, grid.t, X, sweeps=QUASI_STATIC_SWEEPS - 1,
                          stride=QUASI_STATIC_STRIDE)
         return X.ravel(), {'guess': 'quasi-static', 'sweeps': QUASI_STATIC_SWEEPS,
