@@ -25,7 +25,7 @@ plant_node:
     substeps: 0             # integrator steps per plant step; 0 = automatic (one 1 ms step here)
     real_time_factor: 1.0   # 0 = as fast as possible
     lockstep: true          # wait for each step's command while a stream runs
-    lockstep_timeout: 1.0   # [s] wall time; a longer stall ends the lockstep
+    lockstep_timeout: 5.0   # [s] wall time; a longer stall ends the lockstep
     command_topic: ''       # '' = /velocity_controller/commands or /effort_controller/commands
     publish_period: 0.01    # /joint_states and ~/output [s]
     marker_period: 0.05     # ~/beam [s]

@@ -43,12 +43,13 @@ def diagnostics(t, **values):
                                                  for k, v in values.items()]}]})
 
 
-def write_run(path, n=200, flush_every=None, sent=False, plant=None, drop=()):
+def write_run(path, n=200, flush_every=None, sent=False, plant=None, drop=(), plant_extra=None):
     """A synthetic run: commands, z_d and z at 1 kHz, z = z_d + a known error.
 
     ``sent``: the player's samples_sent on /diagnostics at the end (True: n; False,
-    the default: no /diagnostics); ``plant``: the plant's stream_commands_received; ``drop``: sample indices
-    whose command and z_d are left out (lost samples).
+    the default: no /diagnostics); ``plant``: the plant's stream_commands_received;
+    ``plant_extra``: further plant counts (stream_commands_missing, ...); ``drop``:
+    sample indices whose command and z_d are left out (lost samples).
     """
     enc_f, enc_j = encoder(F64), encoder(JS)
     w = BagWriter(path, chunk_size=1 << 20, flush_period=1e9)
@@ -73,6 +74,7 @@ def write_run(path, n=200, flush_every=None, sent=False, plant=None, drop=()):
     counts = {} if sent is False else {'samples_sent': n if sent is True else sent}
     if plant is not None:
         counts['stream_commands_received'] = plant
+    counts.update(plant_extra or {})
     if counts:
         w.write('/diagnostics', diagnostics(t[-1], **counts), int(round(t[-1] * 1e9)) + 1)
     return w, t, zd, err
@@ -157,6 +159,10 @@ def test_metrics_of_a_known_run(tmp_path):
     ({'drop': (17, 18, 19)}, '3 of the 400 commands the player sent are missing'),
     ({'sent': False}, "the player's count of sent samples"),
     ({'plant': 398}, 'the plant received 398 of the 400 commands'),
+    ({'plant': 400, 'plant_extra': {'stream_commands_missing': 2}},
+     '2 samples of the stream never reached the plant'),
+    ({'plant': 400, 'plant_extra': {'stream_lockstep_timeouts': 1}},
+     'the plant waited in vain for a command 1 time(s)'),
 ])
 def test_a_run_with_holes_is_incomplete_and_has_no_figures(tmp_path, kwargs, why):
     import json

@@ -93,6 +93,38 @@ def test_schedule_holds_midpoint_samples(two_arm_result):
         StreamSchedule.build(long, rate=20000.0)     # 2e8 samples: refused, not built
 
 
+def test_command_labels_carry_the_sample_time_and_the_index_and_old_labels_still_read():
+    """'sample_time_ns:<ns>;sample:<k>/<n>': both fields, either alone, in any order;
+    the label of recordings made before the index (time only) reads as before; an
+    impossible index (k outside 0..n-1, not numbers) reads as none, not as a sample."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+    from stableinv_ros.recording.stream import (command_label, command_sample_index,
+                                                command_sample_time)
+
+    def _labelled(label):
+        m = Float64MultiArray(data=[0.0])
+        m.layout.dim = [MultiArrayDimension(label=label, size=1, stride=1)]
+        return m
+    assert command_label(1_500_000_000, 3, 10) == 'sample_time_ns:1500000000;sample:3/10'
+    assert command_label(None, 0, 1) == 'sample:0/1' and command_label(7) == 'sample_time_ns:7'
+    with pytest.raises(ValueError, match='outside 0..9'):
+        command_label(5, 10, 10)
+    both = _labelled(command_label(1_500_000_000, 3, 10))
+    assert command_sample_time(both) == 1_500_000_000 and command_sample_index(both) == (3, 10)
+    swapped = _labelled('sample:9/10;sample_time_ns:42')
+    assert command_sample_time(swapped) == 42 and command_sample_index(swapped) == (9, 10)
+    old = _labelled('sample_time_ns:1234000000')
+    assert command_sample_time(old) == 1_234_000_000 and command_sample_index(old) is None
+    unstamped = _labelled('sample:0/5')
+    assert command_sample_time(unstamped) is None and command_sample_index(unstamped) == (0, 5)
+    for bad in ('sample:5/5', 'sample:-1/5', 'sample:1/0', 'sample:a/5', 'sample:3',
+                'sample_time_ns:x', ''):
+        m = _labelled(bad)
+        assert command_sample_index(m) is None and command_sample_time(m) is None, bad
+    assert command_sample_time(Float64MultiArray(data=[1.0])) is None
+    assert command_sample_index(Float64MultiArray(data=[1.0])) is None
+
+
 def test_a_results_file_that_is_no_npz_is_refused_with_what_it_is(tmp_path):
     """A folder is 'a directory' (it was 'does not exist'); a text file is 'not a .npz
     archive' (numpy's own text advised allow_pickle=True)."""

@@ -441,15 +441,17 @@ def test_idle_plant_neither_integrates_nor_ticks_every_step(ros_context, spinner
     assert np.allclose(np.diff(ticks[n1:n1 + 20]), 0.001, atol=1e-9)
 
 
-def _two_arm_plant_and_publisher(ros_context, spinner):
-    """A two-link plant at real time and a matched publisher of its torque commands."""
+def _two_arm_plant_and_publisher(ros_context, spinner, **params):
+    """A two-link plant at real time (and ``params``) and a matched publisher of its
+    torque commands."""
     import rclpy
     from rclpy.parameter import Parameter
     from std_msgs.msg import Float64MultiArray
     from stableinv_ros.nodes.plant_node import PlantNode
     from stableinv_ros.nodes.solver_node import STREAM
     plant = PlantNode(context=ros_context, parameter_overrides=[
-        Parameter('model', value='two_arm'), Parameter('real_time_factor', value=1.0)])
+        Parameter('model', value='two_arm'), Parameter('real_time_factor', value=1.0),
+        *(Parameter(k, value=v) for k, v in params.items())])
     client = rclpy.create_node('command_client', context=ros_context)
     pub = client.create_publisher(Float64MultiArray, '/effort_controller/commands', STREAM)
     spinner(plant, client)
@@ -527,6 +529,51 @@ def test_stamped_commands_apply_in_sample_time_order_and_far_future_ones_are_ref
     assert plant._u[0] == 0.02
     assert wait_until(lambda: plant.t > t + 0.65, 5.0)
     assert plant._u[0] == 0.03 and not plant._queue
+
+
+def test_an_indexed_stream_resumes_after_a_stall_and_ends_at_its_last_sample(
+        ros_context, spinner):
+    """Samples 'sample:<k>/<n>' (what the player sends). A stall longer than
+    lockstep_timeout after sample 19 ends the lockstep (counted, warned); the rest of
+    the same stream resumes it and keeps its count (the count used to restart there:
+    'the plant received 1720 of the 1721 commands' in CI). The stream ends at its last
+    sample at once, not after another lockstep_timeout. A new stream (k = 0) starts a
+    new count, and a skipped index is counted missing."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+    from stableinv_ros.recording.stream import command_label
+    timeout = 0.6
+    plant, pub = _two_arm_plant_and_publisher(ros_context, spinner, lockstep=True,
+                                              lockstep_timeout=timeout)
+    h = plant.h
+
+    def send(ks, n, t0):
+        for k in ks:
+            m = Float64MultiArray(data=[1e-3])
+            m.layout.dim = [MultiArrayDimension(
+                label=command_label(int(round((t0 + k * h) * 1e9)), k, n), size=1, stride=1)]
+            pub.publish(m)
+
+    t0 = plant.t + 0.05
+    send(range(20), 40, t0)
+    assert wait_until(lambda: plant.stream_commands_received == 20 and plant._streaming, 5.0)
+    # the plant waits at sample 20 (sim time held), then runs on without it
+    assert wait_until(lambda: plant.stream_lockstep_timeouts == 1, 5.0)
+    assert not plant._streaming and plant.t > t0 + 19.5 * h
+    time.sleep(0.3)
+    send(range(20, 40), 40, t0)
+    assert wait_until(lambda: plant.stream_commands_received == 40, 5.0)
+    ended = time.monotonic()
+    assert wait_until(lambda: not plant._streaming, 5.0)
+    assert time.monotonic() - ended < 0.5 * timeout   # at the last sample, not on a timeout
+    assert (plant.stream_lockstep_timeouts, plant.stream_commands_missing) == (1, 0)
+    assert plant.commands_received == 40
+    # a new stream: a new count; index 2 never comes
+    t1 = plant.t + 0.05
+    send([0, 1, 3, 4], 5, t1)
+    assert wait_until(lambda: plant.commands_received == 44, 5.0)
+    assert wait_until(lambda: not plant._streaming, 5.0)
+    assert (plant.stream_commands_received, plant.stream_commands_missing,
+            plant.stream_lockstep_timeouts) == (4, 1, 0)
 
 
 def test_parameters_read_once_at_start_up_are_read_only(ros_context):

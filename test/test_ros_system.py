@@ -162,7 +162,7 @@ def test_a_run_inverts_one_arm_and_drives_another_and_the_recording_says_both(ro
                        plant_params={'joint_stiffness': 0.6}, offline=True,
                        cache_dir=str(tmp_path / 'cache'), log_dir=tmp_path / 'logs',
                        domain_id=int(ros_env['ROS_DOMAIN_ID']), settle=0.5, verbose=False)
-    assert rep['complete'], rep['incomplete_reasons']
+    assert rep['complete'], _why_incomplete(rep)
     assert rep['plant_arm']['joint_stiffness'] == 0.6
     assert rep['inverse_model_arm']['joint_stiffness'] == 0.5
     assert rep['arm_mismatch'] == {'joint_stiffness': (0.5, 0.6)}
@@ -172,6 +172,19 @@ def test_a_run_inverts_one_arm_and_drives_another_and_the_recording_says_both(ro
     assert rep['max_abs_error_deg'] > 0.1
     from stableinv_ros.recording.analysis import format_report
     assert 'differ in joint_stiffness (0.5 vs 0.6)' in format_report(rep)
+
+
+def _why_incomplete(rep) -> str:
+    """The reasons, what the client saw when it stopped, and the warnings of the nodes."""
+    from pathlib import Path
+    logs = []
+    for log in sorted(Path(rep['log_dir']).glob('*.log')):
+        lines = [ln for ln in log.read_text(errors='replace').splitlines()
+                 if 'WARN' in ln or 'ERROR' in ln or 'stream done' in ln]
+        logs += [f'{log.name}: {ln}' for ln in lines[-8:]]
+    return '\n'.join([*rep['incomplete_reasons'], f"counts: {rep.get('waited_for_counts')}",
+                      *logs])
+
 
 @pytest.mark.parametrize('lead, divider, executor', [(0, 1, 'events'),
                                                      (20, 5, 'single_threaded')])
@@ -191,7 +204,7 @@ def test_lockstep_and_lead_protocols_lose_nothing_and_match_offline(lead, divide
                        settle=0.5, verbose=False, lead=lead, clock_divider=divider,
                        node_params={'plant_node': {'executor': executor},
                                     'player_node': {'executor': executor}})
-    assert rep['complete'], rep['incomplete_reasons']
+    assert rep['complete'], _why_incomplete(rep)
     assert rep['samples_sent'] == rep['samples_recorded'] == rep['plant_commands_received']
     assert rep['closed_loop_vs_offline_max_deg'] < 0.05
     run = run_data(rep['output'])
@@ -277,7 +290,7 @@ def _ancf_pipeline_under_load(ros_env, tmp_path, priority):
                        cache_dir=str(tmp_path / 'cache'), log_dir=tmp_path / 'logs',
                        domain_id=int(ros_env['ROS_DOMAIN_ID']), settle=0.5, offline=True,
                        thread_priority=priority, verbose=False)
-    assert rep['complete'], rep['incomplete_reasons']
+    assert rep['complete'], _why_incomplete(rep)
     assert rep['samples_sent'] == rep['samples_recorded'] == rep['plant_commands_received'] \
         > 1000
     assert all(c == 0 for c in rep['exit_codes'].values()), rep['exit_codes']

@@ -14,8 +14,13 @@ actuated joint). Each command is held until the next (an ideal actuator, zero-or
 hold). A command stamped with its sample time (``layout.dim[0].label``
 'sample_time_ns:<ns>', the player's ``lead`` mode) is queued and takes effect at the
 step that starts at that time; in lockstep the plant then waits only while the
-command for the current step has not arrived. Non-finite or wrong-length commands are rejected with a warning and the
-last good command stays.
+command for the current step has not arrived. A command that says which sample of a
+stream it is ('sample:<k>/<n>' in the same label, ';'-separated; the player always
+does) lets the plant count the stream exactly: k = 0 begins one, a later k of the same
+stream resumes it (also after a stall that ended the lockstep), indices skipped are
+counted missing, and the lockstep ends at once after the last (k = n - 1).
+Non-finite or wrong-length commands are rejected with a warning and the last good
+command stays.
 
 Out: ``/clock`` (rosgraph_msgs/Clock, every ``step``; idle: every
 ``publish_period``), ``/joint_states`` (sensor_msgs/JointState: two-link alpha,
@@ -25,17 +30,23 @@ joint), ``~/beam`` (visualization_msgs/Marker
 LINE_STRIP of the arm's centreline in frame ``frame_id``), ``/diagnostics``
 (achieved real-time factor; ``commands_received`` since start and
 ``stream_commands_received`` since the current stream began, which a complete
-run matches to the player's ``samples_sent``; at least every second and at once
-when a lockstep stream ends), ``~/arm`` (std_msgs/String, latched: JSON of the
+run matches to the player's ``samples_sent``, ``stream_commands_missing`` and
+``stream_lockstep_timeouts``, which a complete run has at 0; at least every second
+and at once when a lockstep stream ends), ``~/arm`` (std_msgs/String, latched: JSON of the
 plant's own physical parameters, params.py names, so a recording says which arm
 was driven). Service ``~/reset`` (Trigger): back to rest at
 ``z0_deg`` with a zero command; time keeps running (ROS time never goes back).
 
 Stepping: ``real_time_factor`` 1.0 = real time; 0 = as fast as possible. In
 ``lockstep`` mode, while commands are arriving, each step waits (at most
-``lockstep_timeout`` s of wall time) for the command of that step, so a player
-that answers each ``/clock`` tick with one command (player_node with
-use_sim_time at rate = 1/``step``) is met exactly however busy the machine is.
+``lockstep_timeout`` s of wall time, default 5 s: longer than the 3 s in which
+Fast DDS sends again a sample its transport dropped) for the command of that step,
+so a player that answers each ``/clock`` tick with one command (player_node with
+use_sim_time at rate = 1/``step``) is met exactly however busy the machine is. A
+wait that runs out ends the lockstep (the plant runs on under the held command,
+warns, and counts it in ``stream_lockstep_timeouts``); the next command of the same
+stream resumes it. An indexed stream ends at its last sample, any other one when
+no command came for ``lockstep_timeout``.
 When a stream begins, the plant first holds time until the commands answering
 the ticks it published while running free have all arrived (20 ms of silence),
 so that every later command is the answer to the latest tick; pacing goes on from
@@ -84,7 +95,7 @@ from .. import params as P
 from ..errors import StableInvError
 from ..params import Param
 from ..models.factory import make_model
-from ..recording.stream import command_sample_time
+from ..recording.stream import command_sample_index, command_sample_time
 from ..recording.views import joint_view, shape_points
 from ..simulation import Simulator, default_step
 from ._main import EXECUTORS, chosen_executor, executor_param, run_node
@@ -98,6 +109,10 @@ LATE_LIMIT = 1e-3     # [s] wall time: later than this (or a step) restarts the 
 #: the commands follow, so a short burst of steps is harmless; only a longer stall
 #: restarts the pacing
 LATE_LIMIT_STAMPED = 0.05
+#: [s] default lockstep_timeout: longer than the 3 s heartbeat period of Fast DDS's
+#: reliable writers, after which a sample the transport dropped is sent again; a stream
+#: whose player says which sample is its last ends there at once, not after this wait
+LOCKSTEP_TIMEOUT = 5.0
 COMMAND_DEPTH = 100   # reliable KEEP_LAST queue of the command subscription
 STOP_SLICE = 0.1      # [s] longest wait for a command between two looks at the stop flag
 #: [s] a stamped command for a sample time further than this after the plant's time is
@@ -121,7 +136,7 @@ PARAMS = (
           help='simulated seconds per wall second; 0 = as fast as possible', group='plant'),
     Param('lockstep', bool, False, help='while commands arrive, wait for one each step',
           group='plant'),
-    Param('lockstep_timeout', float, 1.0, 's', 0.0, 60.0,
+    Param('lockstep_timeout', float, LOCKSTEP_TIMEOUT, 's', 0.0, 60.0,
           help='longest wall-time wait for a command in lockstep mode', group='plant'),
     Param('command_topic', str, '', help="'' = by input kind (velocity/effort controller)",
           group='plant'),
@@ -169,9 +184,14 @@ class PlantNode(Node):
         self._u = np.zeros(self.model.m)
         self.commands_received = 0
         self.stream_commands_received = 0   # since the current (or last) stream began
+        self.stream_commands_missing = 0    # indexed streams: samples that never came
+        self.stream_lockstep_timeouts = 0   # waits for a sample that ran out (lockstep broken)
         self.commands_rejected = 0
         self._streaming = False
         self._entering = False
+        self._seq_total = None     # indexed stream ('sample:<k>/<n>'): n, else None
+        self._seq_next = 0         # the index the next command of the stream should have
+        self._seq_end = False      # its last sample (k = n - 1) has come
         self._queue = []   # stamped commands (sample time [s], u), sorted by sample time
         self._latest_stamp = -np.inf        # newest stamped sample time of this stream [s]
         self._last_cmd_wall = time.monotonic()
@@ -240,6 +260,7 @@ class PlantNode(Node):
                          if u.shape != (self.model.m,) else f'non-finite values {list(msg.data)}')
             return
         stamp = command_sample_time(msg)
+        seq = command_sample_index(msg)
         with self._lock:
             if stamp is not None and stamp * 1e-9 > self._sim.t + STAMP_AHEAD_MAX:
                 self._reject(f'stamped for t = {stamp * 1e-9:.6g} s, more than '
@@ -255,10 +276,31 @@ class PlantNode(Node):
             if not self._streaming:
                 # unstamped commands answer ticks: hold until the backlog is answered
                 self._entering = stamp is None
+            if self._begins_stream(seq):
                 self.stream_commands_received = 0
+                self.stream_commands_missing = 0
+                self.stream_lockstep_timeouts = 0
+                self._seq_total, self._seq_next, self._seq_end = (
+                    seq[1] if seq else None), 0, False
+            if seq is not None:
+                k, n = seq
+                self.stream_commands_missing += max(0, k - self._seq_next)
+                self._seq_next = max(self._seq_next, k + 1)
+                self._seq_end = self._seq_end or k == n - 1
             self.stream_commands_received += 1
             self._streaming = True
         self._cmd_event.set()
+
+    def _begins_stream(self, seq) -> bool:
+        """Does a command with index ``seq`` ((k, n) or None) begin a new stream? An
+        indexed one does at k = 0, or when it is not the next of the stream known (a
+        stream whose start never came); a later sample of the same stream resumes it,
+        also after a stall that ended the lockstep, and keeps its counts. Without an
+        index, the first command after the end of a stream begins one."""
+        if seq is None:
+            return not self._streaming
+        k, n = seq
+        return k == 0 or not (self._seq_total == n and k >= self._seq_next)
 
     def _on_reset(self, request, response):
         with self._lock:
@@ -305,6 +347,32 @@ class PlantNode(Node):
         if k:
             self._u = self._queue[k - 1][1]
             del self._queue[:k]
+
+    def _take_queued(self):
+        """Take the commands already delivered. A plant kept off the CPU past the end
+        of its wait must not call a stream stalled whose next command waits in its queue."""
+        for _ in range(COMMAND_DEPTH):
+            seen = self.commands_received + self.commands_rejected
+            self._cmd_exec.spin_once(timeout_sec=0.0)
+            if self.commands_received + self.commands_rejected == seen:
+                return
+
+    def _end_stream(self, timed_out: bool):
+        """The lockstep of this stream ends: at its last sample, or (``timed_out``) when
+        the next one did not come within ``lockstep_timeout``. Then the plant runs on
+        under the held command; a later sample of the same stream resumes it."""
+        with self._lock:
+            self._streaming = False
+            self._latest_stamp = -np.inf
+            if timed_out:
+                self.stream_lockstep_timeouts += 1
+        if timed_out:
+            self.get_logger().warn(
+                f'no command for sample {self._seq_next} of {self._seq_total} within '
+                f'lockstep_timeout = {self.get_parameter("lockstep_timeout").value:g} s: '
+                f'running on without it at t = {self._sim.t:.4f} s (the lockstep of this '
+                'stream is broken)')
+        self._report()   # the stream's final count, at once
 
     def _idle_span(self) -> float:
         """Sim time between the ticks of an idle plant: publish_period in whole steps."""
@@ -362,19 +430,24 @@ class PlantNode(Node):
                     # step has not arrived, not a round trip per step
                     end = time.monotonic() + g('lockstep_timeout').value
                     while not self._stamped_due():
+                        if self._seq_end:      # its last sample is applied: it is over
+                            self._end_stream(timed_out=False)
+                            break
                         left = end - time.monotonic()
                         if left <= 0 or not self._wait_command(left):
+                            self._take_queued()
                             if not self._stamped_due():
-                                with self._lock:
-                                    self._streaming = False
-                                    self._latest_stamp = -np.inf
-                                self._report()
+                                self._end_stream(timed_out=self._seq_total is not None
+                                                 and not self._seq_end)
                             break
                         self._cmd_event.clear()
+                elif self._seq_end:
+                    # the serial lockstep's last command is in: this step is its last
+                    self._end_stream(timed_out=False)
                 elif not self._wait_command(g('lockstep_timeout').value):
-                    with self._lock:
-                        self._streaming = False
-                    self._report()   # the stream's final count, at once
+                    self._take_queued()
+                    if not self._cmd_event.is_set():
+                        self._end_stream(timed_out=self._seq_total is not None)
             now = time.monotonic()
             if rtf <= 0:
                 anchor_wall, anchor_sim = now, self._sim.t
@@ -483,6 +556,10 @@ class PlantNode(Node):
                      KeyValue(key='commands_received', value=str(self.commands_received)),
                      KeyValue(key='stream_commands_received',
                               value=str(self.stream_commands_received)),
+                     KeyValue(key='stream_commands_missing',
+                              value=str(self.stream_commands_missing)),
+                     KeyValue(key='stream_lockstep_timeouts',
+                              value=str(self.stream_lockstep_timeouts)),
                      KeyValue(key='streaming', value=str(self._streaming).lower()),
                      KeyValue(key='commands_rejected', value=str(self.commands_rejected))]
         msg = DiagnosticArray(status=[st])

@@ -18,8 +18,12 @@ sends the sample that is due at each tick (sample k at start + k / rate); withou
 it a wall timer at ``rate`` does. With ``lead`` > 0 (sim time) it sends every sample
 ``lead`` samples ahead of its time, each stamped with its sample time in
 ``layout.dim[0].label`` ('sample_time_ns:<ns>'); the plant queues them and applies
-each at its time, so the closed loop no longer waits a round trip per step. What each sample holds (midpoint of its hold
-interval, 1 kHz by default) is explained in ``stableinv_ros.recording.stream``.
+each at its time, so the closed loop no longer waits a round trip per step. Every
+command also says which sample of the stream it is ('sample:<k>/<n>' in the same
+label, ';'-separated): the plant counts the stream by it, tells a stream resumed after
+a stall from a new one, and ends its lockstep at the last sample. What each sample
+holds (midpoint of its hold interval, 1 kHz by default) is explained in
+``stableinv_ros.recording.stream``.
 ``thread_priority`` (default 0 = ordinary; opt-in): the node's threads, the
 middleware's included, in SCHED_FIFO (see ``stableinv_ros.nodes._rt``).
 """
@@ -43,7 +47,7 @@ from ..errors import ParameterError, StableInvError
 from ..params import Param
 from ..recording.convert import feedforward_from_msg, feedforward_from_npz, output_names
 from ..recording.stream import (RATE_MAX_HZ, RATE_MIN_HZ, StreamSchedule, period_stats,
-                                sample_time_label)
+                                command_label)
 from ._main import chosen_executor, executor_param, run_node
 from ._params import check_topic_name, declare
 from ._qos import LATCHED, STREAM
@@ -262,9 +266,11 @@ class PlayerNode(Node):
         """Publish sample k: the command and the desired output at its sample time."""
         t_ns = self._start_ns + int(round(s.times[k] * 1e9))
         cmd = Float64MultiArray(data=[float(x) for x in s.commands[k]])
-        if stamped:
-            cmd.layout.dim = [MultiArrayDimension(label=sample_time_label(t_ns),
-                                                  size=len(cmd.data), stride=len(cmd.data))]
+        # sample k of len(s) (the plant counts, resumes and ends its lockstep by it) and,
+        # sent ahead, the sample time it applies at
+        cmd.layout.dim = [MultiArrayDimension(
+            label=command_label(t_ns if stamped else None, k, len(s)),
+            size=len(cmd.data), stride=len(cmd.data))]
         self._cmd_pub.publish(cmd)
         self._send_wall.append(time.monotonic())
         zd = JointState(name=output_names(s.z_d.shape[1]), position=[float(x) for x in s.z_d[k]])

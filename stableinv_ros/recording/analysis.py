@@ -8,7 +8,9 @@ Which topic is which, found by type and name so that namespaces and remaps work:
   shapes     visualization_msgs/msg/Marker (plant, LINE_STRIP, stamped)
   feedforward trajectory_msgs/msg/JointTrajectory (solver, latched)
   samples_sent  the player's ``samples_sent`` value on /diagnostics (its last report)
-  plant count   the plant's ``stream_commands_received`` on /diagnostics (its last report)
+  plant count   the plant's ``stream_commands_received`` on /diagnostics (its last report),
+                with ``stream_commands_missing`` (samples of the stream that never came)
+                and ``stream_lockstep_timeouts`` (waits for one that ran out)
 
 Figures (angles in degrees): the error e = z - z_d is taken at the plant's output
 samples from the first streamed sample on, with z_d linearly interpolated between
@@ -19,8 +21,9 @@ Completeness (``completeness``): a figure computed from a run with holes is no
 result. A run is complete when the file has its summary (not truncated), the
 player's count of sent samples is in it and equals the commands and desired
 outputs recorded, the plant's own count of the stream's commands (where it
-reported one) equals it too, the plant output has no gap, and the recording
-reaches the end of the stream. Otherwise ``metrics`` sets ``complete`` False
+reported one) equals it too with none missing and no lockstep wait that ran out
+(the plant ran on without a command: not the lockstep run), the plant output has
+no gap, and the recording reaches the end of the stream. Otherwise ``metrics`` sets ``complete`` False
 with the reasons, and the report prints the reasons instead of the figures.
 """
 from __future__ import annotations
@@ -72,6 +75,8 @@ class RunData:
     feedforward: Feedforward | None = None
     samples_sent: int | None = None
     plant_commands: int | None = None
+    plant_missing: int | None = None     # the plant's stream_commands_missing
+    plant_timeouts: int | None = None    # the plant's stream_lockstep_timeouts
     samples_total: int | None = None    # the player's samples_total (its schedule)
     player_state: str | None = None     # the player's last reported state
     truncated: bool = False
@@ -136,7 +141,8 @@ def run_data(source) -> RunData:
                 latched[suffix] = json.loads(msg.data)
             except ValueError:
                 pass
-    counts = {'samples_sent': None, 'stream_commands_received': None, 'samples_total': None}
+    counts = {'samples_sent': None, 'stream_commands_received': None, 'samples_total': None,
+              'stream_commands_missing': None, 'stream_lockstep_timeouts': None}
     player_state = None
     for topic in _topics(rec, 'diagnostic_msgs/msg/DiagnosticArray'):
         for _, _, msg in rec.messages(topic):
@@ -153,6 +159,8 @@ def run_data(source) -> RunData:
                    z=_stack(z), t_zd=np.array(t_zd), z_d=_stack(zd), t_shape=np.array(t_shape),
                    shapes=shapes, feedforward=ff, samples_sent=counts['samples_sent'],
                    plant_commands=counts['stream_commands_received'],
+                   plant_missing=counts['stream_commands_missing'],
+                   plant_timeouts=counts['stream_lockstep_timeouts'],
                    samples_total=counts['samples_total'], player_state=player_state,
                    plant_arm=latched.get('/arm'), inverse_problem=latched.get('/problem'),
                    truncated=rec.truncated, truncation=rec.error, n_zd_recorded=len(t_zd),
@@ -206,6 +214,13 @@ def completeness(run: RunData) -> list[str]:
         if run.plant_commands is not None and run.plant_commands != sent:
             why.append(f'the plant received {run.plant_commands} of the {sent} commands the '
                        'player sent (stream_commands_received on its /diagnostics)')
+    if run.plant_missing:
+        why.append(f'{run.plant_missing} samples of the stream never reached the plant '
+                   '(stream_commands_missing on its /diagnostics)')
+    if run.plant_timeouts:
+        why.append(f'the plant waited in vain for a command {run.plant_timeouts} time(s) '
+                   '(longer than its lockstep_timeout) and ran on without it: the closed '
+                   'loop is not the lockstep run (stream_lockstep_timeouts on its /diagnostics)')
     if run.player_state is not None and run.player_state != 'done':
         why.append(f'the recording ends before the player reported its stream done (last '
                    f'report: {run.player_state}, {sent} of {run.samples_total} samples sent)')

@@ -97,26 +97,64 @@ def period_stats(times, period: float) -> dict:
             'jitter_max_ms': 1e3 * float(jit.max())}
 
 
-#: label prefix of a command's first layout dimension that carries its sample time
-#: (the player's ``lead`` mode): 'sample_time_ns:<ROS time of the sample in ns>'.
-#: ros2_control's forward_command_controller reads only ``data`` and ignores it.
+#: A command's first layout dimension carries, in its label, what the stream knows of it
+#: as ';'-separated fields: 'sample_time_ns:<ROS time of the sample in ns>' (the player's
+#: ``lead`` mode: applied at that time) and 'sample:<k>/<n>' (sample k of a stream of n,
+#: 0-based). ros2_control's forward_command_controller reads only ``data`` and ignores it.
+#: The index lets the plant tell a new stream (k = 0) from one resumed after a stall,
+#: count the samples that never came, and end its lockstep at the last sample (k = n - 1)
+#: at once instead of after ``lockstep_timeout``.
 SAMPLE_TIME_LABEL = 'sample_time_ns:'
+SAMPLE_INDEX_LABEL = 'sample:'
+
+
+def command_label(ns=None, index=None, total=None) -> str:
+    """The layout label of a command: its sample time [ns] and/or its index in a stream."""
+    fields = []
+    if ns is not None:
+        fields.append(f'{SAMPLE_TIME_LABEL}{int(ns)}')
+    if index is not None:
+        if not 0 <= int(index) < int(total):
+            raise ValueError(f'sample index {index} is outside 0..{int(total) - 1}')
+        fields.append(f'{SAMPLE_INDEX_LABEL}{int(index)}/{int(total)}')
+    return ';'.join(fields)
 
 
 def sample_time_label(ns: int) -> str:
     """The layout label that stamps a command with its sample time [ns]."""
-    return f'{SAMPLE_TIME_LABEL}{int(ns)}'
+    return command_label(ns)
+
+
+def _label_fields(msg) -> dict:
+    dims = getattr(getattr(msg, 'layout', None), 'dim', None) or ()
+    if not dims:
+        return {}
+    out = {}
+    for field in dims[0].label.split(';'):
+        key, sep, value = field.partition(':')
+        if sep:
+            out[key + sep] = value
+    return out
 
 
 def command_sample_time(msg):
     """The sample time [ns] a Float64MultiArray command carries, or None (unstamped)."""
-    dims = getattr(getattr(msg, 'layout', None), 'dim', None) or ()
-    if not dims:
-        return None
-    label = dims[0].label
-    if not label.startswith(SAMPLE_TIME_LABEL):
-        return None
+    value = _label_fields(msg).get(SAMPLE_TIME_LABEL)
     try:
-        return int(label[len(SAMPLE_TIME_LABEL):])
+        return None if value is None else int(value)
     except ValueError:
         return None
+
+
+def command_sample_index(msg):
+    """(k, n): the command is sample k of a stream of n; None when it does not say
+    (or says something impossible: n < 1, k outside 0..n-1)."""
+    value = _label_fields(msg).get(SAMPLE_INDEX_LABEL)
+    if value is None:
+        return None
+    k, sep, n = value.partition('/')
+    try:
+        k, n = int(k), int(n)
+    except ValueError:
+        return None
+    return (k, n) if sep and 0 <= k < n else None
