@@ -155,11 +155,24 @@ def test_metrics_of_a_known_run(tmp_path):
     assert rep['complete'] and rep['incomplete_reasons'] == []
 
 
+def test_samples_the_player_skipped_are_not_counted_lost(tmp_path):
+    """lead 0: a late tick makes the player skip samples (samples_skipped); the plant
+    sees the same gap in the indices. Nothing was lost: the run is complete."""
+    path = tmp_path / 'run.mcap'
+    w, *_ = write_run(path, n=400, sent=True, plant=400,
+                      plant_extra={'stream_commands_missing': 9, 'samples_skipped': 9})
+    w.close()
+    rep = metrics(run_data(path))
+    assert rep['complete'], rep['incomplete_reasons']
+
+
 @pytest.mark.parametrize('kwargs,why', [
     ({'drop': (17, 18, 19)}, '3 of the 400 commands the player sent are missing'),
     ({'sent': False}, "the player's count of sent samples"),
     ({'plant': 398}, 'the plant received 398 of the 400 commands'),
     ({'plant': 400, 'plant_extra': {'stream_commands_missing': 2}},
+     '2 samples of the stream never reached the plant'),
+    ({'plant': 400, 'plant_extra': {'stream_commands_missing': 5, 'samples_skipped': 3}},
      '2 samples of the stream never reached the plant'),
     ({'plant': 400, 'plant_extra': {'stream_lockstep_timeouts': 1}},
      'the plant waited in vain for a command 1 time(s)'),

@@ -98,8 +98,8 @@ def test_command_labels_carry_the_sample_time_and_the_index_and_old_labels_still
     the label of recordings made before the index (time only) reads as before; an
     impossible index (k outside 0..n-1, not numbers) reads as none, not as a sample."""
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-    from stableinv_ros.recording.stream import (command_label, command_sample_index,
-                                                command_sample_time)
+    from stableinv_ros.recording.stream import (command_ends_stream, command_label,
+                                                command_sample_index, command_sample_time)
 
     def _labelled(label):
         m = Float64MultiArray(data=[0.0])
@@ -121,6 +121,10 @@ def test_command_labels_carry_the_sample_time_and_the_index_and_old_labels_still
                 'sample_time_ns:x', ''):
         m = _labelled(bad)
         assert command_sample_index(m) is None and command_sample_time(m) is None, bad
+    end = _labelled(command_label(end=True))
+    assert end.layout.dim[0].label == 'stream:end' and command_ends_stream(end)
+    assert command_sample_index(end) is None and command_sample_time(end) is None
+    assert not command_ends_stream(both) and not command_ends_stream(Float64MultiArray())
     assert command_sample_time(Float64MultiArray(data=[1.0])) is None
     assert command_sample_index(Float64MultiArray(data=[1.0])) is None
 

@@ -555,7 +555,7 @@ def test_an_indexed_stream_resumes_after_a_stall_and_ends_at_its_last_sample(
 
     t0 = plant.t + 0.05
     send(range(20), 40, t0)
-    assert wait_until(lambda: plant.stream_commands_received == 20 and plant._streaming, 5.0)
+    assert wait_until(lambda: plant.stream_commands_received == 20, 5.0)
     # the plant waits at sample 20 (sim time held), then runs on without it
     assert wait_until(lambda: plant.stream_lockstep_timeouts == 1, 5.0)
     assert not plant._streaming and plant.t > t0 + 19.5 * h
@@ -574,6 +574,60 @@ def test_an_indexed_stream_resumes_after_a_stall_and_ends_at_its_last_sample(
     assert wait_until(lambda: not plant._streaming, 5.0)
     assert (plant.stream_commands_received, plant.stream_commands_missing,
             plant.stream_lockstep_timeouts) == (4, 1, 0)
+
+
+def test_the_serial_lockstep_of_an_indexed_stream_ends_at_its_last_sample(ros_context,
+                                                                          spinner):
+    """Unstamped commands 'sample:<k>/<n>' (lead 0): after the last one the plant ends its
+    lockstep at once; before, every stream ended by waiting out lockstep_timeout."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+    from stableinv_ros.recording.stream import command_label
+    timeout = 3.0
+    plant, pub = _two_arm_plant_and_publisher(ros_context, spinner, lockstep=True,
+                                              lockstep_timeout=timeout)
+    for k in range(10):
+        m = Float64MultiArray(data=[1e-3])
+        m.layout.dim = [MultiArrayDimension(label=command_label(None, k, 10), size=1,
+                                            stride=1)]
+        pub.publish(m)
+    assert wait_until(lambda: plant.stream_commands_received == 10, 5.0)
+    came = time.monotonic()
+    assert wait_until(lambda: not plant._streaming, 5.0)
+    assert time.monotonic() - came < 0.3 * timeout
+    assert (plant.stream_lockstep_timeouts, plant.stream_commands_missing) == (0, 0)
+
+
+def test_stop_mid_stream_ends_the_plants_lockstep_at_once_with_u_zero(ros_context, spinner,
+                                                                       tmp_path):
+    """The player's ~/stop sends u = 0 labelled 'stream:end': the lockstep plant stops
+    the arm and runs on at once, with no lockstep wait counted (before: it waited
+    lockstep_timeout for the next sample, holding the last command)."""
+    from rclpy.parameter import Parameter
+    from std_srvs.srv import Trigger
+    from stableinv_ros.nodes.plant_node import PlantNode
+    from stableinv_ros.nodes.player_node import PlayerNode
+    res = _solver(ros_context, tmp_path)
+    assert res.compute()[0]
+    path = res.last_result.save_npz(tmp_path / 'ff.npz')
+    res.destroy_node()
+    timeout = 3.0
+    plant = PlantNode(context=ros_context, parameter_overrides=[
+        Parameter('model', value='two_arm'), Parameter('lockstep', value=True),
+        Parameter('lockstep_timeout', value=timeout)])
+    player = PlayerNode(context=ros_context, parameter_overrides=[
+        Parameter('trajectory_file', value=str(path)), Parameter('use_sim_time', value=True),
+        Parameter('lead', value=20)])
+    spinner(plant, player)
+    assert wait_until(lambda: player._cmd_pub.get_subscription_count() >= 1, 10.0)
+    assert player.start()[0]
+    assert wait_until(lambda: plant.stream_commands_received > 300, 20.0)
+    player._on_stop(Trigger.Request(), Trigger.Response())
+    stopped = time.monotonic()
+    assert wait_until(lambda: not plant._streaming, 5.0)
+    assert time.monotonic() - stopped < 0.3 * timeout
+    assert plant._u.tolist() == [0.0] and not plant._queue
+    assert plant.stream_lockstep_timeouts == 0
+    assert plant.stream_commands_received == player.samples_sent   # the end is no sample
 
 
 def test_parameters_read_once_at_start_up_are_read_only(ros_context):

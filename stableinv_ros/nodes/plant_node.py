@@ -18,8 +18,10 @@ command for the current step has not arrived. A command that says which sample o
 stream it is ('sample:<k>/<n>' in the same label, ';'-separated; the player always
 does) lets the plant count the stream exactly: k = 0 begins one, a later k of the same
 stream resumes it (also after a stall that ended the lockstep), indices skipped are
-counted missing, and the lockstep ends at once after the last (k = n - 1).
-Non-finite or wrong-length commands are rejected with a warning and the last good
+counted missing, and the lockstep ends at once after the last (k = n - 1). A command
+labelled 'stream:end' (the player's ~/stop) is no sample: its u applies at once, what
+was sent ahead is dropped, and the lockstep ends. ``~/reset`` keeps a stamped stream
+stamped. Non-finite or wrong-length commands are rejected with a warning and the last good
 command stays.
 
 Out: ``/clock`` (rosgraph_msgs/Clock, every ``step``; idle: every
@@ -42,11 +44,12 @@ Stepping: ``real_time_factor`` 1.0 = real time; 0 = as fast as possible. In
 ``lockstep_timeout`` s of wall time, default 5 s: longer than the 3 s in which
 Fast DDS sends again a sample its transport dropped) for the command of that step,
 so a player that answers each ``/clock`` tick with one command (player_node with
-use_sim_time at rate = 1/``step``) is met exactly however busy the machine is. A
-wait that runs out ends the lockstep (the plant runs on under the held command,
-warns, and counts it in ``stream_lockstep_timeouts``); the next command of the same
-stream resumes it. An indexed stream ends at its last sample, any other one when
-no command came for ``lockstep_timeout``.
+use_sim_time at rate = 1/``step``) is met exactly however busy the machine is. In
+an indexed stream a wait that runs out ends the lockstep (the plant runs on under
+the held command, warns, and counts it in ``stream_lockstep_timeouts``); the next
+command of the same stream resumes it. An indexed stream ends at its last sample (or
+'stream:end'), any other one when no command came for ``lockstep_timeout``: that
+end is not counted, and the next command begins a new count.
 When a stream begins, the plant first holds time until the commands answering
 the ticks it published while running free have all arrived (20 ms of silence),
 so that every later command is the answer to the latest tick; pacing goes on from
@@ -95,7 +98,7 @@ from .. import params as P
 from ..errors import StableInvError
 from ..params import Param
 from ..models.factory import make_model
-from ..recording.stream import command_sample_index, command_sample_time
+from ..recording.stream import command_ends_stream, command_sample_index, command_sample_time
 from ..recording.views import joint_view, shape_points
 from ..simulation import Simulator, default_step
 from ._main import EXECUTORS, chosen_executor, executor_param, run_node
@@ -230,8 +233,7 @@ class PlantNode(Node):
         self._sim.reset(self.model.equilibrium(z0), None, t0)
         self._u = np.zeros(self.model.m)
         self._u_good = self._u      # the command of the last step that worked
-        self._queue.clear()
-        self._latest_stamp = -np.inf
+        self._queue.clear()    # _latest_stamp stays: a stamped stream goes on stamped
         self._next_pub = t0
         self._next_marker = t0
 
@@ -266,13 +268,17 @@ class PlantNode(Node):
                 self._reject(f'stamped for t = {stamp * 1e-9:.6g} s, more than '
                              f'{STAMP_AHEAD_MAX:g} s after the plant time {self._sim.t:.6g} s')
                 return
-            if stamp is None:
-                self._u = u
-            else:            # sent ahead (player lead): applied at its sample time
-                bisect.insort(self._queue, (stamp * 1e-9, u), key=lambda e: e[0])
-                self._latest_stamp = max(self._latest_stamp, stamp * 1e-9)
             self._last_cmd_wall = time.monotonic()
             self.commands_received += 1
+            if command_ends_stream(msg):
+                # the player stopped: this command now, nothing sent ahead applies, and
+                # the lockstep ends (no wait of lockstep_timeout); it is not a sample
+                self._u = u
+                self._queue.clear()
+                self._latest_stamp = -np.inf
+                self._seq_end = True
+                self._cmd_event.set()
+                return
             if not self._streaming:
                 # unstamped commands answer ticks: hold until the backlog is answered
                 self._entering = stamp is None
@@ -282,6 +288,14 @@ class PlantNode(Node):
                 self.stream_lockstep_timeouts = 0
                 self._seq_total, self._seq_next, self._seq_end = (
                     seq[1] if seq else None), 0, False
+                if seq is not None:   # what an earlier stream sent ahead is void
+                    self._queue.clear()
+                    self._latest_stamp = -np.inf
+            if stamp is None:
+                self._u = u
+            else:            # sent ahead (player lead): applied at its sample time
+                bisect.insort(self._queue, (stamp * 1e-9, u), key=lambda e: e[0])
+                self._latest_stamp = max(self._latest_stamp, stamp * 1e-9)
             if seq is not None:
                 k, n = seq
                 self.stream_commands_missing += max(0, k - self._seq_next)
@@ -296,9 +310,10 @@ class PlantNode(Node):
         indexed one does at k = 0, or when it is not the next of the stream known (a
         stream whose start never came); a later sample of the same stream resumes it,
         also after a stall that ended the lockstep, and keeps its counts. Without an
-        index, the first command after the end of a stream begins one."""
+        index, the first command after the end of a stream begins one, and so does
+        one that takes over from an indexed stream."""
         if seq is None:
-            return not self._streaming
+            return not self._streaming or self._seq_total is not None
         k, n = seq
         return k == 0 or not (self._seq_total == n and k >= self._seq_next)
 
@@ -435,6 +450,8 @@ class PlantNode(Node):
                             break
                         left = end - time.monotonic()
                         if left <= 0 or not self._wait_command(left):
+                            if self._stop.is_set() or not self.context.ok():
+                                break              # shutting down: no stall
                             self._take_queued()
                             if not self._stamped_due():
                                 self._end_stream(timed_out=self._seq_total is not None
@@ -444,7 +461,8 @@ class PlantNode(Node):
                 elif self._seq_end:
                     # the serial lockstep's last command is in: this step is its last
                     self._end_stream(timed_out=False)
-                elif not self._wait_command(g('lockstep_timeout').value):
+                elif (not self._wait_command(g('lockstep_timeout').value)
+                      and not self._stop.is_set() and self.context.ok()):
                     self._take_queued()
                     if not self._cmd_event.is_set():
                         self._end_stream(timed_out=self._seq_total is not None)

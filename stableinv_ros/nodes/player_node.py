@@ -6,7 +6,9 @@ Where the trajectory comes from (parameter ``trajectory_file``):
               ``/solver_node/feedforward``)
   *.npz       a Result written by ``stableinv solve``
   *.mcap      the (last) JointTrajectory feedforward in a recording
-Services: ``~/start`` (Trigger) streams from T0 (pre-actuation first), ``~/stop``.
+Services: ``~/start`` (Trigger) streams from T0 (pre-actuation first), ``~/stop`` (ends
+the stream with a command u = 0 labelled 'stream:end', which is no sample: the plant
+ends its lockstep there).
 Topics out: commands (std_msgs/Float64MultiArray) on ``command_topic`` ('' =
 ``/velocity_controller/commands`` for a velocity input, ``/effort_controller/commands``
 for a torque input), ``~/desired_output`` (sensor_msgs/JointState, name ``z_d``,
@@ -219,6 +221,14 @@ class PlayerNode(Node):
         with self._lock:
             was = self._armed
             self._armed = False
+            if was and self._start_ns is not None:
+                # u = 0 marked as the end: the plant stops the arm and ends its lockstep
+                # now, instead of waiting lockstep_timeout for a sample that never comes
+                end = Float64MultiArray(data=[0.0] * self._schedule.commands.shape[1])
+                end.layout.dim = [MultiArrayDimension(label=command_label(end=True),
+                                                      size=len(end.data),
+                                                      stride=len(end.data))]
+                self._cmd_pub.publish(end)
         response.success = True
         response.message = (f'stopped after {self.samples_sent} samples' if was
                             else 'not streaming')

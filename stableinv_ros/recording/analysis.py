@@ -9,8 +9,9 @@ Which topic is which, found by type and name so that namespaces and remaps work:
   feedforward trajectory_msgs/msg/JointTrajectory (solver, latched)
   samples_sent  the player's ``samples_sent`` value on /diagnostics (its last report)
   plant count   the plant's ``stream_commands_received`` on /diagnostics (its last report),
-                with ``stream_commands_missing`` (samples of the stream that never came)
-                and ``stream_lockstep_timeouts`` (waits for one that ran out)
+                with ``stream_commands_missing`` (indices of the stream that never came,
+                less the player's ``samples_skipped``: lost) and
+                ``stream_lockstep_timeouts`` (waits for one that ran out)
 
 Figures (angles in degrees): the error e = z - z_d is taken at the plant's output
 samples from the first streamed sample on, with z_d linearly interpolated between
@@ -36,7 +37,7 @@ import numpy as np
 from ..results import output_error
 from .convert import Feedforward, feedforward_from_msg
 from .reader import Recording, RecordingError, read_recording
-from .stream import command_sample_time
+from .stream import command_ends_stream, command_sample_time
 
 REPORT_KEYS = ('complete', 'incomplete_reasons', 'max_abs_error_deg', 'rms_error_deg',
                'residual_oscillation_deg', 'samples_sent', 'samples_recorded')
@@ -75,6 +76,7 @@ class RunData:
     feedforward: Feedforward | None = None
     samples_sent: int | None = None
     plant_commands: int | None = None
+    samples_skipped: int | None = None   # the player's samples_skipped (never sent)
     plant_missing: int | None = None     # the plant's stream_commands_missing
     plant_timeouts: int | None = None    # the plant's stream_lockstep_timeouts
     samples_total: int | None = None    # the player's samples_total (its schedule)
@@ -108,6 +110,8 @@ def run_data(source) -> RunData:
     t_cmd, u_cmd = [], []
     if cmd:
         for _, log_ns, msg in rec.messages(cmd):
+            if command_ends_stream(msg):       # the player's ~/stop: no sample
+                continue
             stamp = command_sample_time(msg)   # sent ahead (player lead): its own time
             t_cmd.append((log_ns if stamp is None else stamp) * 1e-9)
             u_cmd.append(list(msg.data))
@@ -142,6 +146,7 @@ def run_data(source) -> RunData:
             except ValueError:
                 pass
     counts = {'samples_sent': None, 'stream_commands_received': None, 'samples_total': None,
+              'samples_skipped': None,
               'stream_commands_missing': None, 'stream_lockstep_timeouts': None}
     player_state = None
     for topic in _topics(rec, 'diagnostic_msgs/msg/DiagnosticArray'):
@@ -160,6 +165,7 @@ def run_data(source) -> RunData:
                    shapes=shapes, feedforward=ff, samples_sent=counts['samples_sent'],
                    plant_commands=counts['stream_commands_received'],
                    plant_missing=counts['stream_commands_missing'],
+                   samples_skipped=counts['samples_skipped'],
                    plant_timeouts=counts['stream_lockstep_timeouts'],
                    samples_total=counts['samples_total'], player_state=player_state,
                    plant_arm=latched.get('/arm'), inverse_problem=latched.get('/problem'),
@@ -214,9 +220,13 @@ def completeness(run: RunData) -> list[str]:
         if run.plant_commands is not None and run.plant_commands != sent:
             why.append(f'the plant received {run.plant_commands} of the {sent} commands the '
                        'player sent (stream_commands_received on its /diagnostics)')
-    if run.plant_missing:
-        why.append(f'{run.plant_missing} samples of the stream never reached the plant '
-                   '(stream_commands_missing on its /diagnostics)')
+    # the plant sees a gap in the indices also where the player skipped a sample on
+    # purpose (a late tick, lead 0: its samples_skipped); only the rest was lost
+    lost = (run.plant_missing or 0) - (run.samples_skipped or 0)
+    if lost > 0:
+        why.append(f'{lost} samples of the stream never reached the plant '
+                   '(stream_commands_missing on its /diagnostics less the player\'s '
+                   'samples_skipped)')
     if run.plant_timeouts:
         why.append(f'the plant waited in vain for a command {run.plant_timeouts} time(s) '
                    '(longer than its lockstep_timeout) and ran on without it: the closed '

@@ -103,13 +103,18 @@ def period_stats(times, period: float) -> dict:
 #: 0-based). ros2_control's forward_command_controller reads only ``data`` and ignores it.
 #: The index lets the plant tell a new stream (k = 0) from one resumed after a stall,
 #: count the samples that never came, and end its lockstep at the last sample (k = n - 1)
-#: at once instead of after ``lockstep_timeout``.
+#: at once instead of after ``lockstep_timeout``. 'stream:end' marks the command the
+#: player sends on ``~/stop`` (u = 0, no sample): the stream ends there.
 SAMPLE_TIME_LABEL = 'sample_time_ns:'
 SAMPLE_INDEX_LABEL = 'sample:'
+STREAM_END_LABEL = 'stream:end'
 
 
-def command_label(ns=None, index=None, total=None) -> str:
-    """The layout label of a command: its sample time [ns] and/or its index in a stream."""
+def command_label(ns=None, index=None, total=None, end=False) -> str:
+    """The layout label of a command: its sample time [ns] and/or its index in a stream,
+    or (``end``) the end of a stopped stream."""
+    if end:
+        return STREAM_END_LABEL
     fields = []
     if ns is not None:
         fields.append(f'{SAMPLE_TIME_LABEL}{int(ns)}')
@@ -144,6 +149,12 @@ def command_sample_time(msg):
         return None if value is None else int(value)
     except ValueError:
         return None
+
+
+def command_ends_stream(msg) -> bool:
+    """Is this the command that ends a stopped stream ('stream:end')?"""
+    dims = getattr(getattr(msg, 'layout', None), 'dim', None) or ()
+    return bool(dims) and STREAM_END_LABEL in dims[0].label.split(';')
 
 
 def command_sample_index(msg):
