@@ -541,7 +541,7 @@ def test_an_indexed_stream_resumes_after_a_stall_and_ends_at_its_last_sample(
     new count, and a skipped index is counted missing."""
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension
     from stableinv_ros.recording.stream import command_label
-    timeout = 0.6
+    timeout = 1.0
     plant, pub = _two_arm_plant_and_publisher(ros_context, spinner, lockstep=True,
                                               lockstep_timeout=timeout)
     h = plant.h
