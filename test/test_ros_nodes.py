@@ -576,6 +576,23 @@ def test_an_indexed_stream_resumes_after_a_stall_and_ends_at_its_last_sample(
             plant.stream_lockstep_timeouts) == (4, 1, 0)
 
 
+def test_a_burst_of_commands_is_taken_whole(ros_context, spinner):
+    """3000 stamped samples published at once (a player whose first answer came late, or
+    one that resumes after a stall, sends everything due since in one go) all reach
+    the plant. With the old queue of 100 a burst of 150 lost 44-49 of them, the oldest."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+    from stableinv_ros.recording.stream import command_label
+    plant, pub = _two_arm_plant_and_publisher(ros_context, spinner, lockstep=True)
+    n, t0 = 3000, plant.t + 0.01
+    for k in range(n):
+        m = Float64MultiArray(data=[0.0])
+        m.layout.dim = [MultiArrayDimension(
+            label=command_label(int(round((t0 + k * plant.h) * 1e9)), k, n), size=1, stride=1)]
+        pub.publish(m)
+    assert wait_until(lambda: plant.commands_received == n, 20.0), plant.commands_received
+    assert (plant.stream_commands_received, plant.stream_commands_missing) == (n, 0)
+
+
 def test_the_serial_lockstep_of_an_indexed_stream_ends_at_its_last_sample(ros_context,
                                                                           spinner):
     """Unstamped commands 'sample:<k>/<n>' (lead 0): after the last one the plant ends its

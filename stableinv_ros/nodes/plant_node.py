@@ -116,7 +116,10 @@ LATE_LIMIT_STAMPED = 0.05
 #: reliable writers, after which a sample the transport dropped is sent again; a stream
 #: whose player says which sample is its last ends there at once, not after this wait
 LOCKSTEP_TIMEOUT = 5.0
-COMMAND_DEPTH = 100   # reliable KEEP_LAST queue of the command subscription
+#: reliable KEEP_LAST queue of the command subscription: a player sends everything due
+#: in one burst (the start of a stream when its first answer came late, a resume after
+#: a stall); a burst beyond the queue lost its oldest samples (100: 150 sent, 101 kept)
+COMMAND_DEPTH = 20000
 STOP_SLICE = 0.1      # [s] longest wait for a command between two looks at the stop flag
 #: [s] a stamped command for a sample time further than this after the plant's time is
 #: refused (the player sends at most ``lead`` <= 10000 samples ahead, 10 s at 1 kHz);
