@@ -57,6 +57,11 @@ def stream_times(path):
     return wall[keep], sim[keep]
 
 
+def _num(value, width, digits) -> str:
+    """A figure, or '-' where an incomplete run has none."""
+    return f'{value:{width}.{digits}f}' if value is not None else f'{"-":>{width}}'
+
+
 def rtf_windows(wall, sim, window=WINDOW) -> np.ndarray:
     """Real-time factor of the plant over ``window``-s wall-time windows of the stream
     (``stream_times``)."""
@@ -113,8 +118,10 @@ def main(argv=None) -> int:
             print(f'{i:>4} {executor:>15} {substeps:>8} {lead:>5} {divider:>6} '
                   f'{"yes" if pace else "no":>5} | {w.mean():8.3f} '
                   f'{np.percentile(w, 5):6.3f} {w.min():6.3f} | {w5.min():9.4f} | '
-                  f'{lags:>24} | {rep["closed_loop_vs_offline_max_deg"]:16.4f} | '
-                  f'{rep["max_abs_error_deg"]:13.5f} | {rep["complete"]}', flush=True)
+                  f'{lags:>24} | {_num(rep.get("closed_loop_vs_offline_max_deg"), 16, 4)} | '
+                  f'{_num(rep["max_abs_error_deg"], 13, 5)} | {rep["complete"]}', flush=True)
+            if not rep['complete']:
+                print('     incomplete: ' + '; '.join(rep['incomplete_reasons']), flush=True)
     return 0
 
 

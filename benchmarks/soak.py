@@ -56,6 +56,11 @@ def one_run(tmp: Path, i: int, cache: Path, elements: int, priority: int) -> dic
     return rep
 
 
+def _num(value) -> str:
+    """max |z - z_d| of a run, or '-' where an incomplete run has none."""
+    return f'{value:>13.5f}' if value is not None else f'{"-":>13}'
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--runs', type=int, default=20, help='runs on a quiet machine')
@@ -87,7 +92,7 @@ def main(argv=None) -> int:
             continue
         print(f'{i:>4} {"yes" if loaded else "no":>5} {str(rep["complete"]):>8} '
               f'{rep["samples_sent"]:>5} {rep["samples_recorded"]:>5} '
-              f'{rep["plant_commands_received"]:>5} {rep["max_abs_error_deg"]:>13.5f} '
+              f'{rep["plant_commands_received"]:>5} {_num(rep["max_abs_error_deg"])} '
               f'{rep["wall"]:>8.1f}')
         if i == 0:
             m = re.search(r'solve ([0-9.]+) s', rep['solver'])
@@ -98,13 +103,13 @@ def main(argv=None) -> int:
     ok = [r for r in rows if r['ok']]
     lost = [(r['samples_sent'] or 0) - r['samples_recorded'] for r in ok]
     lost_plant = [(r['samples_sent'] or 0) - (r['plant_commands_received'] or 0) for r in ok]
-    err = np.array([r['max_abs_error_deg'] for r in ok])
+    err = np.array([r['max_abs_error_deg'] for r in ok if r['complete']] or [np.nan])
     for name, sel in (('quiet', [r for r in ok if not r['loaded']]),
                       ('loaded', [r for r in ok if r['loaded']])):
         if not sel:
             continue
         wall = np.array([r['wall'] for r in sel])
-        e = np.array([r['max_abs_error_deg'] for r in sel])
+        e = np.array([r['max_abs_error_deg'] for r in sel if r['complete']] or [np.nan])
         print(f'{name}: {len(sel)} runs, complete {sum(r["complete"] for r in sel)}, '
               f'max err {e.min():.5f}-{e.max():.5f} deg, wall p50 {np.median(wall):.1f} s, '
               f'max {wall.max():.1f} s')

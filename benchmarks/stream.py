@@ -113,13 +113,17 @@ def main(argv=None):
         finally:
             f99, fmax = floor.stop()
         m = measure(path, rate)
+        err = (f'{rep["max_abs_error_deg"]:.4f}' if rep['max_abs_error_deg'] is not None
+               else '  -   ')         # an incomplete run has no figure
         p = {k: float(v) for k, v in rep['player'].items() if k.endswith('_ms')}
         send = (f'{p.get("jitter_p50_ms", np.nan):6.3f}/{p.get("jitter_p99_ms", np.nan):7.3f}/'
                 f'{p.get("jitter_max_ms", np.nan):7.3f} ({p.get("period_p50_ms", np.nan):.3f})')
         print(f'{model:8s} {rate:6.0f} {sample_at:>8s} {str(lockstep):>8s} {m["n"]:7d} | '
               f'{send:>33s} | '
               f'{m["p50"]:6.3f}/{m["p99"]:7.3f}/{m["max"]:7.3f}      | {m["rtf"]:5.3f} | '
-              f'{rep["max_abs_error_deg"]:.4f}  | {f99:6.3f}/{fmax:7.3f}', flush=True)
+              f'{err}  | {f99:6.3f}/{fmax:7.3f}', flush=True)
+        if not rep['complete']:
+            print('     incomplete: ' + '; '.join(rep['incomplete_reasons']), flush=True)
     return 0
 
 

@@ -155,15 +155,19 @@ def test_metrics_of_a_known_run(tmp_path):
     assert rep['complete'] and rep['incomplete_reasons'] == []
 
 
-def test_samples_the_player_skipped_are_not_counted_lost(tmp_path):
+def test_samples_the_player_skipped_are_said_as_skipped_not_as_lost(tmp_path):
     """lead 0: a late tick makes the player skip samples (samples_skipped); the plant
-    sees the same gap in the indices. Nothing was lost: the run is complete."""
+    sees the same gap in the indices. The run is incomplete for the skip (the plant
+    never got those samples), and nothing is reported lost on the way."""
     path = tmp_path / 'run.mcap'
     w, *_ = write_run(path, n=400, sent=True, plant=400,
                       plant_extra={'stream_commands_missing': 9, 'samples_skipped': 9})
     w.close()
     rep = metrics(run_data(path))
-    assert rep['complete'], rep['incomplete_reasons']
+    assert rep['incomplete_reasons'] == [
+        'the player skipped 9 samples (their ticks came late: samples_skipped on its '
+        '/diagnostics): the plant never got them, and the closed loop is not the one of '
+        'the feedforward']
 
 
 @pytest.mark.parametrize('kwargs,why', [
@@ -174,6 +178,8 @@ def test_samples_the_player_skipped_are_not_counted_lost(tmp_path):
      '2 samples of the stream never reached the plant'),
     ({'plant': 400, 'plant_extra': {'stream_commands_missing': 5, 'samples_skipped': 3}},
      '2 samples of the stream never reached the plant'),
+    ({'plant': 400, 'plant_extra': {'stream_commands_late': 4}},
+     '4 stamped samples reached the plant after their step'),
     ({'plant': 400, 'plant_extra': {'stream_lockstep_timeouts': 1}},
      'the plant waited in vain for a command 1 time(s)'),
 ])

@@ -566,6 +566,7 @@ def test_an_indexed_stream_resumes_after_a_stall_and_ends_at_its_last_sample(
     assert wait_until(lambda: not plant._streaming, 5.0)
     assert time.monotonic() - ended < 0.5 * timeout   # at the last sample, not on a timeout
     assert (plant.stream_lockstep_timeouts, plant.stream_commands_missing) == (1, 0)
+    assert plant.stream_commands_late == 20       # 20..39 came after their steps
     assert plant.commands_received == 40
     # a new stream: a new count; index 2 never comes
     t1 = plant.t + 0.05
@@ -614,6 +615,49 @@ def test_the_serial_lockstep_of_an_indexed_stream_ends_at_its_last_sample(ros_co
     assert (plant.stream_lockstep_timeouts, plant.stream_commands_missing) == (0, 0)
 
 
+def test_a_lead_stream_starts_its_margin_after_the_first_tick_and_sends_lead_samples_then(
+        ros_context, spinner, tmp_path):
+    """With lead 20 the first tick (ROS time T) sends samples 0..20 stamped T + 0.2 s + k h
+    at once (START_MARGIN: a first answer that reaches the idle plant late is still
+    ahead of its time); later ticks send only what is due lead samples ahead."""
+    import rclpy
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray
+    from stableinv_ros.nodes.player_node import START_MARGIN, PlayerNode
+    from stableinv_ros.recording.stream import command_sample_index, command_sample_time
+    res = _solver(ros_context, tmp_path)
+    assert res.compute()[0]
+    path = res.last_result.save_npz(tmp_path / 'ff.npz')
+    res.destroy_node()
+    player = PlayerNode(context=ros_context, parameter_overrides=[
+        Parameter('trajectory_file', value=str(path)), Parameter('use_sim_time', value=True),
+        Parameter('lead', value=20)])
+    node = rclpy.create_node('fake_plant', context=ros_context)
+    got = []
+    node.create_subscription(Float64MultiArray, '/effort_controller/commands', got.append, 1000)
+    clock = node.create_publisher(Clock, '/clock', 10)
+    spinner(player, node)
+    assert wait_until(lambda: player._cmd_pub.get_subscription_count() >= 1
+                      and clock.get_subscription_count() >= 1, 10.0)
+    assert player.start()[0]
+
+    def tick(t):
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = int(t), int(round((t - int(t)) * 1e9))
+        clock.publish(msg)
+    T = 5.0
+    tick(T)
+    assert wait_until(lambda: len(got) == 21, 5.0), len(got)
+    stamps = [command_sample_time(m) * 1e-9 for m in got]
+    np.testing.assert_allclose(stamps, T + START_MARGIN + 1e-3 * np.arange(21), atol=1e-9)
+    assert [command_sample_index(m)[0] for m in got] == list(range(21))
+    tick(T + 0.1)                                # still inside the margin: nothing new
+    tick(T + START_MARGIN + 0.005)               # due up to sample 25
+    assert wait_until(lambda: len(got) == 26, 5.0), len(got)
+    assert command_sample_index(got[-1])[0] == 25 and player.samples_skipped == 0
+
+
 def test_stop_mid_stream_ends_the_plants_lockstep_at_once_with_u_zero(ros_context, spinner,
                                                                        tmp_path):
     """The player's ~/stop sends u = 0 labelled 'stream:end': the lockstep plant stops
@@ -643,7 +687,7 @@ def test_stop_mid_stream_ends_the_plants_lockstep_at_once_with_u_zero(ros_contex
     assert wait_until(lambda: not plant._streaming, 5.0)
     assert time.monotonic() - stopped < 0.3 * timeout
     assert plant._u.tolist() == [0.0] and not plant._queue
-    assert plant.stream_lockstep_timeouts == 0
+    assert plant.stream_lockstep_timeouts == 0 and plant.stream_commands_late == 0
     assert plant.stream_commands_received == player.samples_sent   # the end is no sample
 
 

@@ -32,8 +32,9 @@ joint), ``~/beam`` (visualization_msgs/Marker
 LINE_STRIP of the arm's centreline in frame ``frame_id``), ``/diagnostics``
 (achieved real-time factor; ``commands_received`` since start and
 ``stream_commands_received`` since the current stream began, which a complete
-run matches to the player's ``samples_sent``, ``stream_commands_missing`` and
-``stream_lockstep_timeouts``, which a complete run has at 0; at least every second
+run matches to the player's ``samples_sent``, ``stream_commands_missing``,
+``stream_commands_late`` (stamped commands that came after their step: applied late or
+never) and ``stream_lockstep_timeouts``, which a complete run has at 0; at least every second
 and at once when a lockstep stream ends), ``~/arm`` (std_msgs/String, latched: JSON of the
 plant's own physical parameters, params.py names, so a recording says which arm
 was driven). Service ``~/reset`` (Trigger): back to rest at
@@ -191,6 +192,7 @@ class PlantNode(Node):
         self.commands_received = 0
         self.stream_commands_received = 0   # since the current (or last) stream began
         self.stream_commands_missing = 0    # indexed streams: samples that never came
+        self.stream_commands_late = 0       # stamped: came after their step had passed
         self.stream_lockstep_timeouts = 0   # waits for a sample that ran out (lockstep broken)
         self.commands_rejected = 0
         self._streaming = False
@@ -288,6 +290,7 @@ class PlantNode(Node):
             if self._begins_stream(seq):
                 self.stream_commands_received = 0
                 self.stream_commands_missing = 0
+                self.stream_commands_late = 0
                 self.stream_lockstep_timeouts = 0
                 self._seq_total, self._seq_next, self._seq_end = (
                     seq[1] if seq else None), 0, False
@@ -360,9 +363,13 @@ class PlantNode(Node):
             return self._latest_stamp >= self._sim.t - 0.5 * self.h
 
     def _apply_stamped(self):
-        """Take the newest queued command whose sample time has come (<= t + h/2)."""
+        """Take the newest queued command whose sample time has come (<= t + h/2). Those
+        whose step had passed before they came (< t - h/2) count as late: applied late,
+        or never where a newer one is due too."""
         k = bisect.bisect_right(self._queue, self._sim.t + 0.5 * self.h, key=lambda e: e[0])
         if k:
+            self.stream_commands_late += bisect.bisect_left(
+                self._queue, self._sim.t - 0.5 * self.h, hi=k, key=lambda e: e[0])
             self._u = self._queue[k - 1][1]
             del self._queue[:k]
 
@@ -581,6 +588,8 @@ class PlantNode(Node):
                               value=str(self.stream_commands_missing)),
                      KeyValue(key='stream_lockstep_timeouts',
                               value=str(self.stream_lockstep_timeouts)),
+                     KeyValue(key='stream_commands_late',
+                              value=str(self.stream_commands_late)),
                      KeyValue(key='streaming', value=str(self._streaming).lower()),
                      KeyValue(key='commands_rejected', value=str(self.commands_rejected))]
         msg = DiagnosticArray(status=[st])

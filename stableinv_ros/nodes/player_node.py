@@ -20,7 +20,10 @@ sends the sample that is due at each tick (sample k at start + k / rate); withou
 it a wall timer at ``rate`` does. With ``lead`` > 0 (sim time) it sends every sample
 ``lead`` samples ahead of its time, each stamped with its sample time in
 ``layout.dim[0].label`` ('sample_time_ns:<ns>'); the plant queues them and applies
-each at its time, so the closed loop no longer waits a round trip per step. Every
+each at its time, so the closed loop no longer waits a round trip per step. Sample 0
+is then START_MARGIN (0.2 s) after the tick that starts the stream, and the first
+``lead`` samples go out at that tick, so that a late first answer is still ahead of
+its time at the plant (it ticks on while idle). Every
 command also says which sample of the stream it is ('sample:<k>/<n>' in the same
 label, ';'-separated): the plant counts the stream by it, tells a stream resumed after
 a stall from a new one, and ends its lockstep at the last sample. What each sample
@@ -55,6 +58,11 @@ from ._params import check_topic_name, declare
 from ._qos import LATCHED, STREAM
 from ._rt import PRIORITY_HELP, realtime_node
 
+#: [s] with ``lead``: sample 0 is this long after the tick that starts the stream. The
+#: idle plant ticks every publish_period (10 ms) while the first answer is on its way;
+#: a sample that arrives after its time is never applied (0.2 s covers a first answer
+#: up to ~0.19 s late)
+START_MARGIN = 0.2
 COMMAND_TOPICS = {'velocity': '/velocity_controller/commands',
                   'torque': '/effort_controller/commands'}
 
@@ -248,10 +256,16 @@ class PlayerNode(Node):
             if not self._armed:
                 return
             s = self._schedule
-            if self._start_ns is None:
-                self._start_ns = now_ns
             lead = self._lead
+            first = self._start_ns is None
+            if first:
+                # sent ahead: sample 0 START_MARGIN after this tick, so that a first answer
+                # that reaches the plant late (it ticks on while idle) is still ahead of
+                # its time (at sample 0 = this tick, 15 ms late lost the first 10 samples)
+                self._start_ns = now_ns + (int(START_MARGIN * 1e9) if lead else 0)
             k = s.index_due((now_ns - self._start_ns) * 1e-9 + lead / s.rate)
+            if first and lead:
+                k = max(k, s.index_due(lead / s.rate))   # the first burst goes out now
             if k < self._next:
                 return
             if lead:

@@ -10,7 +10,8 @@ Which topic is which, found by type and name so that namespaces and remaps work:
   samples_sent  the player's ``samples_sent`` value on /diagnostics (its last report)
   plant count   the plant's ``stream_commands_received`` on /diagnostics (its last report),
                 with ``stream_commands_missing`` (indices of the stream that never came,
-                less the player's ``samples_skipped``: lost) and
+                less the player's ``samples_skipped``: lost), ``stream_commands_late``
+                (stamped ones that came after their step) and
                 ``stream_lockstep_timeouts`` (waits for one that ran out)
 
 Figures (angles in degrees): the error e = z - z_d is taken at the plant's output
@@ -79,6 +80,7 @@ class RunData:
     samples_skipped: int | None = None   # the player's samples_skipped (never sent)
     plant_missing: int | None = None     # the plant's stream_commands_missing
     plant_timeouts: int | None = None    # the plant's stream_lockstep_timeouts
+    plant_late: int | None = None        # the plant's stream_commands_late
     samples_total: int | None = None    # the player's samples_total (its schedule)
     player_state: str | None = None     # the player's last reported state
     truncated: bool = False
@@ -147,7 +149,8 @@ def run_data(source) -> RunData:
                 pass
     counts = {'samples_sent': None, 'stream_commands_received': None, 'samples_total': None,
               'samples_skipped': None,
-              'stream_commands_missing': None, 'stream_lockstep_timeouts': None}
+              'stream_commands_missing': None, 'stream_lockstep_timeouts': None,
+              'stream_commands_late': None}
     player_state = None
     for topic in _topics(rec, 'diagnostic_msgs/msg/DiagnosticArray'):
         for _, _, msg in rec.messages(topic):
@@ -167,6 +170,7 @@ def run_data(source) -> RunData:
                    plant_missing=counts['stream_commands_missing'],
                    samples_skipped=counts['samples_skipped'],
                    plant_timeouts=counts['stream_lockstep_timeouts'],
+                   plant_late=counts['stream_commands_late'],
                    samples_total=counts['samples_total'], player_state=player_state,
                    plant_arm=latched.get('/arm'), inverse_problem=latched.get('/problem'),
                    truncated=rec.truncated, truncation=rec.error, n_zd_recorded=len(t_zd),
@@ -220,13 +224,21 @@ def completeness(run: RunData) -> list[str]:
         if run.plant_commands is not None and run.plant_commands != sent:
             why.append(f'the plant received {run.plant_commands} of the {sent} commands the '
                        'player sent (stream_commands_received on its /diagnostics)')
-    # the plant sees a gap in the indices also where the player skipped a sample on
-    # purpose (a late tick, lead 0: its samples_skipped); only the rest was lost
+    if run.samples_skipped:
+        why.append(f'the player skipped {run.samples_skipped} samples (their ticks came '
+                   'late: samples_skipped on its /diagnostics): the plant never got them, '
+                   'and the closed loop is not the one of the feedforward')
+    # the plant sees a gap in the indices also where the player skipped a sample (its
+    # samples_skipped, said above); only the rest was lost on the way
     lost = (run.plant_missing or 0) - (run.samples_skipped or 0)
     if lost > 0:
         why.append(f'{lost} samples of the stream never reached the plant '
                    '(stream_commands_missing on its /diagnostics less the player\'s '
                    'samples_skipped)')
+    if run.plant_late:
+        why.append(f'{run.plant_late} stamped samples reached the plant after their step '
+                   'and were applied late or never (stream_commands_late on its '
+                   '/diagnostics): the closed loop is not the lockstep run')
     if run.plant_timeouts:
         why.append(f'the plant waited in vain for a command {run.plant_timeouts} time(s) '
                    '(longer than its lockstep_timeout) and ran on without it: the closed '
