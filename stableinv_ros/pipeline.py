@@ -329,7 +329,7 @@ def main(argv=None) -> int:
     ap.add_argument('--clock-divider', type=int, default=DEFAULT_CLOCK_DIVIDER,
                     dest='clock_divider',
                     help='plant: /clock every this many steps while stamped samples stream '
-                         f'(keep it below --lead; default {DEFAULT_CLOCK_DIVIDER})')
+                         f'(below --lead it costs no round trip; default {DEFAULT_CLOCK_DIVIDER})')
     ap.add_argument('--client', action='store_true', help=argparse.SUPPRESS)
     ap.add_argument('--command-topic', default='', help=argparse.SUPPRESS)
     problem_names = [p.name for p in P.PARAMS if p.name != 'model']

@@ -577,6 +577,40 @@ def test_an_indexed_stream_resumes_after_a_stall_and_ends_at_its_last_sample(
             plant.stream_lockstep_timeouts) == (4, 1, 0)
 
 
+def test_a_stamped_lockstep_publishes_the_tick_it_waits_for(ros_context, spinner):
+    """clock_divider 5 with a player 2 samples ahead: the tick the player needed was
+    never published, so every wait ran out (a helper's experiment: 12 timeouts in 100
+    samples). Waiting, the plant now ticks at its own time, and the stream goes
+    through in lockstep."""
+    import rclpy
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+    from stableinv_ros.recording.stream import command_label
+    plant, pub = _two_arm_plant_and_publisher(ros_context, spinner, lockstep=True,
+                                              clock_divider=5, lockstep_timeout=2.0)
+    n, lead, state = 100, 2, {'start': None, 'next': 0}
+
+    def on_clock(msg):          # a player with lead 2, stamped and indexed samples
+        now = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+        if state['start'] is None:
+            state['start'] = now + 50_000_000
+        k = min(n - 1, (now - state['start']) // 1_000_000 + lead)
+        for j in range(state['next'], k + 1):
+            m = Float64MultiArray(data=[1e-3])
+            m.layout.dim = [MultiArrayDimension(
+                label=command_label(state['start'] + j * 1_000_000, j, n), size=1, stride=1)]
+            pub.publish(m)
+        state['next'] = max(state['next'], k + 1)
+    player = rclpy.create_node('lead2_player', context=ros_context)
+    player.create_subscription(Clock, '/clock', on_clock, 1)
+    spinner(player)
+    assert wait_until(lambda: plant.stream_commands_received == n, 10.0), \
+        plant.stream_commands_received
+    assert wait_until(lambda: not plant._streaming, 5.0)
+    assert (plant.stream_lockstep_timeouts, plant.stream_commands_late,
+            plant.stream_commands_missing) == (0, 0, 0)
+
+
 def test_a_burst_of_commands_is_taken_whole(ros_context, spinner):
     """3000 stamped samples published at once (a player whose first answer came late, or
     one that resumes after a stall, sends everything due since in one go) all reach

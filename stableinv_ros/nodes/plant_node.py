@@ -157,7 +157,8 @@ PARAMS = (
     Param('thread_priority', int, 0, '', 0, 99, help=PRIORITY_HELP, group='plant'),
     Param('clock_divider', int, 1, '', 1, 1000,
           help='while stamped commands (sent ahead by the player) stream: publish /clock '
-               'every this many steps; it must stay below the player lead', group='plant'),
+               'every this many steps (and whenever it waits for one); below the player '
+               'lead it costs no round trip', group='plant'),
     executor_param('plant'),
 )
 #: the plant's own arm: the physical parameters of params.py (same names as the
@@ -203,6 +204,7 @@ class PlantNode(Node):
         self._queue = []   # stamped commands (sample time [s], u), sorted by sample time
         self._latest_stamp = -np.inf        # newest stamped sample time of this stream [s]
         self._last_cmd_wall = time.monotonic()
+        self._clock_t = None       # sim time of the last /clock tick
         self._reset_state(0.0)
         topic = g('command_topic').value or COMMAND_TOPICS[self.model.input_kind]
         # The commands are taken by the loop thread itself, from a hidden node of its
@@ -458,6 +460,9 @@ class PlantNode(Node):
                         if self._seq_end:      # its last sample is applied: it is over
                             self._end_stream(timed_out=False)
                             break
+                        # the tick the player answers with what is due next (with
+                        # clock_divider above lead it was never sent: every wait ran out)
+                        self._publish_clock()
                         left = end - time.monotonic()
                         if left <= 0 or not self._wait_command(left):
                             if self._stop.is_set() or not self.context.ok():
@@ -534,6 +539,18 @@ class PlantNode(Node):
         self.get_logger().error(f'simulation failed ({failed}); resetting to rest')
         self._reset_state(self._sim.t + self.h)
 
+    def _publish_clock(self):
+        """A /clock tick at the plant's time, unless one went out at that time already."""
+        t = self._sim.t
+        if t != self._clock_t:
+            try:
+                self._clock_pub.publish(Clock(clock=_time_msg(t)))
+            except Exception:  # noqa: BLE001 - the context went down under us
+                if self.context.ok():
+                    raise
+                return
+            self._clock_t = t
+
     def _publish(self, force=False):
         with self._lock:
             t, q, v, z = self._sim.t, self._sim.q, self._sim.v, self._sim.z
@@ -545,7 +562,7 @@ class PlantNode(Node):
                 else 1
             self._clock_count = getattr(self, '_clock_count', 0) + 1
             if force or every <= 1 or self._clock_count % every == 0:
-                self._clock_pub.publish(Clock(clock=stamp))
+                self._publish_clock()
             if force or t >= self._next_pub - 1e-9:
                 self._next_pub = t + self.get_parameter('publish_period').value
                 names, pos, vel = joint_view(self.model, q, v)
