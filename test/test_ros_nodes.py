@@ -672,8 +672,9 @@ def test_a_lead_stream_starts_its_margin_after_the_first_tick_and_sends_lead_sam
     node.create_subscription(Float64MultiArray, '/effort_controller/commands', got.append, 1000)
     clock = node.create_publisher(Clock, '/clock', 10)
     spinner(player, node)
+    # the player reads /clock twice: its TimeSource and its own tick subscription
     assert wait_until(lambda: player._cmd_pub.get_subscription_count() >= 1
-                      and clock.get_subscription_count() >= 1, 10.0)
+                      and clock.get_subscription_count() >= 2, 10.0)
     assert player.start()[0]
 
     def tick(t):
