@@ -592,9 +592,12 @@ def test_a_stamped_lockstep_publishes_the_tick_it_waits_for(ros_context, spinner
 
     def on_clock(msg):          # a player with lead 2, stamped and indexed samples
         now = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
-        if state['start'] is None:
-            state['start'] = now + 50_000_000
+        first = state['start'] is None
+        if first:               # as player_node: START_MARGIN ahead, lead samples at once
+            state['start'] = now + 200_000_000
         k = min(n - 1, (now - state['start']) // 1_000_000 + lead)
+        if first:
+            k = lead
         for j in range(state['next'], k + 1):
             m = Float64MultiArray(data=[1e-3])
             m.layout.dim = [MultiArrayDimension(
