@@ -232,11 +232,8 @@ class PlayerNode(Node):
             if was and self._start_ns is not None:
                 # u = 0 marked as the end: the plant stops the arm and ends its lockstep
                 # now, instead of waiting lockstep_timeout for a sample that never comes
-                end = Float64MultiArray(data=[0.0] * self._schedule.commands.shape[1])
-                end.layout.dim = [MultiArrayDimension(label=command_label(end=True),
-                                                      size=len(end.data),
-                                                      stride=len(end.data))]
-                self._cmd_pub.publish(end)
+                self._cmd_pub.publish(_command([0.0] * self._schedule.commands.shape[1],
+                                               command_label(end=True)))
         response.success = True
         response.message = (f'stopped after {self.samples_sent} samples' if was
                             else 'not streaming')
@@ -289,13 +286,10 @@ class PlayerNode(Node):
     def _send(self, s, k, stamped):
         """Publish sample k: the command and the desired output at its sample time."""
         t_ns = self._start_ns + int(round(s.times[k] * 1e9))
-        cmd = Float64MultiArray(data=[float(x) for x in s.commands[k]])
         # sample k of len(s) (the plant counts, resumes and ends its lockstep by it) and,
         # sent ahead, the sample time it applies at
-        cmd.layout.dim = [MultiArrayDimension(
-            label=command_label(t_ns if stamped else None, k, len(s)),
-            size=len(cmd.data), stride=len(cmd.data))]
-        self._cmd_pub.publish(cmd)
+        self._cmd_pub.publish(_command([float(x) for x in s.commands[k]],
+                                       command_label(t_ns if stamped else None, k, len(s))))
         self._send_wall.append(time.monotonic())
         zd = JointState(name=output_names(s.z_d.shape[1]), position=[float(x) for x in s.z_d[k]])
         zd.header.stamp = _time_msg(t_ns * 1e-9)
@@ -318,6 +312,13 @@ class PlayerNode(Node):
         msg = DiagnosticArray(status=[st])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diag.publish(msg)
+
+
+def _command(values, label) -> Float64MultiArray:
+    """A command: ``values`` with a 1-D layout whose label says what it is."""
+    cmd = Float64MultiArray(data=values)
+    cmd.layout.dim = [MultiArrayDimension(label=label, size=len(values), stride=len(values))]
+    return cmd
 
 
 def main(args=None):

@@ -23,10 +23,12 @@ Completeness (``completeness``): a figure computed from a run with holes is no
 result. A run is complete when the file has its summary (not truncated), the
 player's count of sent samples is in it and equals the commands and desired
 outputs recorded, the plant's own count of the stream's commands (where it
-reported one) equals it too with none missing and no lockstep wait that ran out
-(the plant ran on without a command: not the lockstep run), the plant output has
-no gap, and the recording reaches the end of the stream. Otherwise ``metrics`` sets ``complete`` False
-with the reasons, and the report prints the reasons instead of the figures.
+reported one) equals it too with none skipped by the player, none missing or late
+at the plant and no lockstep wait that ran out (then the plant did not get the
+feedforward whole, or ran on without it: not the lockstep run), the plant output has
+no gap, and the recording reaches the end of the stream. Otherwise ``metrics``
+sets ``complete`` False with the reasons, and the report prints the reasons instead
+of the figures.
 """
 from __future__ import annotations
 

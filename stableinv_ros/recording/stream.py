@@ -153,8 +153,8 @@ def command_sample_time(msg):
 
 def command_ends_stream(msg) -> bool:
     """Is this the command that ends a stopped stream ('stream:end')?"""
-    dims = getattr(getattr(msg, 'layout', None), 'dim', None) or ()
-    return bool(dims) and STREAM_END_LABEL in dims[0].label.split(';')
+    key, _, value = STREAM_END_LABEL.partition(':')
+    return _label_fields(msg).get(key + ':') == value
 
 
 def command_sample_index(msg):
