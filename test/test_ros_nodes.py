@@ -539,6 +539,7 @@ def test_an_indexed_stream_resumes_after_a_stall_and_ends_at_its_last_sample(
     'the plant received 1720 of the 1721 commands' in CI). The stream ends at its last
     sample at once, not after another lockstep_timeout. A new stream (k = 0) starts a
     new count, and a skipped index is counted missing."""
+    from rclpy.parameter import Parameter
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension
     from stableinv_ros.recording.stream import command_label
     timeout = 1.0
@@ -560,10 +561,13 @@ def test_an_indexed_stream_resumes_after_a_stall_and_ends_at_its_last_sample(
     assert wait_until(lambda: plant.stream_lockstep_timeouts == 1, 5.0)
     assert not plant._streaming and plant.t > t0 + 19.5 * h
     time.sleep(0.3)
+    # the end is told from a timeout by a long one (a 1.1 s hold-up was seen in CI)
+    timeout = 10.0
+    assert plant.set_parameters([Parameter('lockstep_timeout', value=timeout)])[0].successful
     send(range(20, 40), 40, t0)
     assert wait_until(lambda: plant.stream_commands_received == 40, 5.0)
     ended = time.monotonic()
-    assert wait_until(lambda: not plant._streaming, 5.0)
+    assert wait_until(lambda: not plant._streaming, 0.6 * timeout)
     assert time.monotonic() - ended < 0.5 * timeout   # at the last sample, not on a timeout
     assert (plant.stream_lockstep_timeouts, plant.stream_commands_missing) == (1, 0)
     assert plant.stream_commands_late == 20       # 20..39 came after their steps
@@ -637,7 +641,7 @@ def test_the_serial_lockstep_of_an_indexed_stream_ends_at_its_last_sample(ros_co
     lockstep at once; before, every stream ended by waiting out lockstep_timeout."""
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension
     from stableinv_ros.recording.stream import command_label
-    timeout = 3.0
+    timeout = 10.0   # long: the end is told from a timeout (a 1.1 s hold-up was seen in CI)
     plant, pub = _two_arm_plant_and_publisher(ros_context, spinner, lockstep=True,
                                               lockstep_timeout=timeout)
     for k in range(10):
@@ -647,8 +651,8 @@ def test_the_serial_lockstep_of_an_indexed_stream_ends_at_its_last_sample(ros_co
         pub.publish(m)
     assert wait_until(lambda: plant.stream_commands_received == 10, 5.0)
     came = time.monotonic()
-    assert wait_until(lambda: not plant._streaming, 5.0)
-    assert time.monotonic() - came < 0.3 * timeout
+    assert wait_until(lambda: not plant._streaming, 0.6 * timeout)
+    assert time.monotonic() - came < 0.5 * timeout
     assert (plant.stream_lockstep_timeouts, plant.stream_commands_missing) == (0, 0)
 
 
@@ -696,6 +700,103 @@ def test_a_lead_stream_starts_its_margin_after_the_first_tick_and_sends_lead_sam
     assert command_sample_index(got[-1])[0] == 25 and player.samples_skipped == 0
 
 
+def test_a_serial_stream_sends_sample_0_ahead_and_skips_nothing_after_idle_ticks(
+        ros_context, spinner, tmp_path):
+    """lead 0 (the serial lockstep): the first tick (T) sends sample 0 stamped T + 0.2 s
+    (START_MARGIN), the idle plant's ticks before it send nothing, and from then on each
+    tick is answered by its own sample, unstamped. Before, sample 0 answered T itself,
+    and an idle tick 10 ms on (the first answer still on its way) made the player skip
+    samples 1-9."""
+    import rclpy
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray
+    from stableinv_ros.nodes.player_node import START_MARGIN, PlayerNode
+    from stableinv_ros.recording.stream import command_sample_index, command_sample_time
+    res = _solver(ros_context, tmp_path)
+    assert res.compute()[0]
+    path = res.last_result.save_npz(tmp_path / 'ff.npz')
+    res.destroy_node()
+    player = PlayerNode(context=ros_context, parameter_overrides=[
+        Parameter('trajectory_file', value=str(path)), Parameter('use_sim_time', value=True)])
+    node = rclpy.create_node('fake_plant', context=ros_context)
+    got = []
+    node.create_subscription(Float64MultiArray, '/effort_controller/commands', got.append, 1000)
+    clock = node.create_publisher(Clock, '/clock', 10)
+    spinner(player, node)
+    assert wait_until(lambda: player._cmd_pub.get_subscription_count() >= 1
+                      and clock.get_subscription_count() >= 2, 10.0)
+    assert player.start()[0]
+
+    def tick(t, expect):
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = int(t), int(round((t - int(t)) * 1e9))
+        clock.publish(msg)
+        assert wait_until(lambda: len(got) == expect, 5.0), len(got)
+        time.sleep(0.05)          # nothing more comes
+        assert len(got) == expect
+    T = 5.0
+    tick(T, 1)
+    assert command_sample_index(got[0]) == (0, len(player._schedule))
+    assert abs(command_sample_time(got[0]) * 1e-9 - (T + START_MARGIN)) < 1e-9
+    for t in (T + 0.01, T + 0.02, T + START_MARGIN):   # idle ticks, then sample 0's own
+        tick(t, 1)
+    for k in (1, 2, 3):
+        tick(T + START_MARGIN + k * 1e-3, 1 + k)
+        assert command_sample_index(got[-1])[0] == k and command_sample_time(got[-1]) is None
+    assert player.samples_skipped == 0 and player.samples_sent == 4
+
+
+def test_a_serial_lockstep_whose_first_answer_comes_late_loses_nothing(ros_context, spinner,
+                                                                         tmp_path):
+    """The player's first answer held up 50 ms (five idle ticks of the plant): the serial
+    lockstep still gets every sample, none late, skipped or waited for in vain (before,
+    the player skipped the samples due at the idle ticks that came meanwhile: of 2061,
+    2012 sent and 49 skipped, in each of 3 runs)."""
+    import threading
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from stableinv_ros.nodes.plant_node import PlantNode
+    from stableinv_ros.nodes.player_node import PlayerNode
+    res = _solver(ros_context, tmp_path)
+    assert res.compute()[0]
+    path = res.last_result.save_npz(tmp_path / 'ff.npz')
+    res.destroy_node()
+    plant = PlantNode(context=ros_context, parameter_overrides=[
+        Parameter('model', value='two_arm'), Parameter('lockstep', value=True)])
+    player = PlayerNode(context=ros_context, parameter_overrides=[
+        Parameter('trajectory_file', value=str(path)), Parameter('use_sim_time', value=True)])
+    send = player._send
+
+    def late_first(s, k, stamped):
+        if k == 0:
+            time.sleep(0.05)
+        send(s, k, stamped)
+    player._send = late_first
+    spinner(plant)
+    # the player on its own executor, as player_node runs: the test spinner's
+    # MultiThreadedExecutor takes ~50 ms a tick, too slow for a serial lockstep
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(player)
+    spin = threading.Thread(target=ex.spin, daemon=True)
+    spin.start()
+    try:
+        assert wait_until(lambda: player._cmd_pub.get_subscription_count() >= 1, 10.0)
+        assert player.start()[0]
+        n = len(player._schedule)
+        assert wait_until(lambda: not player.streaming, 30.0), (
+            player.samples_sent, n, plant.stream_commands_received)
+        assert wait_until(lambda: plant.stream_commands_received == n
+                          and not plant._streaming, 10.0)
+        assert (player.samples_sent, player.samples_skipped) == (n, 0)
+        assert (plant.stream_commands_missing, plant.stream_commands_late,
+                plant.stream_lockstep_timeouts) == (0, 0, 0)
+    finally:
+        ex.shutdown(timeout_sec=5.0)
+        spin.join(timeout=5.0)
+        player.destroy_node()
+
+
 def test_stop_mid_stream_ends_the_plants_lockstep_at_once_with_u_zero(ros_context, spinner,
                                                                        tmp_path):
     """The player's ~/stop sends u = 0 labelled 'stream:end': the lockstep plant stops
@@ -709,7 +810,9 @@ def test_stop_mid_stream_ends_the_plants_lockstep_at_once_with_u_zero(ros_contex
     assert res.compute()[0]
     path = res.last_result.save_npz(tmp_path / 'ff.npz')
     res.destroy_node()
-    timeout = 3.0
+    # long, so that the end marker (even one held up in CI for 1.1 s, or lost by the
+    # transport and sent again at Fast DDS's 3 s heartbeat) is told from the timeout
+    timeout = 10.0
     plant = PlantNode(context=ros_context, parameter_overrides=[
         Parameter('model', value='two_arm'), Parameter('lockstep', value=True),
         Parameter('lockstep_timeout', value=timeout)])
@@ -722,8 +825,8 @@ def test_stop_mid_stream_ends_the_plants_lockstep_at_once_with_u_zero(ros_contex
     assert wait_until(lambda: plant.stream_commands_received > 300, 20.0)
     player._on_stop(Trigger.Request(), Trigger.Response())
     stopped = time.monotonic()
-    assert wait_until(lambda: not plant._streaming, 5.0)
-    assert time.monotonic() - stopped < 0.3 * timeout
+    assert wait_until(lambda: not plant._streaming, 0.6 * timeout)
+    assert time.monotonic() - stopped < 0.5 * timeout
     assert plant._u.tolist() == [0.0] and not plant._queue
     assert plant.stream_lockstep_timeouts == 0 and plant.stream_commands_late == 0
     assert plant.stream_commands_received == player.samples_sent   # the end is no sample

@@ -190,7 +190,7 @@ def _why_incomplete(rep) -> str:
                                                      (20, 5, 'single_threaded')])
 def test_lockstep_and_lead_protocols_lose_nothing_and_match_offline(lead, divider, executor,
                                                                    ros_env, tmp_path):
-    """lead 0: one sample per tick (the serial lockstep, unstamped commands); lead 20 +
+    """lead 0: one sample per tick (the serial lockstep; sample 0 stamped, sent ahead); lead 20 +
     clock_divider 5 (the pipeline's default): samples sent ahead with their sample time,
     queued by the plant. Nothing lost either way, the same closed loop. Plant and player
     spin the EventsExecutor (their default) in one case, the SingleThreadedExecutor in
@@ -216,7 +216,9 @@ def test_lockstep_and_lead_protocols_lose_nothing_and_match_offline(lead, divide
         dt = np.diff(run.t_cmd)
         assert np.allclose(dt, 1e-3, atol=1e-6), (dt.min(), dt.max())
     else:
-        assert set(stamps) == {None}
+        # sample 0 goes out ahead, stamped (START_MARGIN); each later one answers its tick
+        assert stamps[0] is not None and set(stamps[1:]) == {None}
+        assert stamps[0] * 1e-9 == pytest.approx(run.t_zd[0], abs=1e-9)
 
 
 def test_player_takes_the_feedforward_from_a_recording_and_ignores_malformed_ones(

@@ -14,7 +14,9 @@ actuated joint). Each command is held until the next (an ideal actuator, zero-or
 hold). A command stamped with its sample time (``layout.dim[0].label``
 'sample_time_ns:<ns>', the player's ``lead`` mode) is queued and takes effect at the
 step that starts at that time; in lockstep the plant then waits only while the
-command for the current step has not arrived. A command that says which sample of a
+command for the current step has not arrived. An unstamped command applies at once and
+voids what was queued (the serial lockstep goes on so after its stamped sample 0).
+A command that says which sample of a
 stream it is ('sample:<k>/<n>' in the same label, ';'-separated; the player always
 does) lets the plant count the stream exactly: k = 0 begins one, a later k of the same
 stream resumes it (also after a stall that ended the lockstep), indices skipped are
@@ -300,7 +302,11 @@ class PlantNode(Node):
                     self._queue.clear()
                     self._latest_stamp = -np.inf
             if stamp is None:
+                # now, and what was sent ahead is void: the serial lockstep after its
+                # stamped sample 0, or a controller that takes over
                 self._u = u
+                self._queue.clear()
+                self._latest_stamp = -np.inf
             else:            # sent ahead (player lead): applied at its sample time
                 bisect.insort(self._queue, (stamp * 1e-9, u), key=lambda e: e[0])
                 self._latest_stamp = max(self._latest_stamp, stamp * 1e-9)
@@ -460,6 +466,8 @@ class PlantNode(Node):
                         if self._seq_end:      # its last sample is applied: it is over
                             self._end_stream(timed_out=False)
                             break
+                        if self._latest_stamp == -np.inf:
+                            break     # an unstamped command came: it applies at this step
                         # the tick the player answers with what is due next (with
                         # clock_divider above lead it was never sent: every wait ran out)
                         self._publish_clock()

@@ -20,10 +20,11 @@ sends the sample that is due at each tick (sample k at start + k / rate); withou
 it a wall timer at ``rate`` does. With ``lead`` > 0 (sim time) it sends every sample
 ``lead`` samples ahead of its time, each stamped with its sample time in
 ``layout.dim[0].label`` ('sample_time_ns:<ns>'); the plant queues them and applies
-each at its time, so the closed loop no longer waits a round trip per step. Sample 0
-is then START_MARGIN (0.2 s) after the tick that starts the stream, and the first
-``lead`` samples go out at that tick, so that a late first answer is still ahead of
-its time at the plant (it ticks on while idle). Every
+each at its time, so the closed loop no longer waits a round trip per step. On sim
+time sample 0 is START_MARGIN (0.2 s) after the tick that starts the stream, and it
+and the next ``lead`` samples go out stamped at that tick, so that a late first
+answer is still ahead of its time at the plant (it ticks on while idle); with lead 0
+the later samples answer their ticks unstamped. Every
 command also says which sample of the stream it is ('sample:<k>/<n>' in the same
 label, ';'-separated): the plant counts the stream by it, tells a stream resumed after
 a stall from a new one, and ends its lockstep at the last sample. What each sample
@@ -58,10 +59,12 @@ from ._params import check_topic_name, declare
 from ._qos import LATCHED, STREAM
 from ._rt import PRIORITY_HELP, realtime_node
 
-#: [s] with ``lead``: sample 0 is this long after the tick that starts the stream. The
-#: idle plant ticks every publish_period (10 ms) while the first answer is on its way;
-#: a sample that arrives after its time is never applied (0.2 s covers a first answer
-#: up to ~0.19 s late)
+#: [s] on sim time: sample 0 is this long after the tick that starts the stream, and
+#: goes out stamped at that tick (with ``lead`` 0 too). The idle plant ticks every
+#: publish_period (10 ms) while the first answer is on its way; a sample that arrives
+#: after its time is never applied, and in the serial lockstep an answer later than one
+#: idle tick made the player skip the samples between (0.2 s covers a first answer up
+#: to ~0.19 s late)
 START_MARGIN = 0.2
 COMMAND_TOPICS = {'velocity': '/velocity_controller/commands',
                   'torque': '/effort_controller/commands'}
@@ -107,8 +110,8 @@ class PlayerNode(Node):
         self._armed = False
         self._next = 0
         # samples ahead of the clock (sim time only; a wall timer has no plant to queue)
-        self._lead = (self.get_parameter('lead').value
-                      if self.get_parameter('use_sim_time').value else 0)
+        self._sim_time = self.get_parameter('use_sim_time').value
+        self._lead = self.get_parameter('lead').value if self._sim_time else 0
         self.samples_sent = 0
         self.samples_skipped = 0
         self.feedforwards_rejected = 0
@@ -255,24 +258,27 @@ class PlayerNode(Node):
             s = self._schedule
             lead = self._lead
             first = self._start_ns is None
+            ahead = first and self._sim_time
             if first:
-                # sent ahead: sample 0 START_MARGIN after this tick, so that a first answer
-                # that reaches the plant late (it ticks on while idle) is still ahead of
-                # its time (at sample 0 = this tick, 15 ms late lost the first 10 samples)
-                self._start_ns = now_ns + (int(START_MARGIN * 1e9) if lead else 0)
+                # on sim time sample 0 is START_MARGIN after this tick and sent ahead,
+                # stamped, so that a first answer that reaches the plant late (it ticks
+                # on while idle) is still ahead of its time (at sample 0 = this tick:
+                # 15 ms late lost the first 10 samples of a lead stream, and 50 ms late
+                # made the serial lockstep skip 49)
+                self._start_ns = now_ns + (int(START_MARGIN * 1e9) if self._sim_time else 0)
             k = s.index_due((now_ns - self._start_ns) * 1e-9 + lead / s.rate)
-            if first and lead:
-                k = max(k, s.index_due(lead / s.rate))   # the first burst goes out now
+            if ahead:
+                k = max(k, s.index_due(lead / s.rate))   # the first lead + 1 go out now
             if k < self._next:
                 return
-            if lead:
+            if lead or ahead:
                 # ahead of the clock: every sample, in order, stamped with its time
                 first = self._next
             else:
                 self.samples_skipped += k - self._next
                 first = k
             for j in range(first, k + 1):
-                self._send(s, j, stamped=bool(lead))
+                self._send(s, j, stamped=bool(lead) or ahead)
             self._next = k + 1
             if self._next >= len(s):
                 self._armed = False
