@@ -747,6 +747,78 @@ def test_a_serial_stream_sends_sample_0_ahead_and_skips_nothing_after_idle_ticks
     assert player.samples_skipped == 0 and player.samples_sent == 4
 
 
+@pytest.mark.parametrize('stall_at', ['stamped_wait', 'serial_wait'])
+def test_a_plant_kept_off_the_cpu_past_its_timeout_takes_the_serial_answer_waiting(
+        ros_context, spinner, stall_at):
+    """The plant's loop is held up past lockstep_timeout while the answer is already
+    delivered: at the wait for sample 1 (the serial lockstep's first unstamped sample,
+    which the plant awaits in its stamped wait since sample 0 was stamped) and at a
+    later serial wait. The answer is taken, no timeout is counted and nothing is lost
+    (a helper's review: at the stamped wait the plant took sample 1 and still ended
+    the stream, 9 of 10 received, 1 timeout, 1 missing)."""
+    import threading
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+    from stableinv_ros.nodes.plant_node import PlantNode
+    from stableinv_ros.nodes.solver_node import STREAM
+    from stableinv_ros.recording.stream import command_label
+    timeout, n = 0.5, 10
+    plant = PlantNode(context=ros_context, parameter_overrides=[
+        Parameter('model', value='two_arm'), Parameter('lockstep', value=True),
+        Parameter('lockstep_timeout', value=timeout)])
+    h, wait, stalled = plant.h, plant._wait_command, []
+
+    def held_up(left):
+        due = (plant._latest_stamp > -np.inf and plant._sim.t > plant._latest_stamp + h / 4
+               if stall_at == 'stamped_wait' else
+               plant._latest_stamp == -np.inf and plant._seq_next == 3)
+        if plant._streaming and not stalled and due:
+            stalled.append(plant._sim.t)
+            time.sleep(timeout + 0.5)          # the answer arrives meanwhile
+            return False
+        return wait(left)
+    plant._wait_command = held_up
+    # a player as player_node with lead 0: sample 0 stamped 0.2 s ahead, then one a tick
+    node = rclpy.create_node('fake_player', context=ros_context)
+    pub = node.create_publisher(Float64MultiArray, '/effort_controller/commands', STREAM)
+    state = {'t0': None, 'next': 0}
+
+    def command(k, ns):
+        m = Float64MultiArray(data=[1e-3 * (k + 1)])
+        m.layout.dim = [MultiArrayDimension(label=command_label(ns, k, n), size=1, stride=1)]
+        pub.publish(m)
+
+    def on_clock(msg):
+        t_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+        if state['t0'] is None:
+            state['t0'], state['next'] = t_ns + 200_000_000, 1
+            command(0, state['t0'])
+            return
+        k = int(round((t_ns - state['t0']) * 1e-9 / h))
+        if state['next'] <= k < n:
+            command(k, None)
+            state['next'] = k + 1
+    spinner(plant)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(node)
+    spin = threading.Thread(target=ex.spin, daemon=True)
+    spin.start()
+    try:
+        assert wait_until(lambda: pub.get_subscription_count() >= 1, 10.0)
+        node.create_subscription(Clock, '/clock', on_clock, 1)
+        assert wait_until(lambda: plant.stream_commands_received == n and not plant._streaming,
+                          10.0), (plant.stream_commands_received, plant.stream_lockstep_timeouts)
+        assert stalled, 'the loop was never held up: no test'
+        assert (plant.stream_lockstep_timeouts, plant.stream_commands_missing) == (0, 0)
+    finally:
+        ex.shutdown(timeout_sec=5.0)
+        spin.join(timeout=5.0)
+        node.destroy_node()
+
+
 def test_a_serial_lockstep_whose_first_answer_comes_late_loses_nothing(ros_context, spinner,
                                                                          tmp_path):
     """The player's first answer held up 50 ms (five idle ticks of the plant): the serial

@@ -476,7 +476,8 @@ class PlantNode(Node):
                             if self._stop.is_set() or not self.context.ok():
                                 break              # shutting down: no stall
                             self._take_queued()
-                            if not self._stamped_due():
+                            # (a queued unstamped command is the serial lockstep's next)
+                            if not self._stamped_due() and self._latest_stamp > -np.inf:
                                 self._end_stream(timed_out=self._seq_total is not None
                                                  and not self._seq_end)
                             break

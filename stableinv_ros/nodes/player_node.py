@@ -279,6 +279,8 @@ class PlayerNode(Node):
                 first = k
             for j in range(first, k + 1):
                 self._send(s, j, stamped=bool(lead) or ahead)
+            if ahead:      # the periods count from the first send after the margin
+                self._send_wall = []
             self._next = k + 1
             if self._next >= len(s):
                 self._armed = False
