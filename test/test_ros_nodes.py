@@ -1,6 +1,8 @@
 """The nodes in one process over DDS: services, parameters, latched result, bad input."""
 from __future__ import annotations
 
+import contextlib
+import threading
 import time
 
 import numpy as np
@@ -26,6 +28,15 @@ def _solver(ctx, tmp_path, **params):
     params.setdefault('cache_dir', str(tmp_path / 'cache'))
     return SolverNode(context=ctx, parameter_overrides=[Parameter(k, value=v)
                                                         for k, v in params.items()])
+
+
+def _feedforward_file(ros_context, tmp_path):
+    """A two-link feedforward solved by a solver node, written to tmp_path/ff.npz."""
+    res = _solver(ros_context, tmp_path)
+    assert res.compute()[0]
+    path = res.last_result.save_npz(tmp_path / 'ff.npz')
+    res.destroy_node()
+    return path
 
 
 def _set(node_client, name, value):
@@ -349,10 +360,7 @@ def test_player_streams_a_result_file_and_answers_busy(ros_context, spinner, tmp
     ok, text = empty.start()
     assert not ok and 'no feedforward' in text
     empty.destroy_node()
-    res = _solver(ros_context, tmp_path)
-    assert res.compute()[0]
-    path = res.last_result.save_npz(tmp_path / 'ff.npz')
-    res.destroy_node()
+    path = _feedforward_file(ros_context, tmp_path)
     player = PlayerNode(context=ros_context, parameter_overrides=[
         Parameter('trajectory_file', value=str(path)), Parameter('rate', value=200.0)])
     client = rclpy.create_node('client', context=ros_context)
@@ -656,24 +664,18 @@ def test_the_serial_lockstep_of_an_indexed_stream_ends_at_its_last_sample(ros_co
     assert (plant.stream_lockstep_timeouts, plant.stream_commands_missing) == (0, 0)
 
 
-def test_a_lead_stream_starts_its_margin_after_the_first_tick_and_sends_lead_samples_then(
-        ros_context, spinner, tmp_path):
-    """With lead 20 the first tick (ROS time T) sends samples 0..20 stamped T + 0.2 s + k h
-    at once (START_MARGIN: a first answer that reaches the idle plant late is still
-    ahead of its time); later ticks send only what is due lead samples ahead."""
+def _player_on_a_fake_clock(ros_context, spinner, tmp_path, *params):
+    """A started player_node on sim time (with ``params``), the list of the commands it
+    sends and ``tick(t)``, which publishes /clock at t [s] as the plant would."""
     import rclpy
     from rclpy.parameter import Parameter
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64MultiArray
-    from stableinv_ros.nodes.player_node import START_MARGIN, PlayerNode
-    from stableinv_ros.recording.stream import command_sample_index, command_sample_time
-    res = _solver(ros_context, tmp_path)
-    assert res.compute()[0]
-    path = res.last_result.save_npz(tmp_path / 'ff.npz')
-    res.destroy_node()
+    from stableinv_ros.nodes.player_node import PlayerNode
+    path = _feedforward_file(ros_context, tmp_path)
     player = PlayerNode(context=ros_context, parameter_overrides=[
         Parameter('trajectory_file', value=str(path)), Parameter('use_sim_time', value=True),
-        Parameter('lead', value=20)])
+        *params])
     node = rclpy.create_node('fake_plant', context=ros_context)
     got = []
     node.create_subscription(Float64MultiArray, '/effort_controller/commands', got.append, 1000)
@@ -688,6 +690,19 @@ def test_a_lead_stream_starts_its_margin_after_the_first_tick_and_sends_lead_sam
         msg = Clock()
         msg.clock.sec, msg.clock.nanosec = int(t), int(round((t - int(t)) * 1e9))
         clock.publish(msg)
+    return player, got, tick
+
+
+def test_a_lead_stream_starts_its_margin_after_the_first_tick_and_sends_lead_samples_then(
+        ros_context, spinner, tmp_path):
+    """With lead 20 the first tick (ROS time T) sends samples 0..20 stamped T + 0.2 s + k h
+    at once (START_MARGIN: a first answer that reaches the idle plant late is still
+    ahead of its time); later ticks send only what is due lead samples ahead."""
+    from rclpy.parameter import Parameter
+    from stableinv_ros.nodes.player_node import START_MARGIN
+    from stableinv_ros.recording.stream import command_sample_index, command_sample_time
+    player, got, tick = _player_on_a_fake_clock(ros_context, spinner, tmp_path,
+                                                Parameter('lead', value=20))
     T = 5.0
     tick(T)
     assert wait_until(lambda: len(got) == 21, 5.0), len(got)
@@ -707,31 +722,12 @@ def test_a_serial_stream_sends_sample_0_ahead_and_skips_nothing_after_idle_ticks
     tick is answered by its own sample, unstamped. Before, sample 0 answered T itself,
     and an idle tick 10 ms on (the first answer still on its way) made the player skip
     samples 1-9."""
-    import rclpy
-    from rclpy.parameter import Parameter
-    from rosgraph_msgs.msg import Clock
-    from std_msgs.msg import Float64MultiArray
-    from stableinv_ros.nodes.player_node import START_MARGIN, PlayerNode
+    from stableinv_ros.nodes.player_node import START_MARGIN
     from stableinv_ros.recording.stream import command_sample_index, command_sample_time
-    res = _solver(ros_context, tmp_path)
-    assert res.compute()[0]
-    path = res.last_result.save_npz(tmp_path / 'ff.npz')
-    res.destroy_node()
-    player = PlayerNode(context=ros_context, parameter_overrides=[
-        Parameter('trajectory_file', value=str(path)), Parameter('use_sim_time', value=True)])
-    node = rclpy.create_node('fake_plant', context=ros_context)
-    got = []
-    node.create_subscription(Float64MultiArray, '/effort_controller/commands', got.append, 1000)
-    clock = node.create_publisher(Clock, '/clock', 10)
-    spinner(player, node)
-    assert wait_until(lambda: player._cmd_pub.get_subscription_count() >= 1
-                      and clock.get_subscription_count() >= 2, 10.0)
-    assert player.start()[0]
+    player, got, publish = _player_on_a_fake_clock(ros_context, spinner, tmp_path)
 
     def tick(t, expect):
-        msg = Clock()
-        msg.clock.sec, msg.clock.nanosec = int(t), int(round((t - int(t)) * 1e9))
-        clock.publish(msg)
+        publish(t)
         assert wait_until(lambda: len(got) == expect, 5.0), len(got)
         time.sleep(0.05)          # nothing more comes
         assert len(got) == expect
@@ -747,6 +743,24 @@ def test_a_serial_stream_sends_sample_0_ahead_and_skips_nothing_after_idle_ticks
     assert player.samples_skipped == 0 and player.samples_sent == 4
 
 
+@contextlib.contextmanager
+def _spun_alone(ros_context, node):
+    """Spin ``node`` alone on a SingleThreadedExecutor thread, an executor of its own as
+    in its own process (the test spinner's MultiThreadedExecutor takes ~50 ms a tick:
+    too slow to answer a serial lockstep tick by tick); destroyed at the end."""
+    from rclpy.executors import SingleThreadedExecutor
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(node)
+    spin = threading.Thread(target=ex.spin, daemon=True)
+    spin.start()
+    try:
+        yield
+    finally:
+        ex.shutdown(timeout_sec=5.0)
+        spin.join(timeout=5.0)
+        node.destroy_node()
+
+
 @pytest.mark.parametrize('stall_at', ['stamped_wait', 'serial_wait'])
 def test_a_plant_kept_off_the_cpu_past_its_timeout_takes_the_serial_answer_waiting(
         ros_context, spinner, stall_at):
@@ -756,9 +770,7 @@ def test_a_plant_kept_off_the_cpu_past_its_timeout_takes_the_serial_answer_waiti
     later serial wait. The answer is taken, no timeout is counted and nothing is lost
     (a helper's review: at the stamped wait the plant took sample 1 and still ended
     the stream, 9 of 10 received, 1 timeout, 1 missing)."""
-    import threading
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension
@@ -802,21 +814,13 @@ def test_a_plant_kept_off_the_cpu_past_its_timeout_takes_the_serial_answer_waiti
             command(k, None)
             state['next'] = k + 1
     spinner(plant)
-    ex = SingleThreadedExecutor(context=ros_context)
-    ex.add_node(node)
-    spin = threading.Thread(target=ex.spin, daemon=True)
-    spin.start()
-    try:
+    with _spun_alone(ros_context, node):
         assert wait_until(lambda: pub.get_subscription_count() >= 1, 10.0)
         node.create_subscription(Clock, '/clock', on_clock, 1)
         assert wait_until(lambda: plant.stream_commands_received == n and not plant._streaming,
                           10.0), (plant.stream_commands_received, plant.stream_lockstep_timeouts)
         assert stalled, 'the loop was never held up: no test'
         assert (plant.stream_lockstep_timeouts, plant.stream_commands_missing) == (0, 0)
-    finally:
-        ex.shutdown(timeout_sec=5.0)
-        spin.join(timeout=5.0)
-        node.destroy_node()
 
 
 def test_a_serial_lockstep_whose_first_answer_comes_late_loses_nothing(ros_context, spinner,
@@ -825,15 +829,10 @@ def test_a_serial_lockstep_whose_first_answer_comes_late_loses_nothing(ros_conte
     lockstep still gets every sample, none late, skipped or waited for in vain (before,
     the player skipped the samples due at the idle ticks that came meanwhile: of 2061,
     2012 sent and 49 skipped, in each of 3 runs)."""
-    import threading
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from stableinv_ros.nodes.plant_node import PlantNode
     from stableinv_ros.nodes.player_node import PlayerNode
-    res = _solver(ros_context, tmp_path)
-    assert res.compute()[0]
-    path = res.last_result.save_npz(tmp_path / 'ff.npz')
-    res.destroy_node()
+    path = _feedforward_file(ros_context, tmp_path)
     plant = PlantNode(context=ros_context, parameter_overrides=[
         Parameter('model', value='two_arm'), Parameter('lockstep', value=True)])
     player = PlayerNode(context=ros_context, parameter_overrides=[
@@ -846,13 +845,7 @@ def test_a_serial_lockstep_whose_first_answer_comes_late_loses_nothing(ros_conte
         send(s, k, stamped)
     player._send = late_first
     spinner(plant)
-    # the player on its own executor, as player_node runs: the test spinner's
-    # MultiThreadedExecutor takes ~50 ms a tick, too slow for a serial lockstep
-    ex = SingleThreadedExecutor(context=ros_context)
-    ex.add_node(player)
-    spin = threading.Thread(target=ex.spin, daemon=True)
-    spin.start()
-    try:
+    with _spun_alone(ros_context, player):
         assert wait_until(lambda: player._cmd_pub.get_subscription_count() >= 1, 10.0)
         assert player.start()[0]
         n = len(player._schedule)
@@ -863,10 +856,6 @@ def test_a_serial_lockstep_whose_first_answer_comes_late_loses_nothing(ros_conte
         assert (player.samples_sent, player.samples_skipped) == (n, 0)
         assert (plant.stream_commands_missing, plant.stream_commands_late,
                 plant.stream_lockstep_timeouts) == (0, 0, 0)
-    finally:
-        ex.shutdown(timeout_sec=5.0)
-        spin.join(timeout=5.0)
-        player.destroy_node()
 
 
 def test_stop_mid_stream_ends_the_plants_lockstep_at_once_with_u_zero(ros_context, spinner,
@@ -878,10 +867,7 @@ def test_stop_mid_stream_ends_the_plants_lockstep_at_once_with_u_zero(ros_contex
     from std_srvs.srv import Trigger
     from stableinv_ros.nodes.plant_node import PlantNode
     from stableinv_ros.nodes.player_node import PlayerNode
-    res = _solver(ros_context, tmp_path)
-    assert res.compute()[0]
-    path = res.last_result.save_npz(tmp_path / 'ff.npz')
-    res.destroy_node()
+    path = _feedforward_file(ros_context, tmp_path)
     # long, so that the end marker (even one held up in CI for 1.1 s, or lost by the
     # transport and sent again at Fast DDS's 3 s heartbeat) is told from the timeout
     timeout = 10.0
