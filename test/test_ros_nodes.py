@@ -789,7 +789,10 @@ def test_a_plant_kept_off_the_cpu_past_its_timeout_takes_the_serial_answer_waiti
                plant._latest_stamp == -np.inf and plant._seq_next == 3)
         if plant._streaming and not stalled and due:
             stalled.append(plant._sim.t)
-            time.sleep(timeout + 0.5)          # the answer arrives meanwhile
+            time.sleep(timeout + 0.1)
+            # the answer is sent meanwhile (waited for: a busy machine may hold it up)
+            assert wait_until(lambda: state['next'] > plant._seq_next, 10.0)
+            time.sleep(0.05)
             return False
         return wait(left)
     plant._wait_command = held_up
