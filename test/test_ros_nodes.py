@@ -814,6 +814,10 @@ def test_a_plant_kept_off_the_cpu_past_its_timeout_takes_the_serial_answer_waiti
             return
         k = int(round((t_ns - state['t0']) * 1e-9 / h))
         if state['next'] <= k < n:
+            if k == 1:
+                # so that the plant is in its stamped wait when sample 1 comes (an answer
+                # taken while it paced its step ended that wait before it began)
+                time.sleep(0.02)
             command(k, None)
             state['next'] = k + 1
     spinner(plant)
