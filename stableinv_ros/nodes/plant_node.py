@@ -283,8 +283,7 @@ class PlantNode(Node):
                 # the player stopped: this command now, nothing sent ahead applies, and
                 # the lockstep ends (no wait of lockstep_timeout); it is not a sample
                 self._u = u
-                self._queue.clear()
-                self._latest_stamp = -np.inf
+                self._drop_queued()
                 self._seq_end = True
                 self._cmd_event.set()
                 return
@@ -299,14 +298,12 @@ class PlantNode(Node):
                 self._seq_total, self._seq_next, self._seq_end = (
                     seq[1] if seq else None), 0, False
                 if seq is not None:   # what an earlier stream sent ahead is void
-                    self._queue.clear()
-                    self._latest_stamp = -np.inf
+                    self._drop_queued()
             if stamp is None:
                 # now, and what was sent ahead is void: the serial lockstep after its
                 # stamped sample 0, or a controller that takes over
                 self._u = u
-                self._queue.clear()
-                self._latest_stamp = -np.inf
+                self._drop_queued()
             else:            # sent ahead (player lead): applied at its sample time
                 bisect.insort(self._queue, (stamp * 1e-9, u), key=lambda e: e[0])
                 self._latest_stamp = max(self._latest_stamp, stamp * 1e-9)
@@ -318,6 +315,11 @@ class PlantNode(Node):
             self.stream_commands_received += 1
             self._streaming = True
         self._cmd_event.set()
+
+    def _drop_queued(self):
+        """The commands sent ahead are void, and the stream is stamped no more."""
+        self._queue.clear()
+        self._latest_stamp = -np.inf
 
     def _begins_stream(self, seq) -> bool:
         """Does a command with index ``seq`` ((k, n) or None) begin a new stream? An
