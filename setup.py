@@ -32,10 +32,10 @@ setup(
     entry_points={
         'console_scripts': [
             'stableinv = stableinv_ros.cli:main',
-            'solver_node = stableinv_ros.nodes.solver_node:main',
-            'plant_node = stableinv_ros.nodes.plant_node:main',
-            'player_node = stableinv_ros.nodes.player_node:main',
-            'recorder_node = stableinv_ros.nodes.recorder_node:main',
+            'solver_node = stableinv_ros.nodes.entry:solver_node',
+            'plant_node = stableinv_ros.nodes.entry:plant_node',
+            'player_node = stableinv_ros.nodes.entry:player_node',
+            'recorder_node = stableinv_ros.nodes.entry:recorder_node',
         ],
     },
 )

@@ -4,6 +4,7 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -450,3 +451,40 @@ def test_sigterm_during_a_solve_answers_the_request_and_exits_cleanly(ros_env, r
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize('node', ['plant_node', 'recorder_node'])
+def test_a_signal_while_a_node_still_imports_ends_it_with_exit_code_0(node, sig, ros_env,
+                                                                      tmp_path):
+    """Ctrl-C or SIGTERM while the node's modules still import: the console entry point
+    (nodes/entry.py, what ros2 run starts) ends with exit code 0 and no traceback.
+    Before, the module's own main died of the signal there (-2 with a KeyboardInterrupt
+    traceback, or -15): the colcon test stopped a plant that way in a fresh-clone run. The signal goes out
+    when ``-X importtime`` reports numpy imported, which only the node's module imports."""
+    code = f'import sys; from stableinv_ros.nodes.entry import {node}; sys.exit({node}())'
+    args = ['--ros-args', '-p', f'output:={tmp_path / "x.mcap"}'] if node == 'recorder_node' \
+        else []
+    proc = subprocess.Popen([sys.executable, '-X', 'importtime', '-c', code, *args],
+                            env=ros_env, cwd=tmp_path, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    err = []
+    watchdog = threading.Timer(60.0, proc.kill)    # a node that never saw it: no hang
+    watchdog.start()
+    try:
+        for line in proc.stderr:
+            err.append(line)
+            if line.split('|')[-1].strip() == 'numpy':
+                proc.send_signal(sig)
+                break
+        err += proc.stderr.readlines()
+        proc.wait(timeout=30)
+    finally:
+        watchdog.cancel()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    err = ''.join(err)
+    assert f'[{node}]' not in err, 'the node had started before the signal: no test'
+    assert proc.returncode == 0, (proc.returncode, err[-2000:])
+    assert 'Traceback' not in err and 'KeyboardInterrupt' not in err, err[-2000:]
