@@ -471,15 +471,15 @@ def test_plant_applies_a_stamped_command_at_its_sample_time(ros_context, spinner
     """A command stamped with a future sample time (player lead mode) waits in the queue
     and takes effect at the step that starts at that time, not when it arrives."""
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-    from stableinv_ros.recording.stream import command_sample_time, sample_time_label
+    from stableinv_ros.recording.stream import command_label, command_sample_time
     msg = Float64MultiArray(data=[0.02])
     assert command_sample_time(msg) is None
-    msg.layout.dim = [MultiArrayDimension(label=sample_time_label(1_234_000_000), size=1,
+    msg.layout.dim = [MultiArrayDimension(label=command_label(1_234_000_000), size=1,
                                           stride=1)]
     assert command_sample_time(msg) == 1_234_000_000
     plant, pub = _two_arm_plant_and_publisher(ros_context, spinner)
     t_apply = plant.t + 0.5
-    msg.layout.dim[0].label = sample_time_label(int(round(t_apply * 1e9)))
+    msg.layout.dim[0].label = command_label(int(round(t_apply * 1e9)))
     pub.publish(msg)
     assert wait_until(lambda: plant.commands_received == 1, 5.0)
     assert plant.t < t_apply - 0.2 and not np.any(plant._u)     # queued, not yet applied
@@ -518,11 +518,11 @@ def test_stamped_commands_apply_in_sample_time_order_and_far_future_ones_are_ref
     the queue's front, so that no later command applied) is refused and counted."""
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension
     from stableinv_ros.nodes.plant_node import STAMP_AHEAD_MAX
-    from stableinv_ros.recording.stream import sample_time_label
+    from stableinv_ros.recording.stream import command_label
 
     def stamped(u, t):
         m = Float64MultiArray(data=[u])
-        m.layout.dim = [MultiArrayDimension(label=sample_time_label(int(round(t * 1e9))),
+        m.layout.dim = [MultiArrayDimension(label=command_label(int(round(t * 1e9))),
                                             size=1, stride=1)]
         return m
     plant, pub = _two_arm_plant_and_publisher(ros_context, spinner)

@@ -125,11 +125,6 @@ def command_label(ns=None, index=None, total=None, end=False) -> str:
     return ';'.join(fields)
 
 
-def sample_time_label(ns: int) -> str:
-    """The layout label that stamps a command with its sample time [ns]."""
-    return command_label(ns)
-
-
 def _label_fields(msg) -> dict:
     dims = getattr(getattr(msg, 'layout', None), 'dim', None) or ()
     if not dims:
