@@ -185,20 +185,20 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
     extra = {k: dict(v) for k, v in (node_params or {}).items()}
     cmd_topic = COMMAND_TOPICS[model]
     try:
-        procs.start('recorder_node', ['-m', 'stableinv_ros.nodes.recorder_node', *_ros_args(
+        procs.start('recorder_node', ['-m', 'stableinv_ros.nodes', 'recorder_node', *_ros_args(
             {'use_sim_time': bool(record_sim_time), 'output': str(output),
              **extra.get('recorder_node', {})})])
-        procs.start('plant_node', ['-m', 'stableinv_ros.nodes.plant_node', *_ros_args({
+        procs.start('plant_node', ['-m', 'stableinv_ros.nodes', 'plant_node', *_ros_args({
             'model': model, 'elements': int(plant_elements), 'real_time_factor':
             float(real_time_factor), 'lockstep': bool(lockstep), 'step': 1.0 / float(rate),
             'thread_priority': int(thread_priority), 'clock_divider': int(clock_divider),
             **arm, **extra.get('plant_node', {})})])
-        procs.start('player_node', ['-m', 'stableinv_ros.nodes.player_node', *_ros_args(
+        procs.start('player_node', ['-m', 'stableinv_ros.nodes', 'player_node', *_ros_args(
             {**sim, 'rate': float(rate), 'sample_at': sample_at, 'min_subscribers': 2,
              'thread_priority': int(thread_priority), 'lead': int(lead),
              **extra.get('player_node', {})},
             remaps=[('/player_node/feedforward', '/solver_node/feedforward')])])
-        procs.start('solver_node', ['-m', 'stableinv_ros.nodes.solver_node', *_ros_args(
+        procs.start('solver_node', ['-m', 'stableinv_ros.nodes', 'solver_node', *_ros_args(
             {**values, 'cache_dir': cache_dir, **extra.get('solver_node', {})})])
         client = subprocess.Popen(
             [sys.executable, '-m', 'stableinv_ros.pipeline', '--client',

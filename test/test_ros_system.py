@@ -455,17 +455,22 @@ def test_sigterm_during_a_solve_answers_the_request_and_exits_cleanly(ros_env, r
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 @pytest.mark.parametrize('node', ['plant_node', 'recorder_node'])
-def test_a_signal_while_a_node_still_imports_ends_it_with_exit_code_0(node, sig, ros_env,
-                                                                      tmp_path):
+@pytest.mark.parametrize('started', ['entry point', 'python -m stableinv_ros.nodes'])
+def test_a_signal_while_a_node_still_imports_ends_it_with_exit_code_0(started, node, sig,
+                                                                      ros_env, tmp_path):
     """Ctrl-C or SIGTERM while the node's modules still import: the console entry point
-    (nodes/entry.py, what ros2 run starts) ends with exit code 0 and no traceback.
-    Before, the module's own main died of the signal there (-2 with a KeyboardInterrupt
-    traceback, or -15): the colcon test stopped a plant that way in a fresh-clone run. The signal goes out
-    when ``-X importtime`` reports numpy imported, which only the node's module imports."""
+    (nodes/entry.py, what ros2 run starts) and ``python -m stableinv_ros.nodes <node>``
+    (what the pipeline starts) end with exit code 0 and no traceback. Before, the
+    module's own main died of the signal there (-2 with a KeyboardInterrupt traceback,
+    or -15): the colcon test stopped a plant that way in a fresh-clone run, and the
+    pipeline started ``python -m stableinv_ros.nodes.<node>``, which still does. The
+    signal goes out when ``-X importtime`` reports numpy imported, which only the
+    node's module imports."""
     code = f'import sys; from stableinv_ros.nodes.entry import {node}; sys.exit({node}())'
+    how = (['-c', code] if started == 'entry point' else ['-m', 'stableinv_ros.nodes', node])
     args = ['--ros-args', '-p', f'output:={tmp_path / "x.mcap"}'] if node == 'recorder_node' \
         else []
-    proc = subprocess.Popen([sys.executable, '-X', 'importtime', '-c', code, *args],
+    proc = subprocess.Popen([sys.executable, '-X', 'importtime', *how, *args],
                             env=ros_env, cwd=tmp_path, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
     err = []

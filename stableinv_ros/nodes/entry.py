@@ -13,6 +13,8 @@ import importlib
 import signal
 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: the nodes, by module name (``stableinv_ros.nodes.<name>``)
+NODES = ('solver_node', 'plant_node', 'player_node', 'recorder_node')
 
 
 class _Stopped(BaseException):
@@ -23,9 +25,10 @@ def _raise_stopped(signum, frame):
     raise _Stopped(signum)
 
 
-def _run(module: str) -> int:
-    """Import ``stableinv_ros.nodes.<module>`` and run its ``main()``; 0 if stopped before
-    the node's own signal handlers are in place (run_node installs them after rclpy.init)."""
+def run(module: str) -> int:
+    """Import ``stableinv_ros.nodes.<module>`` (one of NODES) and run its ``main()``; 0 if
+    stopped before the node's own signal handlers are in place (run_node installs them
+    after rclpy.init)."""
     for sig in _SIGNALS:
         signal.signal(sig, _raise_stopped)
     try:
@@ -35,16 +38,16 @@ def _run(module: str) -> int:
 
 
 def solver_node() -> int:
-    return _run('solver_node')
+    return run('solver_node')
 
 
 def plant_node() -> int:
-    return _run('plant_node')
+    return run('plant_node')
 
 
 def player_node() -> int:
-    return _run('player_node')
+    return run('player_node')
 
 
 def recorder_node() -> int:
-    return _run('recorder_node')
+    return run('recorder_node')
