@@ -281,12 +281,15 @@ def main(argv=None) -> int:
         note_attempts(r)
     big = [i for i, N in enumerate(done) if N >= 4]
     sel = lambda v: [v[i] for i in big]
-    print(f'   fitted exponents (N >= 4) vs nx (per-point size, fixed horizon): one factorisation '
-          f'structured ^{fit_exponent(sel(nxs), sel(ls)):.2f}, SuperLU '
-          f'^{fit_exponent(sel(nxs), sel(lq)):.2f}; vs unknowns: structured '
-          f'^{fit_exponent(sel(unk), sel(ls)):.2f}, SuperLU ^{fit_exponent(sel(unk), sel(lq)):.2f}; '
-          f'whole solve vs unknowns: structured ^{fit_exponent(sel(unk), sel(ws)):.2f}, SuperLU '
-          f'^{fit_exponent(sel(unk), sel(wq)):.2f}')
+    if len(big) < 2:     # --quick: one mesh of N >= 4 (was printed as ^nan)
+        print(f'   fitted exponents (N >= 4): not fitted, {len(big)} mesh of N >= 4 measured')
+    else:
+        print(f'   fitted exponents (N >= 4) vs nx (per-point size, fixed horizon): one factorisation '
+              f'structured ^{fit_exponent(sel(nxs), sel(ls)):.2f}, SuperLU '
+              f'^{fit_exponent(sel(nxs), sel(lq)):.2f}; vs unknowns: structured '
+              f'^{fit_exponent(sel(unk), sel(ls)):.2f}, SuperLU ^{fit_exponent(sel(unk), sel(lq)):.2f}; '
+              f'whole solve vs unknowns: structured ^{fit_exponent(sel(unk), sel(ws)):.2f}, SuperLU '
+              f'^{fit_exponent(sel(unk), sel(wq)):.2f}')
 
     print('\n4. where the time goes (structured solver, one run each, timers on)')
     for N in ((4,) if a.quick else (4, 10)):
