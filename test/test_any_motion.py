@@ -84,6 +84,24 @@ def test_two_link_arm_in_a_vertical_plane_tracks_in_a_forward_simulation():
     assert np.degrees(np.abs(z_sim - res.z_d).max()) < 0.05
 
 
+def test_two_link_arm_in_a_vertical_plane_is_held_after_its_input_ends():
+    """After the last sample a torque input holds it (the holding torque of the final
+    rest): simulated 2 s past Tf the arm stays at 30 deg. With u = 0 there, as for a
+    velocity input, it fell: max |z - z_d| 179.9 deg (a README walkthrough found it).
+    Nothing pulls the torque-driven joint back, so the state left at Tf drifts on: the
+    automatic horizon (the CLI's default) leaves 0.009 deg after 2 s, pre = post = 0.5 s
+    0.076 deg."""
+    from stableinv_ros.simulation import simulate
+    v = {'model': 'two_arm', 'gravity': 9.81}
+    res = solve(problem_from_params(v))
+    model = make_model(v)
+    _, mu_end = model.static_state(np.radians(30.0))
+    assert res.u[-1, 0] == pytest.approx(mu_end[0], rel=1e-6)
+    sim = simulate(model, res.t, res.u, res.t[-1] + 2.0, z_d=(res.t, res.z_d))
+    assert sim.t[-1] > res.t[-1] + 1.9
+    assert np.degrees(np.abs(sim.z - sim.z_d).max()) < 0.05      # measured 0.009 deg
+
+
 def test_three_waypoints_with_a_dwell_are_inverted_and_tracked():
     v = {'elements': 4, 'trajectory': 'waypoints', 'waypoints_deg': [0.0, 20.0, -10.0],
          'segment_durations': [1.0, 1.0], 'dwell_times': [0.3]}

@@ -82,7 +82,12 @@ def test_schedule_holds_midpoint_samples(two_arm_result):
     assert s.times[-1] == pytest.approx(ff.duration)
     mid = np.interp(s.times[:-1] + 5e-4, ff.t, ff.u[:, 0])
     np.testing.assert_allclose(s.commands[:-1, 0], mid, atol=0)
-    assert s.commands[-1, 0] == 0.0        # stop: u = 0 after the last sample
+    # a torque input holds u(Tf) after the last sample (under gravity the holding torque;
+    # u = 0 let the arm fall), a velocity input stops: u = 0
+    assert s.commands[-1, 0] == ff.u[-1, 0]
+    vel = Feedforward(t=ff.t, u=ff.u + 0.1, z_d=ff.z_d, input_kind='velocity',
+                      joint_names=['a'])
+    assert StreamSchedule.build(vel, rate=1000.0).commands[-1, 0] == 0.0
     assert s.index_due(0.0) == 0 and s.index_due(0.0015) == 1 and s.index_due(99.0) == n
     for rate in (0.0, 0.5, 1e8, float('nan'), True, '1000'):
         with pytest.raises(ParameterError, match=r'rate must be in \[1, 20000\] Hz'):

@@ -41,6 +41,13 @@ def test_linear_and_zoh_and_fallback():
     z = InputSignal(t, u, 'zoh')
     assert np.allclose(z(np.array([0.05, 0.1, 0.35, 0.5]))[:, 0], [1.0, 2.0, 0.0, 0.0])
     assert np.isclose(z.integral(np.array([0.4]))[0, 0], 0.1 + 0.4 + 0.0)
+    for kind in ('linear', 'zoh'):      # a torque input holds its last sample after t_last
+        h = InputSignal(t, u, kind, hold_last=True)
+        assert np.allclose(h(np.array([0.5, 2.0]))[:, 0], 4.0)
+        assert np.isclose(h.integral(np.array([1.4]))[0, 0],
+                          InputSignal(t, u, kind).integral(np.array([0.4]))[0, 0] + 4.0)
+    with pytest.raises(ParameterError, match='hold_last must be True or False'):
+        InputSignal(t, u, 'linear', hold_last='yes')
     with pytest.raises(ParameterError, match='interpolation'):
         InputSignal(t, u, 'cubic')
     with pytest.raises(ParameterError, match='increasing'):

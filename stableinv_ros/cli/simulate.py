@@ -19,7 +19,8 @@ def register(sub):
                        description='Simulate the manipulator (generalized-alpha, index 3) '
                                    'driven by the rigid-beam input u = dz_d/dt or by the input '
                                    'of a solver result (.npz), from its first time T0 at the '
-                                   'equilibrium of z_d(T0); u = 0 after the last sample.')
+                                   'equilibrium of z_d(T0); after the last sample u = 0 (velocity '
+                                   'input) or the last sample held (torque input).')
     p.add_argument('model', choices=sorted(MODELS), help='ancf (paper Sec. 4) or two-arm')
     add_arm_arguments(p, elements_default=10)
     p.add_argument('--input', required=True, metavar='rigid|FILE.npz',
@@ -31,7 +32,7 @@ def register(sub):
     p.add_argument('--interpolation', choices=('simpson', 'linear', 'zoh'), default='simpson',
                    help='how u is rebuilt from the samples (default simpson)')
     p.add_argument('--step', type=float, default=None,
-                   help='integrator step [s] (default 2.5 ms for ancf)')
+                   help='integrator step [s] (default 5 ms for ancf, 1 ms for two-arm)')
     p.add_argument('--rho-inf', type=float, default=0.9, dest='rho_inf',
                    help='generalized-alpha spectral radius at infinity in [0, 1] (default 0.9)')
     p.add_argument('--extrapolate', action='store_true',

@@ -1,7 +1,8 @@
 """Evaluate a feedforward the way the paper does (Sec. 4.2, Figs. 9-10).
 
 A solver result u_ffw (computed on a coarse model) is applied to a finer model in a
-forward simulation from T0 to tf + ``t_after`` (u = 0 after Tf); so is the rigid
+forward simulation from T0 to tf + ``t_after`` (after Tf as ``simulate``: u = 0 for
+the velocity input, the last sample held for a torque input); so is the rigid
 reference u_rigid = z_d'. The figures are the maximum tracking error and the
 residual oscillation after tf, both in degrees.
 """

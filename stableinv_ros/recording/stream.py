@@ -10,10 +10,11 @@ error is second order in 1/rate), so the closed loop meets an offline simulation
 with linear interpolation of the solver samples.
 
 Sample k is due at ROS time start + t_k with t_k = k / rate, k = 0 ... N - 1 where
-t_{N-1} is the last t_k < duration; one final sample at t = duration is the stop
-command u = 0, held by the plant from then on (as ``simulate`` takes u = 0 after the
-last sample). For a velocity actuator this matters: holding a small non-zero
-u(Tf) would let the joint creep on forever.
+t_{N-1} is the last t_k < duration; one final sample at t = duration is the end
+command, held by the plant from then on, as ``simulate`` continues after the last
+sample: u = 0 for a velocity actuator (holding a small non-zero u(Tf) would let the
+joint creep on forever) and u(Tf) for a torque actuator (under gravity the holding
+torque of the final rest; u = 0 let the two-link arm fall by 180 deg).
 """
 from __future__ import annotations
 
@@ -65,7 +66,8 @@ class StreamSchedule:
         at[-1] = T
         at = np.minimum(at, T) + ff.t[0]
         commands = _interp(at, ff.t, ff.u)
-        commands[-1] = 0.0
+        if ff.input_kind == 'velocity':
+            commands[-1] = 0.0          # the joint stops (a torque input holds u(Tf))
         return cls(times=times, commands=commands,
                    z_d=_interp(times + ff.t[0], ff.t, ff.z_d), rate=float(rate),
                    sample_at=sample_at)

@@ -11,9 +11,12 @@ Three readings of a sampled input:
   interface does; it lags by half a sample (about 0.3 deg at 100 Hz for the paper's
   trajectory, numerics.md Sec. 4).
 
-Before t_0 and after the last sample u = 0. ``integral(t)`` = int_{t_0}^t u ds is exact
-for each interpolant; a velocity-controlled actuator imposes it at position level,
-Gamma(t) = Gamma(t_0) + integral(t).
+Before t_0 u = 0. After the last sample u = 0 as well (a velocity-controlled joint
+stops there: a small non-zero u would let it creep on), or, with ``hold_last``, the
+last sample held (a torque input: under gravity the last sample is the holding torque
+of the final rest, and u = 0 let the two-link arm fall by 180 deg). ``integral(t)`` =
+int_{t_0}^t u ds is exact for each interpolant; a velocity-controlled actuator imposes
+it at position level, Gamma(t) = Gamma(t_0) + integral(t).
 """
 from __future__ import annotations
 
@@ -47,11 +50,14 @@ def _fits_simpson(t):
 class InputSignal:
     """u(t) from samples ``t`` (K,) and ``u`` (K,) or (K, m).
 
-    Attributes: ``kind`` (the interpolation actually used), ``t0``, ``t_last``.
-    Call ``signal(t)`` for u at times t (J,) -> (J, m); ``integral(t)`` likewise.
+    Attributes: ``kind`` (the interpolation actually used), ``t0``, ``t_last``,
+    ``hold_last`` (after t_last: the last sample held, else 0). Call ``signal(t)`` for u
+    at times t (J,) -> (J, m); ``integral(t)`` likewise.
     """
 
-    def __init__(self, t, u, interpolation='simpson'):
+    def __init__(self, t, u, interpolation='simpson', hold_last=False):
+        if not isinstance(hold_last, (bool, np.bool_)):
+            raise ParameterError(f'hold_last must be True or False, got {hold_last!r}')
         try:
             t, u = real_array('t', t, 's').ravel(), real_array('u', u)
         except ParameterError:
@@ -79,6 +85,7 @@ class InputSignal:
         if interpolation == 'linear' and t.size < 2:
             interpolation = 'zoh'
         self.kind = interpolation
+        self.hold_last = bool(hold_last)
         self.t, self.u = t, u
         self.t0, self.t_last = float(t[0]), float(t[-1])
         self.m = u.shape[1]
@@ -125,10 +132,12 @@ class InputSignal:
 
     # -- evaluation -------------------------------------------------------------------
     def __call__(self, t):
-        """u(t), (J,) -> (J, m); zero outside [t0, t_last] (zoh: u_last held on its
-        sample only, i.e. zero after t_last)."""
+        """u(t), (J,) -> (J, m); zero before t0, after t_last zero or (``hold_last``) the
+        last sample (zoh without hold_last: u_last held on its sample only)."""
         t = _times(t)
         out = np.zeros((t.size, self.m))
+        if self.hold_last:
+            out[t > self.t_last] = self.u[-1]
         inside = (t >= self.t0) & (t <= self.t_last)
         if not inside.any():
             return out
@@ -148,13 +157,18 @@ class InputSignal:
         return out
 
     def integral(self, t):
-        """int_{t0}^t u ds, (J,) -> (J, m); constant after t_last, zero before t0."""
+        """int_{t0}^t u ds, (J,) -> (J, m); zero before t0, after t_last constant or
+        (``hold_last``) growing with the last sample."""
         t = _times(t)
         s = np.clip(t, self.t0, self.t_last)
         if self.t.size == 1:
-            return np.zeros((t.size, self.m))
-        j = self._locate(s)
-        return self._cum[j] + self._piece_integral(j, s)
+            out = np.zeros((t.size, self.m))
+        else:
+            j = self._locate(s)
+            out = self._cum[j] + self._piece_integral(j, s)
+        if self.hold_last:
+            out += self.u[-1] * np.maximum(t - self.t_last, 0.0)[:, None]
+        return out
 
     def derivative(self, t, dt=1e-7):
         """du/dt from the right by a forward difference (only for consistent initial

@@ -1,8 +1,9 @@
 """Batch forward simulation: input samples in, a Result out (the ``.npz`` contract).
 
 The simulation starts at the first input sample time t[0] (= T0 of a solver
-result) and runs to ``t_end`` with the input rebuilt by ``InputSignal`` (u = 0
-after the last sample). A velocity-controlled actuator is an ideal velocity source:
+result) and runs to ``t_end`` with the input rebuilt by ``InputSignal``; after the last
+sample a velocity input is 0 and a torque input holds its last sample (the holding
+torque of the final rest under gravity). A velocity-controlled actuator is an ideal velocity source:
 Gamma(q(t)) = Gamma(q0) + int_{T0}^t u ds is imposed at position level, which the
 integrator treats as a rheonomic constraint (see ``integrator``).
 """
@@ -146,7 +147,9 @@ def simulate(model: MultibodyModel, t_u, u, t_end, interpolation='simpson', step
     if not isinstance(model, MultibodyModel):
         raise ParameterError(f'model must be a MultibodyModel (e.g. AncfManipulator(...), '
                              f'TwoArm()), got {model!r}')
-    signal = InputSignal(t_u, u, interpolation)
+    # after the last sample a torque input holds it (the holding torque of the final
+    # rest under gravity), a velocity input is 0 (the joint stops)
+    signal = InputSignal(t_u, u, interpolation, hold_last=model.input_kind == 'torque')
     if signal.m != model.m:
         raise ParameterError(f'input has {signal.m} columns, the model has m = {model.m} inputs')
     t0 = signal.t0
