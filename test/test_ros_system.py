@@ -41,10 +41,12 @@ def test_closed_loop_reproduces_the_offline_simulation(demo):
     keep = (t >= off.t[0]) & (t <= off.t[-1])
     assert keep.sum() > 200
     diff = np.degrees(np.abs(run.z[keep, 0] - np.interp(t[keep], off.t, off.z[:, 0])))
-    assert diff.max() < 0.05, diff.max()
+    # measured 1e-4 deg; 0.033 deg while the plant's integrator took each new torque
+    # alpha_f h = 0.47 ms late (Simulator.advance)
+    assert diff.max() < 0.005, diff.max()
     # and the plant really moved: 30 deg, tracked
-    assert np.degrees(run.z[-1, 0]) == pytest.approx(30.0, abs=0.05)
-    assert rep['max_abs_error_deg'] < 0.05 and rep['residual_oscillation_deg'] < 0.01
+    assert np.degrees(run.z[-1, 0]) == pytest.approx(30.0, abs=0.005)
+    assert rep['max_abs_error_deg'] < 0.005 and rep['residual_oscillation_deg'] < 0.005
     # the streamed samples are the recorded ones, in order
     assert len(run.t_cmd) == rep['samples_sent']
     assert run.feedforward is not None and run.feedforward.input_kind == 'torque'

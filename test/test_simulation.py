@@ -117,6 +117,33 @@ def test_stepping_api_equals_batch_zoh():
     assert np.allclose(sim.q, res.q[-1], atol=1e-9)
 
 
+def test_a_held_torque_acts_from_its_sample_on():
+    """advance(t_k+1, u_k) with one 1 ms step per sample against the exact zero-order
+    hold (DOP853 from sample to sample): the torque jumps at t_k. Before, the history's
+    v' kept the old torque with weight alpha_f, a delay of 0.47 ms: 0.033 deg on the
+    stable-inversion samples of the plant, here 0.025 deg (README "plant_node")."""
+    model = TwoArm()
+    t_u = np.arange(0.0, 0.4 + 1e-12, 1e-3)
+    u = 0.1 * np.sin(2 * np.pi * 2.5 * t_u) + 0.05
+    n = model.n
+
+    def rhs(t, y, uk):
+        q, v = y[None, :n], y[None, n:]
+        F = model.forces(q, v, np.array([t]))[0] + model.input_matrix(q)[0] @ [uk]
+        return np.concatenate([y[n:], np.linalg.solve(model.mass_matrix(q)[0], F)])
+
+    y, z_ref = np.zeros(2 * n), []
+    sim = Simulator(model, step=1e-3).reset(np.zeros(n), u0=u[:1])
+    z = []
+    for k in range(t_u.size - 1):
+        y = solve_ivp(rhs, (t_u[k], t_u[k + 1]), y, args=(u[k],), method='DOP853',
+                      rtol=1e-11, atol=1e-13).y[:, -1]
+        z_ref.append(model.output(y[None, :n])[0, 0])
+        z.append(sim.advance(t_u[k + 1], u[k]).z[0])
+    err = np.degrees(np.abs(np.array(z) - np.array(z_ref)).max())
+    assert err < 5e-3, err           # measured 9e-4 deg (0.025 deg before)
+
+
 def test_restore_goes_back_to_a_state_and_a_failed_advance_leaves_none_behind():
     """state()/restore(): the same steps from a restored state give bitwise the same
     motion (its Newton matrix is restored too), and after an advance that fails (1e6
