@@ -382,7 +382,8 @@ def test_player_streams_a_result_file_and_answers_busy(ros_context, spinner, tmp
     pos = -1
     for m in got:
         pos = sched.index(m.data[0], pos + 1)
-    assert got[-1].data[0] == 0.0 and pos == len(sched) - 1
+    # the last is the end command: a torque input holds u(Tf) (0 for a velocity input)
+    assert got[-1].data[0] == player._schedule.commands[-1, 0] and pos == len(sched) - 1
 
 
 def test_plant_as_fast_as_possible_steps_freely_and_still_answers(ros_context, spinner):
@@ -414,16 +415,22 @@ def test_plant_as_fast_as_possible_steps_freely_and_still_answers(ros_context, s
     assert r.success and plant._u.tolist() == [0.0]
 
 
-def test_idle_plant_neither_integrates_nor_ticks_every_step(ros_context, spinner):
-    """At rest under a zero command: no integration, /clock every publish_period."""
+@pytest.mark.parametrize('gravity', [0.0, 9.81])
+def test_idle_plant_neither_integrates_nor_ticks_every_step(ros_context, spinner, gravity):
+    """At rest under a zero command: no integration, /clock every publish_period. Under
+    gravity the torque-driven arm waits under its holding torque: with u = 0 it fell
+    while the plant waited for the stream (a pipeline run with gravity: 180 deg)."""
     import rclpy
     from rclpy.parameter import Parameter
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64MultiArray
+    from stableinv_ros.models.two_arm import TwoArm
     from stableinv_ros.nodes.plant_node import PlantNode
     plant = PlantNode(context=ros_context, parameter_overrides=[
         Parameter('model', value='two_arm'), Parameter('step', value=0.001),
-        Parameter('publish_period', value=0.01)])
+        Parameter('publish_period', value=0.01), Parameter('gravity', value=gravity)])
+    q_rest, mu_rest = TwoArm(gravity=gravity).static_state(0.0)
+    assert plant._u == pytest.approx(mu_rest, abs=1e-12)
     from stableinv_ros.nodes._qos import STREAM
     client = rclpy.create_node('client_idle', context=ros_context)
     ticks = []
@@ -437,6 +444,7 @@ def test_idle_plant_neither_integrates_nor_ticks_every_step(ros_context, spinner
     n0 = len(ticks)
     assert wait_until(lambda: len(ticks) > n0 + 30, 10.0)
     assert plant._sim.stats['steps'] == steps, 'an idle plant integrated'
+    assert np.abs(plant._sim.q - q_rest).max() < 1e-12
     dt = np.diff(ticks[n0:])
     assert np.allclose(dt, 0.01, atol=1e-9), dt
     # a command wakes it: it integrates again, one tick per step

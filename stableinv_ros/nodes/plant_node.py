@@ -239,8 +239,13 @@ class PlantNode(Node):
     # -- state --------------------------------------------------------------------
     def _reset_state(self, t0):
         z0 = np.radians(np.full(self.model.m, self.get_parameter('z0_deg').value))
-        self._sim.reset(self.model.equilibrium(z0), None, t0)
-        self._u = np.zeros(self.model.m)
+        q0, mu0 = self.model.static_state(z0)
+        # at rest until commands come: a velocity input 0, a torque input the holding
+        # torque of the rest (under gravity; with u = 0 the two-link arm fell while the
+        # plant waited for the stream)
+        self._u = (mu0[self.model.nc:].copy() if self.model.input_kind == 'torque'
+                   else np.zeros(self.model.m))
+        self._sim.reset(q0, None, t0, u0=self._u)
         self._u_good = self._u      # the command of the last step that worked
         self._queue.clear()    # _latest_stamp stays: a stamped stream goes on stamped
         self._next_pub = t0
@@ -362,9 +367,14 @@ class PlantNode(Node):
             self._cmd_exec.spin_once(timeout_sec=left)
 
     def _idle(self, lockstep: bool) -> bool:
-        """At rest under a zero command with no lockstep stream running: nothing changes."""
+        """At rest with no lockstep stream running: nothing changes. A velocity input: under
+        u = 0 (any other moves the joint). A torque input: under the command of the last
+        step (v and v' ~ 0 there: u = 0, or under gravity the holding torque); a command
+        that came since is not at rest until a step has taken it."""
         with self._lock:
-            return (not (lockstep and self._streaming) and not np.any(self._u)
+            held = (not np.any(self._u) if self._sim.velocity
+                    else np.array_equal(self._u, self._u_good))
+            return (not (lockstep and self._streaming) and held
                     and not self._queue and self._sim.at_rest())
 
     def _stamped_due(self) -> bool:
