@@ -20,17 +20,22 @@ lives in ``stableinv_ros.nodes.orchestrator`` and runs in a child process too.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
 from . import params as P
-from .errors import IncompleteRunError, StableInvError
+from .errors import IncompleteRunError, ParameterError, StableInvError
+from .params import Param
+from .recording.stream import RATE_MAX_HZ, RATE_MIN_HZ
 
 DEFAULT_OUTPUT = 'out/demo_run.mcap'
 DEFAULT_MODEL = 'ancf'
@@ -93,6 +98,30 @@ def stop_process(proc, name='', sigint_wait=8.0, sigterm_wait=4.0):
     return proc.wait(timeout=5.0)
 
 
+@contextlib.contextmanager
+def _signals_held():
+    """SIGINT and SIGTERM ignored while the nodes are being stopped: a second Ctrl-C there
+    left the nodes still running (the main thread only; the nodes, started before, keep
+    their own handlers)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGTERM to the pipeline, taken as Ctrl-C: the nodes are stopped, the run reported."""
+
+
+def _sigterm(signum, frame):
+    raise Interrupted()
+
+
 class Processes:
     """Child processes with their logs; ``stop()`` in reverse start order."""
 
@@ -129,6 +158,32 @@ class Processes:
         return codes
 
 
+#: the run's own settings, checked before any node starts (with the nodes' ranges: a bad
+#: --rate used to fail only once the player had started, 5 s in, with exit 7, and 0 was
+#: a ZeroDivisionError)
+_RUN_SETTINGS = {
+    'rate': Param('rate', float, 1000.0, 'Hz', RATE_MIN_HZ, RATE_MAX_HZ),
+    'real_time_factor': Param('rtf', float, 1.0, '', 0.0, 1000.0),
+    'settle': Param('settle', float, 1.0, 's', 0.0, 600.0),
+    'timeout': Param('timeout', float, 600.0, 's', 0.0, 86400.0, min_exclusive=True),
+    'lead': Param('lead', int, DEFAULT_LEAD, 'samples', 0, 10000),
+    'clock_divider': Param('clock_divider', int, DEFAULT_CLOCK_DIVIDER, '', 1, 1000),
+    'thread_priority': Param('thread_priority', int, 0, '', 0, 99),
+}
+
+
+def _checked_output(output) -> Path:
+    """The recording's path, resolved; ParameterError unless it can be a file."""
+    if not str(output).strip():
+        raise ParameterError('output must name an .mcap file, got an empty string')
+    path = Path(output).resolve()
+    if path.is_dir():
+        raise ParameterError(f'output must be a file, {str(path)!r} is a folder')
+    if path.exists() and not path.is_file():
+        raise ParameterError(f'output must be a regular file, {str(path)!r} is not one')
+    return path
+
+
 def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=1000.0,
                  sample_at='midpoint',
                  real_time_factor=1.0, lockstep=True, settle=1.0, domain_id=None,
@@ -162,11 +217,20 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
     """
     from .recording.analysis import metrics, run_data
 
+    given = dict(rate=rate, real_time_factor=real_time_factor, settle=settle, timeout=timeout,
+                 lead=lead, clock_divider=clock_divider, thread_priority=thread_priority)
+    checked = {k: _RUN_SETTINGS[k].check(v) for k, v in given.items()}
+    rate, real_time_factor, settle, timeout = (checked[k] for k in
+                                               ('rate', 'real_time_factor', 'settle', 'timeout'))
+    lead, clock_divider, thread_priority = (checked[k] for k in
+                                            ('lead', 'clock_divider', 'thread_priority'))
+    output = _checked_output(output)
     values = dict(problem or {})
     values['model'] = model
     if plant_elements is None:
         plant_elements = values.get('elements', DEFAULT_ELEMENTS)
-    values.setdefault('elements', int(plant_elements))
+    plant_elements = P.get('elements').check(plant_elements)
+    values.setdefault('elements', plant_elements)
     values = P.validate(values)
     arm = {k: values[k] for k in P.ARM_PARAMS[model] if k in values and k != 'elements'}
     arm.update(P.validate(dict(plant_params or {})))
@@ -174,10 +238,10 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
     domain_id = int(domain_id if domain_id is not None else os.environ.get('ROS_DOMAIN_ID', 42))
     if not 0 <= domain_id <= 232:
         raise PipelineError(f'domain_id must be 0..232, got {domain_id}')
-    output = Path(output).resolve()
     output.parent.mkdir(parents=True, exist_ok=True)
     if output.exists():
         output.unlink()
+    own_log_dir = not log_dir
     log_dir = Path(log_dir) if log_dir else Path(tempfile.mkdtemp(prefix='stableinv_run_'))
     say = print if verbose else (lambda *a, **k: None)
     procs = Processes(_env(domain_id), log_dir)   # creates log_dir
@@ -226,9 +290,11 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
         say(f'solver: {info["solver"]}')
         say(f'player: {info["start"]}')
     except BaseException:
-        procs.stop()
+        with _signals_held():
+            procs.stop()
         raise
-    codes = procs.stop()
+    with _signals_held():
+        codes = procs.stop()
     bad = {k: v for k, v in codes.items() if v not in (0, -2, -15, 130)}
     if bad:
         say(f'warning: exit codes {bad} (logs in {log_dir})')
@@ -240,6 +306,10 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
     rep.update(output=str(output), solver=info['solver'], player=info['player'],
                log_dir=str(log_dir),
                exit_codes=codes, bag_bytes=output.stat().st_size)
+    if own_log_dir and rep['complete'] and not bad:
+        # a run that went well leaves no temporary folder behind (every run left one)
+        shutil.rmtree(log_dir, ignore_errors=True)
+        rep['log_dir'] = None
     say(format_report(rep))
     return rep
 
@@ -295,8 +365,36 @@ def _client_main(args) -> int:
     except StableInvError as exc:
         print(f'{exc}', file=sys.stderr)
         return exc.exit_code
+    except KeyboardInterrupt:      # the pipeline stops the run (its Ctrl-C reaches us too)
+        print('interrupted', file=sys.stderr)
+        return 130
     print(json.dumps(info))
     return 0
+
+
+def _report_interrupted(output, json_out: bool, sigterm: bool) -> int:
+    """After a Ctrl-C or SIGTERM: the nodes are stopped; what the partial recording holds,
+    reported as incomplete (as ``stableinv report``). Exit code 130 (SIGINT) or 143."""
+    from .recording.analysis import format_report as figures
+    from .recording.analysis import metrics, report_dict, run_data
+    print(f'pipeline: interrupted ({"SIGTERM" if sigterm else "SIGINT"}): the nodes are '
+          'stopped', file=sys.stderr)
+    path = Path(output).resolve()
+    rep = None
+    if path.is_file():
+        try:
+            rep = metrics(run_data(path))
+        except StableInvError as exc:
+            print(f'pipeline: the partial recording {path} cannot be read: {exc}',
+                  file=sys.stderr)
+    if rep is not None:
+        if json_out:
+            print(json.dumps({'interrupted': True, 'output': str(path), **report_dict(rep)},
+                             indent=2))
+        else:
+            print(f'recording: {path} (partial)')
+            print(figures(rep))
+    return 143 if sigterm else 130
 
 
 def main(argv=None) -> int:
@@ -338,6 +436,7 @@ def main(argv=None) -> int:
     if args.client:
         return _client_main(args)
     problem = {n: getattr(args, n) for n in problem_names}
+    signal.signal(signal.SIGTERM, _sigterm)   # a SIGTERM left every node running (orphans)
     try:
         rep = run_pipeline(output=args.output, model=args.model, problem=problem, rate=args.rate,
                            sample_at=args.sample_at,
@@ -350,11 +449,13 @@ def main(argv=None) -> int:
     except StableInvError as exc:
         print(f'pipeline: error: {exc}', file=sys.stderr)
         return exc.exit_code
+    except KeyboardInterrupt as exc:
+        return _report_interrupted(args.output, args.json, isinstance(exc, Interrupted))
     if args.json:
         print(json.dumps(rep, indent=2))
     if not rep['complete']:
-        print('pipeline: the run is incomplete: ' + '; '.join(rep['incomplete_reasons']),
-              file=sys.stderr)
+        print('pipeline: the run is incomplete: ' + '; '.join(rep['incomplete_reasons'])
+              + f' (node logs in {rep["log_dir"]})', file=sys.stderr)
         return IncompleteRunError.exit_code
     return 0
 

@@ -1,6 +1,7 @@
 """The whole job as separate processes: solve -> stream -> plant -> record -> report, replay."""
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -287,6 +288,94 @@ def test_failing_solve_ends_the_pipeline_with_the_reason_and_stops_every_node(ro
             continue
     assert not left, f'processes left: {left}'
     assert read_recording(out).topics                 # the recorder closed its file
+
+
+@pytest.mark.parametrize('argv, says', [
+    (['--rate', '0'], 'rate must be >= 1 and <= 20000 Hz, got 0.0'),
+    (['--rate', 'nan'], 'rate must be >= 1'),
+    (['--rtf', '-1'], 'rtf must be >= 0 and <= 1000'),
+    (['--timeout', 'nan'], 'timeout must be > 0'),
+    (['--settle', '-1'], 'settle must be >= 0 and <= 600 s'),
+    (['--lead', '-1'], 'lead must be >= 0 and <= 10000 samples'),
+    (['--clock-divider', '0'], 'clock_divider must be >= 1'),
+    (['--thread-priority', '200'], 'thread_priority must be >= 0 and <= 99'),
+    (['--plant-elements', '0'], 'elements must be >= 1'),
+    (['--output', ''], 'output must name an .mcap file'),
+    (['--output', '.'], 'output must be a file'),
+])
+def test_bad_pipeline_settings_are_refused_before_any_node_starts(argv, says, tmp_path, capsys,
+                                                                  monkeypatch):
+    """--rate 0 was a ZeroDivisionError, an output folder an IsADirectoryError, --timeout
+    nan a client traceback; --rate nan and the others failed only once the nodes had
+    started (exit 7, 5 s in) and had deleted the previous recording by then."""
+    from stableinv_ros import pipeline
+    monkeypatch.chdir(tmp_path)
+    keep = tmp_path / 'keep.mcap'
+    keep.write_bytes(b'the last run')
+    started = []
+    monkeypatch.setattr(pipeline.Processes, 'start', lambda *a: started.append(a))
+    args = ['--model', 'two_arm', '--output', str(keep), *argv]
+    t0 = time.monotonic()
+    assert pipeline.main(args) == 2
+    assert time.monotonic() - t0 < 5.0 and not started
+    err = capsys.readouterr().err
+    assert says in err and 'Traceback' not in err, err
+    assert keep.read_bytes() == b'the last run'
+
+
+def _processes_of_domain(domain: str) -> list[str]:
+    """Live processes started with ROS_DOMAIN_ID=domain that run a stableinv_ros module."""
+    from pathlib import Path
+    found = []
+    for proc in Path('/proc').iterdir():
+        try:
+            if not proc.name.isdigit():
+                continue
+            env = (proc / 'environ').read_bytes().split(b'\0')
+            cmd = (proc / 'cmdline').read_bytes()
+        except OSError:
+            continue
+        if f'ROS_DOMAIN_ID={domain}'.encode() in env and b'stableinv_ros' in cmd:
+            found.append(proc.name + ': ' + cmd.replace(b'\0', b' ').decode(errors='replace'))
+    return found
+
+
+@pytest.mark.parametrize('how', ['SIGTERM to the pipeline', 'Ctrl-C to its process group'])
+def test_a_stopped_pipeline_stops_its_nodes_and_reports_the_partial_run(how, ros_env,
+                                                                        tmp_path):
+    """SIGTERM left all four nodes and the client running under init (the recording kept
+    growing); Ctrl-C ended in KeyboardInterrupt tracebacks (-2) without a word on the
+    run. Now both stop every node, report the partial recording as incomplete, and exit
+    143 / 130 (a robustness review found both)."""
+    from conftest import wait_until
+    out, logs = tmp_path / 'stopped.mcap', tmp_path / 'logs'
+    proc = subprocess.Popen([sys.executable, '-m', 'stableinv_ros.pipeline', '--model',
+                             'two_arm', '--output', str(out), '--log-dir', str(logs),
+                             '--cache-dir', str(tmp_path / 'cache')],
+                            env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    try:
+        # into the stream: the player has said so and the recording holds commands
+        assert wait_until(lambda: (logs / 'player_node.log').exists() and 'streaming' in
+                          (logs / 'player_node.log').read_text(errors='replace'), 120.0)
+        time.sleep(0.5)
+        if how.startswith('SIGTERM'):
+            proc.send_signal(signal.SIGTERM)
+        else:
+            os.killpg(proc.pid, signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    assert proc.returncode == (143 if how.startswith('SIGTERM') else 130), (stdout, stderr)
+    assert 'interrupted' in stderr and 'Traceback' not in stdout + stderr, stderr[-2000:]
+    assert 'INCOMPLETE' in stdout and 'partial' in stdout, stdout[-2000:]
+    for log in logs.glob('*.log'):
+        assert 'Traceback' not in log.read_text(errors='replace'), log.name
+    assert wait_until(lambda: not _processes_of_domain(ros_env['ROS_DOMAIN_ID']), 10.0), \
+        _processes_of_domain(ros_env['ROS_DOMAIN_ID'])
+    assert not read_recording(out).truncated          # the recorder closed its file
 
 
 def _ancf_pipeline_under_load(ros_env, tmp_path, priority):

@@ -221,8 +221,10 @@ class PlayerNode(Node):
             self._armed = True
             s = self._schedule
         self._report()
-        return True, (f'streaming {len(s)} samples at {s.rate:g} Hz over {s.duration:.3f} s '
-                      f'on {self._cmd_pub.topic_name}')
+        text = (f'streaming {len(s)} samples at {s.rate:g} Hz over {s.duration:.3f} s '
+                f'on {self._cmd_pub.topic_name}')
+        self.get_logger().info(text)      # the start in the log, as 'stream done' the end
+        return True, text
 
     def _on_start(self, request, response):
         response.success, response.message = self.start()
