@@ -122,6 +122,10 @@ def _sigterm(signum, frame):
     raise Interrupted()
 
 
+#: [s] from SIGINT to SIGTERM for the recorder: more than its longest drain
+RECORDER_STOP_WAIT = 25.0
+
+
 class Processes:
     """Child processes with their logs; ``stop()`` in reverse start order."""
 
@@ -153,7 +157,10 @@ class Processes:
         codes = {}
         for name, proc, log in reversed(self.procs):
             if names is None or name in names:
-                codes[name] = stop_process(proc, name)
+                # the recorder's drain may wait for the reliable repair of what the
+                # transport dropped (recorder_node.DRAIN_LIMIT, 15 s): no SIGKILL before
+                wait = RECORDER_STOP_WAIT if name == 'recorder_node' else 8.0
+                codes[name] = stop_process(proc, name, sigint_wait=wait)
                 log.close()
         return codes
 

@@ -193,6 +193,45 @@ def test_sigint_right_after_a_burst_keeps_every_message(ros_env, ros_context, sp
                                                      f"{missing[:10]}")
 
 
+def test_sigterm_right_after_an_unacknowledged_burst_waits_for_the_repair(ros_env, ros_context,
+                                                                          spinner, tmp_path):
+    """5000 messages on each of two topics as fast as they go out (KEEP_ALL, reliable),
+    SIGTERM at once, with no wait for the acknowledgements: what the transport dropped
+    comes again at the writer's heartbeat (Fast DDS: every 3 s), after the stop. The
+    drain waits DRAIN_REPAIR s after a reliable topic's last message while its publisher
+    is there; it used to end at 0.2 s of quiet and lost the tail of the burst in 1 stop
+    of 3 (3054-3882 of 5000 kept; a robustness review)."""
+    import rclpy
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64MultiArray, Int64
+    path = tmp_path / 'unacked.mcap'
+    proc, log = _start_recorder(ros_env, path, tmp_path)
+    node = rclpy.create_node('unacked_burst', context=ros_context)
+    qos = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_ALL,
+                     reliability=ReliabilityPolicy.RELIABLE)
+    seq = node.create_publisher(Int64, '/seq', qos)
+    arr = node.create_publisher(Float64MultiArray, '/seq_arr', qos)
+    spinner(node)
+    try:
+        assert wait_until(lambda: seq.get_subscription_count() >= 1
+                          and arr.get_subscription_count() >= 1, 15.0)
+        time.sleep(0.5)
+        for k in range(5000):
+            seq.publish(Int64(data=k))
+            arr.publish(Float64MultiArray(data=[float(k)] * 8))
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        rc = proc.wait(timeout=40)      # the publisher stays until the file is closed
+        log.close()
+    out = (tmp_path / 'recorder.log').read_text()
+    assert rc == 0 and 'Traceback' not in out, out
+    rec = read_recording(path)
+    got = [m.data for _, _, m in rec.messages('/seq')]
+    assert got == list(range(5000)), f'/seq: {len(got)} of 5000'
+    got = [int(m.data[0]) for _, _, m in rec.messages('/seq_arr')]
+    assert got == list(range(5000)), f'/seq_arr: {len(got)} of 5000'
+
+
 def test_recorder_exits_0_with_a_closed_file_on_every_stop(ros_env, ros_context, spinner,
                                                             tmp_path):
     """Three starts, each stopped by SIGINT or SIGTERM while messages flow: exit 0 and

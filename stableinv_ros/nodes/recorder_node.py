@@ -14,8 +14,10 @@ takes a message in ~3 us against ~50 us for the SingleThreadedExecutor (a 1 kHz 
 offers ~3000 messages per second).
 
 Ending: SIGINT and SIGTERM (or ``~/stop``) stop discovery, take what is still queued
-(each topic until it has caught up with the stop or been quiet for DRAIN_QUIET s, at
-most DRAIN_LIMIT s: ``RecorderNode.drain``), then close the file with its summary
+(each topic until it has caught up with the stop or been quiet for DRAIN_QUIET s --
+DRAIN_REPAIR s after its last message where its one reliable publisher is still there,
+whose heartbeat brings what the transport dropped -- at most DRAIN_LIMIT s:
+``RecorderNode.drain``), then close the file with its summary
 and exit 0. After SIGKILL the file still reads up to its
 last flushed chunk (``stableinv repair`` makes it whole).
 Diagnostics: ``/diagnostics`` status ``recorder_node: recording``: one key per
@@ -24,6 +26,7 @@ on), value = messages written.
 """
 from __future__ import annotations
 
+import math
 import sys
 import threading
 import time
@@ -34,6 +37,7 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.exceptions import ParameterException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.qos import ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from ..errors import ParameterError, StableInvError
@@ -52,7 +56,14 @@ from ._rt import PRIORITY_HELP, realtime_node
 # quiet over all topics never saw it while the plant published /clock at 1 kHz, always
 # ran its 1 s and could cut a longer backlog.
 DRAIN_QUIET = 0.2   # [s] wall time without a new message on a topic that ends its drain
-DRAIN_LIMIT = 5.0   # [s] longest drain
+# A reliable writer resends what the reader missed (a sample its full queue refused)
+# only at its next heartbeat, every 3 s in Fast DDS: a quiet topic with its one reliable
+# publisher still there may still get what was published before the stop, so it is
+# drained until it has been quiet for DRAIN_REPAIR since its last message (a robustness
+# review: SIGTERM right after a burst of 5000 kept 3054-3882 of them, 1 stop in 3; the
+# rest came at the heartbeat, after the 0.2 s of quiet had ended the drain).
+DRAIN_REPAIR = 3.5  # [s]
+DRAIN_LIMIT = 15.0  # [s] longest drain
 DRAIN_POLL = 0.002  # [s] pause between two rounds that took nothing
 
 PARAMS = (
@@ -91,6 +102,7 @@ class RecorderNode(Node):
         except ParameterError as exc:     # a missing or unwritable folder, a full disk
             raise ParameterError(f'output: {exc}') from None
         self._subs = {}
+        self._last_rx = {}          # topic -> monotonic time of its last message
         self._stop_requested = threading.Event()
         self._discovery_group = MutuallyExclusiveCallbackGroup()
         self._record_group = MutuallyExclusiveCallbackGroup()
@@ -142,6 +154,7 @@ class RecorderNode(Node):
 
     def _on_message(self, topic, data):
         self._writer.write(topic, data, self.get_clock().now().nanoseconds)
+        self._last_rx[topic] = time.monotonic()
 
     def matched_topics(self) -> list[str]:
         """Topics whose subscription has matched a publisher: recorded from here on."""
@@ -173,7 +186,7 @@ class RecorderNode(Node):
         response.message = f'stopping: taking what is queued, then closing {self._writer.path}'
         return response
 
-    def drain(self, quiet=DRAIN_QUIET, limit=DRAIN_LIMIT) -> dict:
+    def drain(self, quiet=DRAIN_QUIET, limit=DRAIN_LIMIT, repair=DRAIN_REPAIR) -> dict:
         """Take what the subscriptions still hold after a stop: {'taken': messages,
         'ended': {topic: 'caught up' | 'quiet' | 'limit'}}.
 
@@ -184,14 +197,16 @@ class RecorderNode(Node):
         DDS delivers a reliable writer's messages in order, so everything it published
         before the stop is in) or nothing came on it for ``quiet`` s (a publisher that
         has stopped; a topic of several publishers, whose order across them is not
-        known). At most ``limit`` s.
+        known) -- for ``repair`` s since its last message where its one publisher is
+        reliable and still there (DRAIN_REPAIR: what the reader missed comes at the
+        writer's next heartbeat). At most ``limit`` s.
         """
         # the publish times are the publishers' system clocks: on this machine the same
         # clock; a remote publisher's clock ahead by d cuts what it sent in the last d
         t_stop = time.time_ns()
         start = time.monotonic()
         pending = {t: s for t, s in self._subs.items() if s is not None}
-        last_seen = dict.fromkeys(pending, start)
+        last_seen = {t: self._last_rx.get(t, -math.inf) for t in pending}
         taken, ended = 0, {}
         while pending and time.monotonic() - start < limit:
             took = False
@@ -208,9 +223,12 @@ class RecorderNode(Node):
                     took = True
                     last_seen[topic] = time.monotonic()
                     caught_up = caught_up or info.get('source_timestamp', 0) >= t_stop
-                if caught_up and sub.get_publisher_count() <= 1:
+                publishers = sub.get_publisher_count()
+                repairable = (publishers == 1 and sub.qos_profile.reliability
+                              == ReliabilityPolicy.RELIABLE)
+                if caught_up and publishers <= 1:
                     ended[topic] = 'caught up'
-                elif time.monotonic() - last_seen[topic] >= quiet:
+                elif time.monotonic() - last_seen[topic] >= (repair if repairable else quiet):
                     ended[topic] = 'quiet'
                 else:
                     continue
