@@ -134,6 +134,31 @@ def test_payload_modal_frequencies_converge_to_the_timoshenko_beam_with_a_tip_bo
     assert np.allclose(f_ext, exact, rtol=5e-4), (f_ext, exact)
 
 
+def test_held_modes_under_gravity_along_the_beam_shift_as_its_axial_load_says():
+    """Gravity along the beam at g: the hanging beam in tension N(x) = rho A g (L - x),
+    the standing one in compression. First order in g (Rayleigh, Euler-Bernoulli mode
+    phi of the cantilever): omega1^2 = omega0^2 +- g int (L - x) phi'^2 dx / int phi^2 dx,
+    so (omega+^2 - omega-^2) / (2 g) is that ratio, 1.5709 1/m. Before, held_modes
+    linearised at the straight beam whatever the gravity: the same f1 hanging, standing
+    and without gravity (a README walkthrough)."""
+    from scipy.integrate import quad
+    b, L = 1.875104068711961, 1.0
+    s = (math.cosh(b) + math.cos(b)) / (math.sinh(b) + math.sin(b))
+    phi = lambda x: math.cosh(b * x) - math.cos(b * x) - s * (math.sinh(b * x) - math.sin(b * x))
+    dphi = lambda x: b * (math.sinh(b * x) + math.sin(b * x)
+                          - s * (math.cosh(b * x) - math.cos(b * x)))
+    ratio = quad(lambda x: (L - x) * dphi(x) ** 2, 0, L)[0] / quad(lambda x: phi(x) ** 2, 0, L)[0]
+    g = 2.0
+    w0, hang, stand = (2 * math.pi * _bending(make_model(
+        {'elements': 10, 'gravity': gg, 'gravity_angle_deg': ang}), 1)[0]
+        for gg, ang in ((0.0, 0.0), (g, 0.0), (g, 180.0)))
+    assert stand < w0 < hang
+    assert (hang ** 2 - stand ** 2) / (2 * g) == pytest.approx(ratio, rel=0.01)   # 0.4 %
+    # across the beam (gravity along -y) the arm sags: a second-order change only
+    across = 2 * math.pi * _bending(make_model({'elements': 10, 'gravity': g}), 1)[0]
+    assert abs(across / w0 - 1) < 1e-3
+
+
 def test_static_sag_under_gravity_matches_the_elastica():
     """Joint angle that holds the tip at 0 deg: ANCF statics vs the elastica with EA, GA."""
     for ratio in (0.0, 0.5):

@@ -10,8 +10,10 @@ from ._arm import add_arm_arguments, arm_values
 def register(sub):
     p = sub.add_parser('modes', help='linear modes of the ANCF arm with the actuator held',
                        description='Eigenfrequencies [Hz] of the ANCF manipulator linearised at '
-                                   'the straight beam with r(0) pinned and gamma fixed (u = 0), '
-                                   'each labelled bending / axial / thickness by its shape.')
+                                   'its rest (the straight beam; under gravity the sagged rest '
+                                   'with the tip at 0, prestressed by its own weight) with r(0) '
+                                   'pinned and gamma fixed (u = 0), each labelled bending / '
+                                   'axial / thickness by its shape.')
     p.add_argument('model', choices=('ancf',), help='the ANCF manipulator (paper Sec. 4)')
     add_arm_arguments(p, elements_default=10, models=('ancf',))
     p.add_argument('--count', type=int, default=10,

@@ -1,7 +1,11 @@
 """Linear modes of the held manipulator (actuator locked, u = 0).
 
-Linearised at the straight undeformed beam (zero stress, so the tangent stiffness
-is the linear stiffness K0 = -dQ/de and the reactions add nothing), with the joint
+Linearised at the rest of the held arm: without gravity the straight undeformed beam
+(zero stress, so the tangent stiffness is the linear stiffness K0 = -dQ/de and the
+reactions add nothing); under gravity the static equilibrium with the tip at ``angle``
+(``AncfManipulator.static_state``), whose tangent stiffness holds the prestress of the
+beam's own weight (tension hanging, compression standing) and the holding torque's
+term -d(B tau)/de. With the joint
 r(0) = 0 (paper eq. 36) and the actuated coordinate gamma fixed (paper eq. 37 with
 u = 0). The constraints are removed by a null-space basis Z of their Jacobian:
 
@@ -66,7 +70,11 @@ def classify(model: AncfManipulator, phi, angle=0.0):
 
 
 def held_modes(model: AncfManipulator, angle=0.0, count=None):
-    """Eigen-analysis of the held arm linearised at the straight beam at ``angle``.
+    """Eigen-analysis of the held arm linearised at its rest at ``angle`` (module
+    docstring): the straight beam at that joint angle, or under gravity the sagged rest
+    with its tip at ``angle``. Before, the straight beam under gravity too: the
+    frequencies did not change with gravity (a README walkthrough; a beam standing
+    beyond its self-weight buckling load still had its f1).
 
     Returns Modes with the lowest ``count`` modes (all n - 3 when None).
     """
@@ -75,8 +83,13 @@ def held_modes(model: AncfManipulator, angle=0.0, count=None):
     if count is not None:           # None: all modes
         count = whole_number('count', count, 1)
     angle = finite_number('angle', angle, 'rad')
-    q0 = model.straight(angle)
-    J = model.elastic_forces_dq(q0[None])
+    if model.gravity > 0.0:
+        q0, mu = model.static_state(angle)
+        J = (model.elastic_forces_dq(q0[None])
+             + model.input_matrix_dq(q0[None], mu[None, model.nc:]))
+    else:
+        q0 = model.straight(angle)
+        J = model.elastic_forces_dq(q0[None])
     K0 = -J[0]
     K0 = 0.5 * (K0 + K0.T)
     Z = scipy.linalg.null_space(held_constraint_jacobian(model, q0))
