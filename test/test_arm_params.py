@@ -203,6 +203,26 @@ def test_two_arm_rest_under_gravity_balances_spring_and_weight():
                    ).static_state(0.0)
 
 
+def test_the_two_arm_singularity_moves_with_the_link_lengths():
+    """Where H M^-1 B vanishes: arccos(2/3) for equal links (hand derivation: phi' = 1/2),
+    elsewhere where the gain computed from M, B and H changes sign. 48.2 deg was taken for
+    every arm: a rest at 51.8 deg of L1 / L2 = 0.3 / 0.7 (gain still -9.2) was refused,
+    one at -44.9 deg of 0.7 / 0.3, past its singularity at 41.6 deg, accepted (a review)."""
+    from stableinv_ros.models.two_arm import TwoArm
+    assert TwoArm().singular_beta == pytest.approx(math.acos(2 / 3), abs=1e-12)
+    for L1, L2, deg in ((0.7, 0.3, 41.57), (0.6, 0.4, 44.53), (0.4, 0.6, 52.85),
+                        (0.3, 0.7, 58.97)):
+        arm = TwoArm(L1=L1, L2=L2)
+        b = arm.singular_beta
+        assert math.degrees(b) == pytest.approx(deg, abs=0.01)
+        gain = arm.decoupling(np.array([[0.0, b - 1e-3], [0.0, b + 1e-3], [0.0, 0.0]]))
+        assert gain[0] * gain[1] < 0 and gain[0] * gain[2] > 0
+    q, _ = TwoArm(L1=0.3, L2=0.7, m2=0.03, k=0.11, gravity=9.81).static_state(0.0)
+    assert math.degrees(q[1]) == pytest.approx(-51.8, abs=0.1)
+    with pytest.raises(ParameterError, match=r'invertible range \|beta\| < 41.6 deg'):
+        TwoArm(L1=0.7, L2=0.3, m2=0.03, k=0.0478, gravity=9.81).static_state(0.0)
+
+
 def test_forces_jacobian_with_gravity_matches_finite_differences():
     m = make_model({'model': 'two_arm', 'gravity': 9.81, 'gravity_angle_deg': -100.0})
     q, v = np.array([[0.3, -0.2]]), np.array([[0.5, 1.1]])

@@ -205,7 +205,10 @@ def check_regular(inv: InverseModel, t, Pts, ratio: float = 0.05):
     bad = np.abs(g) < ratio * abs(g0)
     if np.any(bad):
         k = int(np.argmax(bad))
+        where = getattr(model, 'singular_beta', None)
+        hint = (f' (for this two-link arm as |beta| approaches {np.degrees(where):.1f} deg)'
+                if where is not None else '')
         raise SingularInverseError(
             f'the inverse model is singular near t = {t[k]:.3f} s: the input gain H M^-1 B '
-            f'fell to {abs(g[k] / g0):.1%} of its value at rest (for the two-link arm this '
-            'happens as |beta| approaches 48.2 deg); ask for a slower or smaller motion')
+            f'fell to {abs(g[k] / g0):.1%} of its value at rest{hint}; ask for a slower or '
+            'smaller motion')

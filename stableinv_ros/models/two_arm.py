@@ -22,6 +22,8 @@ and the rest at output z has k beta = Q_beta (``static_state``).
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from ..errors import ParameterError
@@ -199,11 +201,11 @@ class TwoArm(MultibodyModel):
         else:
             raise ParameterError(f'no rest state of the two-link arm under gravity '
                                  f'{self.gravity:g} m/s^2 at output {np.degrees(z):.4g} deg')
-        if not abs(beta) < np.arccos(2.0 / 3.0):
+        if not abs(beta) < self.singular_beta:
             raise ParameterError(f'the two-link arm sags by {np.degrees(beta):.1f} deg under '
                                  f'gravity at output {np.degrees(z):.4g} deg: beyond the '
-                                 'invertible range |beta| < 48.2 deg (stiffer joint_stiffness '
-                                 'or lighter links)')
+                                 f'invertible range |beta| < {np.degrees(self.singular_beta):.1f}'
+                                 ' deg (stiffer joint_stiffness or lighter links)')
         q = np.array([z - float(self._phi_derivatives(np.array(beta))[0]), beta])
         tau = -self.forces(q[None], np.zeros((1, 2)), np.zeros(1))[0, 0]
         return q, np.array([tau])
@@ -248,6 +250,28 @@ class TwoArm(MultibodyModel):
         return d
 
     # -- analysis helpers --------------------------------------------------------
+    @functools.cached_property
+    def singular_beta(self) -> float:
+        """The smallest |beta| [rad] where the input gain H M^-1 B vanishes (the inverse
+        model is singular there): the root of phi'(beta) (I2 + p cos beta) = I2
+        (``decoupling``), arccos(2/3) = 48.19 deg for equal links, 41.6 deg for L1 / L2 =
+        0.7 / 0.3 and 59.0 deg for 0.3 / 0.7; pi where it has none. (48.2 deg was taken
+        for every arm: a rest at 51.8 deg of an arm with L1 / L2 = 0.3 / 0.7 was refused,
+        one at -44.9 deg, past the singularity of 0.7 / 0.3, accepted.)"""
+        from scipy.optimize import brentq
+
+        def f(b):
+            return self._phi_derivatives(np.array(b))[1] * (self.I2 + self.p * np.cos(b)) - self.I2
+
+        grid = np.linspace(0.0, np.pi, 721)[:-1]    # the first sign change, 0.25 deg apart
+        with np.errstate(divide='ignore', invalid='ignore'):
+            vals = self._phi_derivatives(grid)[1] * (self.I2 + self.p * np.cos(grid)) - self.I2
+        change = np.flatnonzero(np.sign(vals[1:]) != np.sign(vals[:-1]))
+        if not change.size:
+            return float(np.pi)
+        i = int(change[0])
+        return float(brentq(f, grid[i], grid[i + 1], xtol=1e-14))
+
     def decoupling(self, q):
         """H M^-1 B, shape (K,): the input gain in z''. Zero where the inverse is singular."""
         M = self.mass_matrix(q)
