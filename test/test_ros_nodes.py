@@ -926,6 +926,46 @@ def test_parameters_read_once_at_start_up_are_read_only(ros_context):
             player.destroy_node()
 
 
+def test_use_sim_time_and_bad_topic_names_are_refused_at_run_time(ros_context):
+    """use_sim_time is read once by the player (its /clock subscription), the plant (it
+    owns the clock) and the recorder (the clock of its log times): a change at run time
+    was accepted, and the recorder wrote log time 0 from then on. The recorder took
+    'bad topic!!' in topics and recorded nothing new, silently (a robustness review)."""
+    import tempfile
+
+    from rclpy.parameter import Parameter
+    from stableinv_ros.errors import ParameterError
+    from stableinv_ros.nodes.plant_node import PlantNode
+    from stableinv_ros.nodes.player_node import PlayerNode
+    from stableinv_ros.nodes.recorder_node import RecorderNode
+    with tempfile.TemporaryDirectory() as d:
+        nodes = [PlayerNode(context=ros_context),
+                 PlantNode(context=ros_context, parameter_overrides=[
+                     Parameter('model', value='two_arm')]),
+                 RecorderNode(context=ros_context, parameter_overrides=[
+                     Parameter('output', value=f'{d}/x.mcap')])]
+        try:
+            for node in nodes:
+                was = node.get_parameter('use_sim_time').value
+                r = node.set_parameters([Parameter('use_sim_time', value=not was)])[0]
+                assert not r.successful and 'use_sim_time once at start-up' in r.reason, \
+                    (node.get_name(), r.reason)
+                assert node.get_parameter('use_sim_time').value == was
+            rec = nodes[2]
+            for name in ('topics', 'exclude'):
+                r = rec.set_parameters([Parameter(name, value=['/ok', 'bad topic!!'])])[0]
+                assert not r.successful and "valid ROS topic names, got 'bad topic!!'" in \
+                    r.reason, r.reason
+            assert rec.set_parameters([Parameter('topics', value=['/ok', 'rel/ok'])])[0].successful
+            with pytest.raises(ParameterError, match="topics must hold valid ROS topic names"):
+                RecorderNode(context=ros_context, parameter_overrides=[
+                    Parameter('output', value=f'{d}/y.mcap'),
+                    Parameter('topics', value=['bad topic!!'])])
+        finally:
+            for node in nodes:
+                node.destroy_node()
+
+
 def test_plant_commands_are_taken_by_a_hidden_node_on_the_plants_resolved_topic(
         ros_context, spinner):
     """The loop thread takes the commands from a hidden node in the plant's namespace; a

@@ -152,3 +152,19 @@ def declare(node, params, read_only=(), on_change=None):
 
 def values(node, table) -> dict:
     return {name: node.get_parameter(name).value for name in table}
+
+
+def freeze_use_sim_time(node):
+    """Refuse changes of ``use_sim_time`` after start-up, for a node that reads it once
+    (its /clock subscription, or the clock of the recording's log times, is set up from
+    it). rclpy accepted the set and the node went on as before (the player, the plant),
+    or the recorder wrote log time 0 from then on (a robustness review)."""
+    def _on_set(parameters):
+        for param in parameters:
+            if param.name == 'use_sim_time':
+                return SetParametersResult(
+                    successful=False,
+                    reason=f'{node.get_name()} reads use_sim_time once at start-up: give it as '
+                           '--ros-args -p use_sim_time:=true|false when the node starts')
+        return SetParametersResult(successful=True)
+    node.add_on_set_parameters_callback(_on_set)

@@ -105,7 +105,7 @@ from ..recording.stream import command_ends_stream, command_sample_index, comman
 from ..recording.views import joint_view, shape_points
 from ..simulation import Simulator, default_step
 from ._main import EXECUTORS, chosen_executor, executor_param, run_node
-from ._params import check_topic_name, declare
+from ._params import check_topic_name, declare, freeze_use_sim_time
 from ._qos import LATCHED, STREAM
 from ._rt import PRIORITY_HELP, realtime_node, set_fifo, set_ordinary
 
@@ -183,6 +183,7 @@ class PlantNode(Node):
         if self.get_parameter('use_sim_time').value:
             self.get_logger().warn('plant_node owns the clock: use_sim_time is ignored')
             self.set_parameters([rclpy.parameter.Parameter('use_sim_time', value=False)])
+        freeze_use_sim_time(self)
         g = self.get_parameter
         self.model = make_model({p: g(p).value for p in ('model', 'elements', *P.ARM_NAMES)})
         self.h = g('step').value

@@ -55,7 +55,7 @@ from ..recording.convert import feedforward_from_msg, feedforward_from_npz, outp
 from ..recording.stream import (RATE_MAX_HZ, RATE_MIN_HZ, StreamSchedule, period_stats,
                                 command_label)
 from ._main import chosen_executor, executor_param, run_node
-from ._params import check_topic_name, declare
+from ._params import check_topic_name, declare, freeze_use_sim_time
 from ._qos import LATCHED, STREAM
 from ._rt import PRIORITY_HELP, realtime_node
 
@@ -111,6 +111,7 @@ class PlayerNode(Node):
         self._next = 0
         # samples ahead of the clock (sim time only; a wall timer has no plant to queue)
         self._sim_time = self.get_parameter('use_sim_time').value
+        freeze_use_sim_time(self)
         self._lead = self.get_parameter('lead').value if self._sim_time else 0
         self.samples_sent = 0
         self.samples_skipped = 0

@@ -45,7 +45,7 @@ from ..params import Param
 from ..recording.bag import BagWriter
 from ..recording.ros import message_class, qos_to_dict, subscription_qos
 from ._main import error_line, init, stop_on_signals
-from ._params import declare
+from ._params import RCLError, declare, freeze_use_sim_time, rcl_reason
 from ._qos import STREAM
 from ._rt import PRIORITY_HELP, realtime_node
 
@@ -94,8 +94,14 @@ class RecorderNode(Node):
         super().__init__('recorder_node', **kwargs)
         # read-only: what builds the file and the timers once, here
         self._table = declare(self, PARAMS, read_only=('output', 'chunk_size', 'thread_priority',
-                                                       'discovery_period', 'flush_period'))
+                                                       'discovery_period', 'flush_period'),
+                              on_change=self._refused_topics)
+        freeze_use_sim_time(self)   # the clock of the log times is set up from it, once
         p = {n: self.get_parameter(n).value for n in self._table}
+        for name in ('topics', 'exclude'):
+            why = self._bad_topic_names(name, p[name])
+            if why:
+                raise ParameterError(why)
         try:
             self._writer = BagWriter(p['output'], chunk_size=p['chunk_size'],
                                      flush_period=p['flush_period'])
@@ -115,6 +121,27 @@ class RecorderNode(Node):
         self.create_service(Trigger, '~/stop', self._on_stop)
         self.get_logger().info(f'recording to {self._writer.path}')
         self._discover()
+
+    def _bad_topic_names(self, name, values) -> str:
+        """Why the list parameter ``name`` ('topics', 'exclude') is refused, or ''. An
+        invalid name (e.g. 'bad topic!!') was taken and matched nothing, silently."""
+        for v in values or []:
+            if not v:
+                continue                # [''] = every topic
+            try:
+                self.resolve_topic_name(v)
+            except RCLError as exc:
+                return (f'{self.get_name()}: {name} must hold valid ROS topic names, got '
+                        f'{v!r}: {rcl_reason(exc)}')
+        return ''
+
+    def _refused_topics(self, parameters) -> str:
+        for param in parameters:
+            if param.name in ('topics', 'exclude'):
+                why = self._bad_topic_names(param.name, param.value)
+                if why:
+                    return why
+        return ''
 
     @property
     def path(self):
