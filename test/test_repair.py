@@ -203,6 +203,20 @@ def test_demo_recording_cut_mid_chunk_through_the_cli(tmp_path, capsys):
     check_repaired(damaged, fixed)
 
 
+def test_report_of_a_cut_recording_writes_no_plots(tmp_path, capsys):
+    """report --plot of an incomplete run: exit 8, 'no plots', and no figure written (the
+    tracking plot was written unmarked, a figure of a broken run; a robustness review);
+    the intact recording still gets its plots."""
+    chunks = [(off, rec) for off, rec in top_records(DEMO) if isinstance(rec, Chunk)]
+    off, chunk = chunks[len(chunks) // 2]
+    damaged = cut(DEMO, tmp_path / 'demo_cut.mcap', off + len(chunk.data) // 2)
+    assert main(['report', str(damaged), '--plot', str(tmp_path / 'cut')]) == 8
+    assert 'no plots: the run is incomplete' in capsys.readouterr().err
+    assert not list((tmp_path / 'cut').glob('*.png'))
+    assert main(['report', str(DEMO), '--plot', str(tmp_path / 'whole')]) == 0
+    assert list((tmp_path / 'whole').glob('*.png'))
+
+
 def test_intact_file_round_trips_message_for_message(tmp_path, capsys):
     src = shutil.copy(DEMO, tmp_path / 'demo.mcap')
     assert main(['repair', str(src), '--out', str(tmp_path / 'copy.mcap')]) == 0

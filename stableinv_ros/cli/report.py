@@ -13,6 +13,7 @@ A missing, empty or corrupt file ends with a clear message and exit code 6.
 from __future__ import annotations
 
 import json
+import sys
 
 from ..errors import IncompleteRunError
 
@@ -37,7 +38,10 @@ def run(args) -> int:
         print(f'{args.file}' + (' (truncated: read up to its last complete chunk)'
                                 if rep['truncated'] else ''))
         print(format_report(rep, indent='  '))
-    if args.plot:
+    if args.plot and not rep['complete']:
+        # no figure from a broken run (the plots were written unmarked before)
+        print('  no plots: the run is incomplete', file=sys.stderr)
+    elif args.plot:
         from ..plots.run import plot_run
         for path in plot_run(run_, args.plot):
             if not args.json:
