@@ -358,3 +358,12 @@ def test_approximation_study_arguments_are_checked_before_any_solve(monkeypatch)
             (AncfManipulator(1), {}, "passive joint 'beta'")):
         with pytest.raises(ParameterError, match=text):
             approximation_study(model, Z_D, **kw)
+
+
+def test_a_given_pre_and_post_are_rounded_up_to_whole_steps():
+    """At least the horizon asked for: pre = 0.02 s at h = 0.04 s is one step, not none
+    (the nearest step, half to even, gave 0 silently); 0.5 s is 0.52 s, not 0.48 s."""
+    z_d = RestToRest.from_degrees(0.0, 30.0, 1.0)
+    res = solve(Problem(TwoArm(), z_d, pre=0.02, post=0.5, step=0.04, bc='approx'))
+    assert res.meta['pre'] == pytest.approx(0.04) and res.meta['post'] == pytest.approx(0.52)
+    assert res.t[0] == pytest.approx(-0.04)

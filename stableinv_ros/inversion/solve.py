@@ -79,7 +79,10 @@ def _automatic_horizon(name: str, sigma: float, h: float) -> float:
 
 
 def _round_to_steps(dt: float, h: float) -> float:
-    return round(dt / h) * h
+    """A given pre/post rounded up to whole steps h: at least the horizon asked for (the
+    nearest step, half to even, made pre = 0.02 s at h = 0.04 s no pre-actuation at all,
+    silently; a review). The value used is meta['pre'] / meta['post']."""
+    return math.ceil(dt / h - 1e-9) * h
 
 
 def _input_from_solution(inv: InverseModel, grid: SimpsonGrid, P: np.ndarray):
