@@ -277,14 +277,17 @@ def defaults(names=None) -> dict:
     return {p.name: p.default for p in PARAMS if names is None or p.name in names}
 
 
-def add_cli_arguments(parser, names, overrides=None, group_titles=None):
+def add_cli_arguments(parser, names, overrides=None, group_titles=None, helps=None):
     """Add ``--flag`` options for ``names`` to an argparse parser.
 
     ``overrides`` maps a name to a different default for this command (e.g. the
     two-link arm's automatic horizon is fine, but ``--elements`` defaults differ).
     ``group_titles`` maps a ``Param.group`` to the title of an argparse group.
+    ``helps`` maps a name to its help text in this command (``simulate --elements`` is
+    the plant's mesh, not the inverse model's).
     """
     overrides = overrides or {}
+    helps = helps or {}
     groups = {}
     for name in names:
         p = BY_NAME[name]
@@ -292,7 +295,7 @@ def add_cli_arguments(parser, names, overrides=None, group_titles=None):
         unit = f' [{p.unit}]' if p.unit else ''
         shown = p.default if default is None else default
         kw = dict(default=default, dest=name,
-                  help=f'{p.help}{unit}; {p.range_text()} (default {shown})')
+                  help=f'{helps.get(name, p.help)}{unit}; {p.range_text()} (default {shown})')
         if p.choices:
             kw['choices'] = p.choices
         target = parser

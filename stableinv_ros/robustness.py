@@ -225,10 +225,13 @@ class RobustnessStudy:
 
     def as_dict(self) -> dict:
         cross = {}
+        ran = {r['method'] for r in self.rows}
         for metric in ('residual_deg', 'max_error_motion_deg', 'settling_time_s'):
             for sweep in ('frequency', 'payload'):
                 for si in ('SI4', 'SI10'):
-                    if any(r['sweep'] == sweep for r in self.rows):
+                    # only methods that ran ('none / none' was printed for SI vs ZVD when
+                    # neither was asked for)
+                    if {si, 'ZVD'} <= ran and any(r['sweep'] == sweep for r in self.rows):
                         lo, hi = self.crossing(sweep, metric, si, 'ZVD')
                         cross[f'{si}_vs_ZVD_{metric}_{sweep}'] = {'below': lo, 'above': hi}
         return {'nominal': self.nominal, 'f1_hz': self.f1_hz, 'zeta1': self.zeta1,
@@ -259,8 +262,9 @@ class RobustnessStudy:
                                     for v in vals)
                     lines.append(f'{m:>8}{cells}')
         d = self.as_dict()['crossings_vs_ZVD']
-        lines.append('\nwhere stable inversion becomes worse than ZVD (mismatch below / above '
-                     'nominal; none = not within the sweep):')
+        if d:
+            lines.append('\nwhere stable inversion becomes worse than ZVD (mismatch below / '
+                         'above nominal; none = not within the sweep):')
         for k, v in d.items():
             fmt = lambda x: 'none' if x is None else f'{x:.3f}'
             lines.append(f"  {k}: {fmt(v['below'])} / {fmt(v['above'])}")

@@ -115,3 +115,19 @@ def test_the_residual_is_measured_only_after_the_command_ends():
     assert fig['max_error_motion_deg'] == pytest.approx(0.0, abs=1e-12)
     with pytest.raises(ValueError, match='before the command does'):
         figures(sim, z_d, Feedforward('rigid', t, z_d(t, 1), 2.0), 1.0)
+
+
+def test_crossings_are_reported_only_for_methods_that_ran():
+    """--methods rigid printed 'SI4_vs_ZVD_...: none / none' for methods never run."""
+    from stableinv_ros.robustness import RobustnessStudy
+    rows = [{'sweep': 'frequency', 'mismatch': 1.0, 'method': 'rigid',
+             'max_error_motion_deg': 5.0, 'residual_deg': 1.4, 'settling_time_s': None}]
+    study = RobustnessStudy(nominal={'youngs_modulus': 1.2e7, 'tip_mass': 3.69}, f1_hz=0.956,
+                            zeta1=0.0, rows=rows, feedforwards={})
+    assert study.as_dict()['crossings_vs_ZVD'] == {}
+    assert 'worse than ZVD' not in study.format()
+    both = rows + [{**rows[0], 'method': m} for m in ('SI4', 'ZVD')]
+    d = RobustnessStudy(nominal=study.nominal, f1_hz=0.956, zeta1=0.0, rows=both,
+                        feedforwards={}).as_dict()['crossings_vs_ZVD']
+    assert set(d) == {f'SI4_vs_ZVD_{m}_frequency' for m in
+                      ('residual_deg', 'max_error_motion_deg', 'settling_time_s')}

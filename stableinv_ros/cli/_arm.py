@@ -18,12 +18,15 @@ GROUPS = {'ancf': 'ANCF arm (paper Tab. 3; ancf only)',
 _WAYPOINTS = ('waypoints_deg', 'segment_durations', 'dwell_times')
 
 
-def add_arm_arguments(parser, elements_default=None, models=('ancf', 'two_arm')):
-    """The physical parameters of ``models`` as flags, in argparse groups."""
+def add_arm_arguments(parser, elements_default=None, models=('ancf', 'two_arm'),
+                      elements_help=None):
+    """The physical parameters of ``models`` as flags, in argparse groups; ``elements_help``:
+    what ``--elements`` sets in this command (default: the inverse model's mesh)."""
     names = [n for n in P.ARM_NAMES if any(n in P.ARM_PARAMS[m] for m in models)]
     over = {} if elements_default is None else {'elements': elements_default}
     if 'elements' in names:
-        P.add_cli_arguments(parser, ('elements',), overrides=over)
+        P.add_cli_arguments(parser, ('elements',), overrides=over,
+                            helps={'elements': elements_help} if elements_help else None)
         names.remove('elements')
     P.add_cli_arguments(parser, names, group_titles=GROUPS)
 

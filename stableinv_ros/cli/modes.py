@@ -15,7 +15,7 @@ def register(sub):
                                    'pinned and gamma fixed (u = 0), each labelled bending / '
                                    'axial / thickness by its shape.')
     p.add_argument('model', choices=('ancf',), help='the ANCF manipulator (paper Sec. 4)')
-    add_arm_arguments(p, elements_default=10, models=('ancf',))
+    add_arm_arguments(p, elements_default=10, elements_help='number of ANCF elements of the held arm', models=('ancf',))
     p.add_argument('--count', type=int, default=10,
                    help='number of lowest modes to print (default 10; 0 = all)')
     p.add_argument('--json', action='store_true',

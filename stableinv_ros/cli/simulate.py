@@ -22,7 +22,7 @@ def register(sub):
                                    'equilibrium of z_d(T0); after the last sample u = 0 (velocity '
                                    'input) or the last sample held (torque input).')
     p.add_argument('model', choices=sorted(MODELS), help='ancf (paper Sec. 4) or two-arm')
-    add_arm_arguments(p, elements_default=10)
+    add_arm_arguments(p, elements_default=10, elements_help='number of ANCF elements of the simulated arm (the plant)')
     p.add_argument('--input', required=True, metavar='rigid|FILE.npz',
                    help="'rigid' (inverse of the equivalent rigid beam, ANCF only) or a solver "
                         'result file')

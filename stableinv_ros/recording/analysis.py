@@ -223,9 +223,15 @@ def completeness(run: RunData) -> list[str]:
             elif n > sent:
                 why.append(f'the recording holds {n} {what} but the last count of the player '
                            f'in it is {sent}: its final report is missing')
-        if run.plant_commands is not None and run.plant_commands != sent:
+        if run.plant_commands is not None and run.plant_commands < sent:
             why.append(f'the plant received {run.plant_commands} of the {sent} commands the '
                        'player sent (stream_commands_received on its /diagnostics)')
+        elif run.plant_commands is not None and run.plant_commands > sent:
+            # a cut file: the player's last report in it is older than the plant's
+            # ('the plant received 470 of the 0 commands the player sent' before)
+            why.append(f'the plant reports {run.plant_commands} commands received but the '
+                       f"last count of the player in the recording is {sent}: the player's "
+                       'final report is missing')
     if run.samples_skipped:
         why.append(f'the player skipped {run.samples_skipped} samples (their ticks came '
                    'late: samples_skipped on its /diagnostics): the plant never got them, '
@@ -348,8 +354,9 @@ def format_report(rep: dict, indent: str = '') -> str:
     inv, plant = rep.get('inverse_model_arm'), rep.get('plant_arm')
     if inv and plant:
         diff = rep.get('arm_mismatch') or {}
-        lines.append(f"arms                     inverse model {inv.get('elements', '-')} "
-                     f"elements, plant {plant.get('elements', '-')}; "
+        meshes = (f"inverse model {inv['elements']} elements, plant "
+                  f"{plant.get('elements', '-')}; " if 'elements' in inv else '')
+        lines.append('arms                     ' + meshes
                      + ('same physical parameters' if not diff else 'differ in '
                         + ', '.join(f'{k} ({a:g} vs {b:g})' for k, (a, b) in diff.items())))
     elif plant or inv:
