@@ -560,6 +560,14 @@ def _read_npz(path: Path) -> dict:
         raise ParameterError(f'cannot read trajectory file {str(path)!r} as .npz: {e}') from e
 
 
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def _read_csv(path: Path) -> dict:
     """{name: column} of a .csv file with a header row: the columns t, z, z_deg as (K,)
     float arrays, the others None (not parsed: they may hold anything); blank lines are
@@ -577,6 +585,12 @@ def _read_csv(path: Path) -> dict:
     if not rows:
         raise ParameterError(f'trajectory file {str(path)!r} is empty')
     header = rows[0][1]
+    if all(_is_number(c) for c in header):
+        # numbers in the first row: no header (a file of np.savetxt without header=...
+        # was told 'repeated column names in the header' when two values were equal)
+        raise ParameterError(f'trajectory file {str(path)!r} has no header row: its first '
+                             f'line must name the columns, t and z (rad) or z_deg (deg), '
+                             f'e.g. "t,z_deg"')
     if len(set(header)) != len(header):
         raise ParameterError(f'trajectory file {str(path)!r}: repeated column names in the '
                              f'header {header}')

@@ -133,3 +133,37 @@ def test_python_dash_m_runs_the_command():
                            '--step', '-1', '--out', 'x.npz'], capture_output=True, text=True,
                           cwd=REPO, timeout=60)
     assert proc.returncode == 2 and 'step must be' in proc.stderr, proc.stderr
+
+
+@pytest.mark.parametrize('argv, words', [
+    # an empty path was taken as not given: the default motion solved, no plot, the
+    # default repair file, all topics replayed; report '' named '.'
+    (['solve', 'two-arm', '--trajectory-file', '', '--out', 'o.npz'],
+     ['--trajectory-file must name a file or folder, got an empty string']),
+    (['solve', 'two-arm', '--out', 'o.npz', '--plot', ''], ['--plot must name']),
+    (['repair', 'x.mcap', '--out', ''], ['--out must name']),
+    (['report', ''], ['FILE must name']),
+    (['replay', 'x.mcap', '--topics', '--wait', '0'], ['--topics must name at least one']),
+    # the flag is named, not the parameter it borrows the range of ('pre must be ...')
+    (['study', 'two-arm-convergence', '--dT', 'nan', '0.1', '0.2'],
+     ['--dT values must be >= 0 and <= 20 s, got nan']),
+])
+def test_empty_paths_and_borrowed_names_are_refused_by_their_flag(tmp_path, capsys,
+                                                                   monkeypatch, argv, words):
+    monkeypatch.chdir(tmp_path)
+    _refused(capsys, argv, *words)
+    assert not list(tmp_path.iterdir())                  # nothing written
+
+
+def test_a_csv_without_header_and_a_run_beyond_any_step_say_what_to_do(tmp_path, capsys,
+                                                                        result_file):
+    """np.savetxt without header: 'repeated column names in the header [...]' where two
+    values were equal; t_end 1e300: 'give a step of at least 1e+294 s' (at most 0.1)."""
+    t = np.linspace(0.0, 2.0, 201)
+    np.savetxt(tmp_path / 'nohead.csv', np.column_stack([t, 0 * t]), delimiter=',')
+    _refused(capsys, ['solve', 'two-arm', '--trajectory-file', str(tmp_path / 'nohead.csv'),
+                      '--out', str(tmp_path / 'o.npz')], 'has no header row', 't,z_deg')
+    line = _refused(capsys, ['simulate', 'two-arm', '--input', str(result_file), '--t-end',
+                             '1e300', '--out', str(tmp_path / 's.npz')],
+                    'give an earlier t_end (at most')
+    assert 'step of at least' not in line

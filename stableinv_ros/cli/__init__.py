@@ -65,11 +65,30 @@ def given_flags(parser: argparse.ArgumentParser, argv) -> set:
     return {k for k in vars(ns) if k in flags}
 
 
+#: the path arguments of the commands (argparse dest -> what the user typed)
+_PATHS = {'file': 'FILE', 'out': '--out', 'input': '--input', 'plot': '--plot',
+          'trajectory_file': '--trajectory-file'}
+
+
+def _refuse_empty_paths(args) -> None:
+    """ParameterError for a path given as '' (and a --topics list given empty): it was
+    taken as not given (--trajectory-file '' solved the default motion, --plot '' wrote
+    nothing, repair --out '' the default file, report '' named '.'; a review)."""
+    from ..errors import ParameterError
+    for dest, flag in _PATHS.items():
+        value = getattr(args, dest, None)
+        if isinstance(value, str) and not value.strip():
+            raise ParameterError(f'{flag} must name a file or folder, got an empty string')
+    if getattr(args, 'topics', None) == []:
+        raise ParameterError('--topics must name at least one topic (leave it out for all)')
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     args.given = given_flags(parser, argv)
     try:
+        _refuse_empty_paths(args)
         if getattr(args, 'plot', None):
             # every command's --plot folder, before its work (a traceback after it before)
             from ..results import check_folder_writable

@@ -1,9 +1,9 @@
 """``stableinv study NAME``: the paper's convergence studies."""
 from __future__ import annotations
 
-import sys
-
 import json
+import math
+import sys
 
 from .. import params as P
 from ._arm import (TRAJECTORY_FLAGS, add_arm_arguments, add_trajectory_arguments, arm_values,
@@ -61,10 +61,10 @@ def run(args) -> int:
                                              ('z_start_deg', 'z_end_deg', 'duration')],
                  'not a setting of two-arm-convergence (the paper\'s two-link arm, '
                  'rest to rest; --dT, --step, --z-start-deg, --z-end-deg, --duration, --plot)')
-    for v in args.dT:
-        P.get('pre').check(v)
-        if v < 0:
-            raise ParameterError(f'--dT values must be >= 0 s, got {v}')
+    pre = P.get('pre')
+    for v in args.dT:        # pre's range, named as the flag (it said 'pre must be ...')
+        if not (math.isfinite(v) and 0.0 <= v <= pre.max):
+            raise ParameterError(f'--dT values must be >= 0 and <= {pre.max:g} s, got {v}')
     if len([v for v in args.dT if 0.05 <= v <= 0.3]) < 2:
         raise ParameterError('--dT needs at least two values in [0.05, 0.3] s for the rate fit')
     P.validate({'step': args.step, 'z_start_deg': args.z_start_deg,

@@ -36,11 +36,15 @@ def check_steps(model: MultibodyModel, steps: int, h: float, t0: float, t_end: f
     times n doubles with the Result's copies) would not fit in the free memory, before
     its grid is built (ParameterError, MemoryLimitError), naming what to change."""
     if steps > MAX_STEPS:
+        need = h * steps / MAX_STEPS
+        # a step above the largest allowed is no advice (1e+294 s was offered for t_end 1e300)
+        fix = (f'give a step of at least {need:.2g} s or an earlier t_end' if need <= 0.1
+               else f'give an earlier t_end (at most {t0 + MAX_STEPS * 0.1:.3g} s with the '
+                    'largest step, 0.1 s)')
         raise ParameterError(
             f'the simulation from {t0:g} to t_end = {t_end:g} s needs {steps:.3g} steps of '
             f'{h:.3g} s{" (with the half-step run of extrapolate)" if extrapolate else ""}, '
-            f'more than {MAX_STEPS:.0e}: give a step of at least {h * steps / MAX_STEPS:.2g} '
-            's or an earlier t_end')
+            f'more than {MAX_STEPS:.0e}: {fix}')
     refuse_beyond_free_memory('the simulation', 8 * 4 * model.n * steps,
                               f'{steps} steps of {h:.3g} s, {model.n} coordinates',
                               'give a larger step, fewer elements or an earlier t_end')
