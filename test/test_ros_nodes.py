@@ -295,7 +295,7 @@ def test_cancel_ends_a_running_solve_and_its_request_is_answered(ros_context, sp
     time.sleep(1.0)                        # into its Newton iterations
     t0 = time.monotonic()
     r = _call(client, cancel)
-    assert r.success and 'cancelling' in r.message
+    assert r.success and 'cancel requested' in r.message
     assert wait_until(first.done, 20.0)
     assert not first.result().success and 'SolveCancelled' in first.result().message
     assert time.monotonic() - t0 < 20.0 and not solver.busy

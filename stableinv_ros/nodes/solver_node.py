@@ -217,7 +217,9 @@ class SolverNode(Node):
     def _on_cancel(self, request, response):
         response.success = self.busy
         self.cancel()
-        response.message = ('cancelling the running solve at its next progress report'
+        response.message = ('cancel requested: the running solve stops at its next progress '
+                            "report (one that ends before it is answered as usual; its "
+                            "~/compute answer says which)"
                             if response.success else 'no solve is running')
         return response
 
