@@ -159,11 +159,18 @@ def _row_scaled(J, D) -> sp.csc_matrix:
     return J
 
 
+#: SuperLU's panel size and supernode relaxation for these banded Jacobians: one column
+#: a panel, supernodes relaxed to 2 columns. Against scipy's defaults, alternating in one
+#: process (2026-12-17): two-link h = 0.01 s 2.66 -> 1.86 ms, h = 2.5 ms 8.7 -> 6.7 ms;
+#: ANCF N = 4 222 -> 194 ms (the same fill to 0.3 %, residuals alike)
+SUPERLU_OPTIONS = {'panel_size': 1, 'relax': 2}
+
+
 def _factor(J):
     """Sparse LU in the natural (time) order: the block-banded Jacobian then fills
     only inside its band; COLAMD was 40x slower on the ANCF problem."""
     try:
-        return spla.splu(J, permc_spec='NATURAL')
+        return spla.splu(J, permc_spec='NATURAL', **SUPERLU_OPTIONS)
     except RuntimeError as exc:  # "Factor is exactly singular"
         raise SingularInverseError(f'the discrete inverse-model Jacobian is singular ({exc}); '
                                    'check the boundary-condition selection') from None
