@@ -561,26 +561,30 @@ def test_a_signal_while_a_node_still_imports_ends_it_with_exit_code_0(started, n
     how = (['-c', code] if started == 'entry point' else ['-m', 'stableinv_ros.nodes', node])
     args = ['--ros-args', '-p', f'output:={tmp_path / "x.mcap"}'] if node == 'recorder_node' \
         else []
-    proc = subprocess.Popen([sys.executable, '-X', 'importtime', *how, *args],
-                            env=ros_env, cwd=tmp_path, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)
-    err = []
-    watchdog = threading.Timer(60.0, proc.kill)    # a node that never saw it: no hang
-    watchdog.start()
-    try:
-        for line in proc.stderr:
-            err.append(line)
-            if line.split('|')[-1].strip() == 'numpy':
-                proc.send_signal(sig)
-                break
-        err += proc.stderr.readlines()
-        proc.wait(timeout=30)
-    finally:
-        watchdog.cancel()
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    err = ''.join(err)
-    assert f'[{node}]' not in err, 'the node had started before the signal: no test'
+    for attempt in range(3):
+        proc = subprocess.Popen([sys.executable, '-X', 'importtime', *how, *args],
+                                env=ros_env, cwd=tmp_path, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.PIPE, text=True)
+        err = []
+        watchdog = threading.Timer(60.0, proc.kill)    # a node that never saw it: no hang
+        watchdog.start()
+        try:
+            for line in proc.stderr:
+                err.append(line)
+                if line.split('|')[-1].strip() == 'numpy':
+                    proc.send_signal(sig)
+                    break
+            err += proc.stderr.readlines()
+            proc.wait(timeout=30)
+        finally:
+            watchdog.cancel()
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        err = ''.join(err)
+        # a reader that lagged behind the child's import lines signals too late: again
+        if f'[{node}]' not in err:
+            break
+    assert f'[{node}]' not in err, 'the node had started before the signal 3 times: no test'
     assert proc.returncode == 0, (proc.returncode, err[-2000:])
     assert 'Traceback' not in err and 'KeyboardInterrupt' not in err, err[-2000:]
