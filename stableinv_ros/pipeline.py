@@ -19,14 +19,31 @@ lives in ``stableinv_ros.nodes.orchestrator`` and runs in a child process too.
 """
 from __future__ import annotations
 
+import signal
+import sys
+
+#: the stop signal that came, set by ``_on_stop_signal`` and raised by ``_check_stop`` at
+#: the next point of the run that can stop cleanly (a KeyboardInterrupt raised inside a
+#: lazy import, e.g. of yaml, left it half initialised: 'partially initialized module
+#: yaml has no attribute error', a traceback instead of the report)
+_STOP: list = []
+
+
+def _on_stop_signal(signum, frame):
+    _STOP.append(signum)
+
+
+if __name__ == '__main__' and '--client' not in sys.argv:
+    # before the imports below (numpy: 0.3 s): a Ctrl-C there was Python's traceback
+    for _sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(_sig, _on_stop_signal)
+
 import argparse
 import contextlib
 import json
 import os
 import shutil
-import signal
 import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -115,11 +132,18 @@ def _signals_held():
 
 
 class Interrupted(KeyboardInterrupt):
-    """SIGTERM to the pipeline, taken as Ctrl-C: the nodes are stopped, the run reported."""
+    """SIGINT or SIGTERM to the pipeline (``main``): the nodes are stopped, the run
+    reported. ``signum`` says which."""
+
+    def __init__(self, signum=signal.SIGINT):
+        super().__init__(signum)
+        self.signum = signum
 
 
-def _sigterm(signum, frame):
-    raise Interrupted()
+def _check_stop():
+    """Raise Interrupted if a stop signal came (only ``main`` installs the handlers)."""
+    if _STOP:
+        raise Interrupted(_STOP[0])
 
 
 #: [s] from SIGINT to SIGTERM for the recorder: more than its longest drain
@@ -224,6 +248,7 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
     """
     from .recording.analysis import metrics, run_data
 
+    _check_stop()
     given = dict(rate=rate, real_time_factor=real_time_factor, settle=settle, timeout=timeout,
                  lead=lead, clock_divider=clock_divider, thread_priority=thread_priority)
     checked = {k: _RUN_SETTINGS[k].check(v) for k, v in given.items()}
@@ -256,37 +281,50 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
     extra = {k: dict(v) for k, v in (node_params or {}).items()}
     cmd_topic = COMMAND_TOPICS[model]
     try:
+        _check_stop()
         procs.start('recorder_node', ['-m', 'stableinv_ros.nodes', 'recorder_node', *_ros_args(
             {'use_sim_time': bool(record_sim_time), 'output': str(output),
              **extra.get('recorder_node', {})})])
+        _check_stop()
         procs.start('plant_node', ['-m', 'stableinv_ros.nodes', 'plant_node', *_ros_args({
             'model': model, 'elements': int(plant_elements), 'real_time_factor':
             float(real_time_factor), 'lockstep': bool(lockstep), 'step': 1.0 / float(rate),
             'thread_priority': int(thread_priority), 'clock_divider': int(clock_divider),
             **arm, **extra.get('plant_node', {})})])
+        _check_stop()
         procs.start('player_node', ['-m', 'stableinv_ros.nodes', 'player_node', *_ros_args(
             {**sim, 'rate': float(rate), 'sample_at': sample_at, 'min_subscribers': 2,
              'thread_priority': int(thread_priority), 'lead': int(lead),
              **extra.get('player_node', {})},
             remaps=[('/player_node/feedforward', '/solver_node/feedforward')])])
+        _check_stop()
         procs.start('solver_node', ['-m', 'stableinv_ros.nodes', 'solver_node', *_ros_args(
             {**values, 'cache_dir': cache_dir, **extra.get('solver_node', {})})])
+        # its own session: a Ctrl-C at the terminal reaches the pipeline, which stops it
+        # (one during the client's imports printed a KeyboardInterrupt traceback)
         client = subprocess.Popen(
             [sys.executable, '-m', 'stableinv_ros.pipeline', '--client',
              '--timeout', str(timeout), '--settle', str(settle), '--rtf', str(real_time_factor),
              '--command-topic', cmd_topic],
             env=procs.env, stdout=open(log_dir / 'client.out', 'wb'),
-            stderr=open(log_dir / 'client.log', 'wb'))
+            stderr=open(log_dir / 'client.log', 'wb'), start_new_session=True)
         deadline = time.monotonic() + timeout + 120
         try:
             while client.poll() is None:
+                _check_stop()
                 procs.check_alive()          # a node that died ends the run at once
                 if time.monotonic() > deadline:
                     raise PipelineError(f'the run did not finish within {timeout + 120:g} s')
                 time.sleep(0.1)
         finally:
             if client.poll() is None:
-                stop_process(client, 'client')
+                # SIGTERM first: the client holds nothing to close, and a SIGINT while it
+                # still imported printed a KeyboardInterrupt traceback in its log
+                client.terminate()
+                try:
+                    client.wait(timeout=5.0)
+                except subprocess.TimeoutExpired:
+                    client.kill()
         client.wait(timeout=10)
         out = (log_dir / 'client.out').read_text(errors='replace')
         err = (log_dir / 'client.log').read_text(errors='replace')
@@ -299,12 +337,14 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
     except BaseException:
         with _signals_held():
             procs.stop()
+        print(f'pipeline: node logs in {log_dir}', file=sys.stderr)   # kept: the run failed
         raise
     with _signals_held():
         codes = procs.stop()
     bad = {k: v for k, v in codes.items() if v not in (0, -2, -15, 130)}
     if bad:
         say(f'warning: exit codes {bad} (logs in {log_dir})')
+    _check_stop()
     run = run_data(output)
     rep = metrics(run)
     rep['waited_for_counts'] = info.get('counts')
@@ -317,6 +357,7 @@ def run_pipeline(output=DEFAULT_OUTPUT, model=DEFAULT_MODEL, problem=None, rate=
         # a run that went well leaves no temporary folder behind (every run left one)
         shutil.rmtree(log_dir, ignore_errors=True)
         rep['log_dir'] = None
+    _check_stop()
     say(format_report(rep))
     return rep
 
@@ -372,28 +413,44 @@ def _client_main(args) -> int:
     except StableInvError as exc:
         print(f'{exc}', file=sys.stderr)
         return exc.exit_code
-    except KeyboardInterrupt:      # the pipeline stops the run (its Ctrl-C reaches us too)
+    except KeyboardInterrupt:      # the pipeline stops the run
         print('interrupted', file=sys.stderr)
+        return 130
+    except RuntimeError as exc:
+        # rclpy's own SIGINT/SIGTERM handling shut the context down under a take
+        # ('Unable to convert call argument'): a stop, not an error of the run
+        import rclpy
+        if rclpy.ok():
+            raise
+        print(f'interrupted ({exc})', file=sys.stderr)
         return 130
     print(json.dumps(info))
     return 0
 
 
-def _report_interrupted(output, json_out: bool, sigterm: bool) -> int:
+def _report_interrupted(output, json_out: bool, sigterm: bool, started: float) -> int:
     """After a Ctrl-C or SIGTERM: the nodes are stopped; what the partial recording holds,
-    reported as incomplete (as ``stableinv report``). Exit code 130 (SIGINT) or 143."""
+    reported as incomplete whatever it holds (the run was cut: no figures), and only a
+    recording this run wrote (``started``: wall time of the start; an earlier run's file
+    at ``output`` was reported as this one's). Exit code 130 (SIGINT) or 143."""
     from .recording.analysis import format_report as figures
     from .recording.analysis import metrics, report_dict, run_data
-    print(f'pipeline: interrupted ({"SIGTERM" if sigterm else "SIGINT"}): the nodes are '
-          'stopped', file=sys.stderr)
+    signame = 'SIGTERM' if sigterm else 'SIGINT'
+    print(f'pipeline: interrupted ({signame}): the nodes are stopped', file=sys.stderr)
     path = Path(output).resolve()
     rep = None
-    if path.is_file():
+    if path.is_file() and path.stat().st_mtime >= started:
         try:
             rep = metrics(run_data(path))
         except StableInvError as exc:
             print(f'pipeline: the partial recording {path} cannot be read: {exc}',
                   file=sys.stderr)
+    else:
+        print('pipeline: nothing was recorded before the interrupt', file=sys.stderr)
+    if rep is not None:
+        rep['complete'] = False
+        rep['incomplete_reasons'] = [f'the run was interrupted ({signame})',
+                                     *rep['incomplete_reasons']]
     if rep is not None:
         if json_out:
             print(json.dumps({'interrupted': True, 'output': str(path), **report_dict(rep)},
@@ -443,7 +500,20 @@ def main(argv=None) -> int:
     if args.client:
         return _client_main(args)
     problem = {n: getattr(args, n) for n in problem_names}
-    signal.signal(signal.SIGTERM, _sigterm)   # a SIGTERM left every node running (orphans)
+    # SIGINT and SIGTERM stop the run at its next clean point (a SIGTERM left every node
+    # running, orphans; a Ctrl-C was a traceback); the caller's handlers come back after
+    # (main in a test process)
+    old = {sig: signal.signal(sig, _on_stop_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return _run_main(args, problem)
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        _STOP.clear()
+
+
+def _run_main(args, problem) -> int:
+    started = time.time() - 1.0               # file times are coarser than this clock
     try:
         rep = run_pipeline(output=args.output, model=args.model, problem=problem, rate=args.rate,
                            sample_at=args.sample_at,
@@ -457,7 +527,8 @@ def main(argv=None) -> int:
         print(f'pipeline: error: {exc}', file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt as exc:
-        return _report_interrupted(args.output, args.json, isinstance(exc, Interrupted))
+        sigterm = isinstance(exc, Interrupted) and exc.signum == signal.SIGTERM
+        return _report_interrupted(args.output, args.json, sigterm, started)
     if args.json:
         print(json.dumps(rep, indent=2))
     if not rep['complete']:

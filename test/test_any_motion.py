@@ -182,3 +182,20 @@ def test_a_motion_to_180_deg_is_measured_across_the_wrap():
     ff = Feedforward('SI2', res.t, res.u, float(res.t[-1]))
     fig = figures(res, z_d, ff, f1_hz=1.0)
     assert fig['max_error_motion_deg'] < 1e-2 and fig['residual_deg'] < 1e-2
+
+
+@pytest.mark.parametrize('gravity', [0.0, 9.81])
+def test_after_its_input_a_torque_driven_arm_gets_the_holding_torque_of_the_final_rest(gravity):
+    """Not its last sample: a cut post-actuation leaves u(Tf) off the rest torque (1.2e-5 N m
+    without gravity), and holding it made the arm creep on (85.6 deg after 60 s against
+    50.2 deg; a review)."""
+    from stableinv_ros.simulation import simulate
+    v = {'model': 'two_arm', 'gravity': gravity, 'post': 0.05}
+    res = solve(problem_from_params(v))
+    model = make_model(v)
+    _, mu_end = model.static_state(np.radians(30.0))
+    assert abs(res.u[-1, 0] - mu_end[0]) > 1e-6         # the cut horizon's last sample
+    sim = simulate(model, res.t, res.u, res.t[-1] + 0.5, z_d=(res.t, res.z_d))
+    after = sim.t > res.t[-1] + 1e-9
+    assert after.sum() > 100
+    assert np.allclose(sim.u[after, 0], mu_end[0], rtol=0, atol=1e-12)

@@ -340,6 +340,31 @@ def _processes_of_domain(domain: str) -> list[str]:
     return found
 
 
+def test_a_pipeline_stopped_at_once_reports_no_figures_of_an_earlier_run(ros_env, tmp_path):
+    """SIGTERM 0.3 s after the start, with a complete recording of an earlier run at
+    --output: its figures were printed as this run's 'partial' recording (a review). Now
+    exit 143 and no figures."""
+    import shutil
+    from pathlib import Path
+    out = tmp_path / 'old.mcap'
+    shutil.copy(Path(__file__).resolve().parent.parent / 'bags' / 'demo_run.mcap', out)
+    proc = subprocess.Popen([sys.executable, '-m', 'stableinv_ros.pipeline', '--model',
+                             'two_arm', '--output', str(out), '--log-dir', str(tmp_path / 'l'),
+                             '--cache-dir', str(tmp_path / 'cache')],
+                            env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    try:
+        time.sleep(0.3)
+        proc.send_signal(signal.SIGTERM)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    assert proc.returncode == 143, (stdout, stderr)
+    assert 'max |z - z_d|' not in stdout and 'Traceback' not in stdout + stderr, stdout
+
+
 @pytest.mark.parametrize('how', ['SIGTERM to the pipeline', 'Ctrl-C to its process group'])
 def test_a_stopped_pipeline_stops_its_nodes_and_reports_the_partial_run(how, ros_env,
                                                                         tmp_path):

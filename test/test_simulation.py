@@ -41,13 +41,15 @@ def test_linear_and_zoh_and_fallback():
     z = InputSignal(t, u, 'zoh')
     assert np.allclose(z(np.array([0.05, 0.1, 0.35, 0.5]))[:, 0], [1.0, 2.0, 0.0, 0.0])
     assert np.isclose(z.integral(np.array([0.4]))[0, 0], 0.1 + 0.4 + 0.0)
-    for kind in ('linear', 'zoh'):      # a torque input holds its last sample after t_last
-        h = InputSignal(t, u, kind, hold_last=True)
-        assert np.allclose(h(np.array([0.5, 2.0]))[:, 0], 4.0)
-        assert np.isclose(h.integral(np.array([1.4]))[0, 0],
-                          InputSignal(t, u, kind).integral(np.array([0.4]))[0, 0] + 4.0)
-    with pytest.raises(ParameterError, match='hold_last must be True or False'):
-        InputSignal(t, u, 'linear', hold_last='yes')
+    for kind in ('linear', 'zoh'):      # a held value after t_last: the last sample, or given
+        for after, value in (('last', 4.0), ([0.25], 0.25)):
+            h = InputSignal(t, u, kind, after=after)
+            assert np.allclose(h(np.array([0.5, 2.0]))[:, 0], value)
+            assert np.isclose(h.integral(np.array([1.4]))[0, 0],
+                              InputSignal(t, u, kind).integral(np.array([0.4]))[0, 0] + value)
+    for bad in ('yes', [1.0, 2.0], [np.nan]):
+        with pytest.raises(ParameterError, match="after must be None, 'last' or 1"):
+            InputSignal(t, u, 'linear', after=bad)
     with pytest.raises(ParameterError, match='interpolation'):
         InputSignal(t, u, 'cubic')
     with pytest.raises(ParameterError, match='increasing'):
@@ -141,7 +143,12 @@ def test_a_held_torque_acts_from_its_sample_on():
         z_ref.append(model.output(y[None, :n])[0, 0])
         z.append(sim.advance(t_u[k + 1], u[k]).z[0])
     err = np.degrees(np.abs(np.array(z) - np.array(z_ref)).max())
-    assert err < 5e-3, err           # measured 9e-4 deg (0.025 deg before)
+    assert err < 2e-3, err           # measured 4.9e-4 deg (0.025 deg before)
+    # a call refused (t_next in the past) applies no jump
+    tau, H = sim.tau.copy(), sim.state()[1]
+    with pytest.raises(ParameterError, match='t_next must be >= the current time'):
+        sim.advance(sim.t - 0.01, 0.3)
+    assert np.array_equal(sim.tau, tau) and np.array_equal(sim.state()[1], H)
 
 
 def test_restore_goes_back_to_a_state_and_a_failed_advance_leaves_none_behind():

@@ -12,9 +12,11 @@ Three readings of a sampled input:
   trajectory, numerics.md Sec. 4).
 
 Before t_0 u = 0. After the last sample u = 0 as well (a velocity-controlled joint
-stops there: a small non-zero u would let it creep on), or, with ``hold_last``, the
-last sample held (a torque input: under gravity the last sample is the holding torque
-of the final rest, and u = 0 let the two-link arm fall by 180 deg). ``integral(t)`` =
+stops there: a small non-zero u would let it creep on), or, with ``after``, a value
+held: 'last' (the last sample) or a given one (``simulate``: a torque input holds the
+holding torque of the final rest, 0 without gravity; u = 0 under gravity let the
+two-link arm fall by 180 deg, and its last sample, off that torque by a cut
+post-actuation, made it creep on). ``integral(t)`` =
 int_{t_0}^t u ds is exact for each interpolant; a velocity-controlled actuator imposes
 it at position level, Gamma(t) = Gamma(t_0) + integral(t).
 """
@@ -51,13 +53,12 @@ class InputSignal:
     """u(t) from samples ``t`` (K,) and ``u`` (K,) or (K, m).
 
     Attributes: ``kind`` (the interpolation actually used), ``t0``, ``t_last``,
-    ``hold_last`` (after t_last: the last sample held, else 0). Call ``signal(t)`` for u
+    ``after`` (the value held after t_last, (m,): 0 by default). Call ``signal(t)`` for u
     at times t (J,) -> (J, m); ``integral(t)`` likewise.
+    ``after``: None (0), 'last' (the last sample) or m finite values.
     """
 
-    def __init__(self, t, u, interpolation='simpson', hold_last=False):
-        if not isinstance(hold_last, (bool, np.bool_)):
-            raise ParameterError(f'hold_last must be True or False, got {hold_last!r}')
+    def __init__(self, t, u, interpolation='simpson', after=None):
         try:
             t, u = real_array('t', t, 's').ravel(), real_array('u', u)
         except ParameterError:
@@ -85,8 +86,8 @@ class InputSignal:
         if interpolation == 'linear' and t.size < 2:
             interpolation = 'zoh'
         self.kind = interpolation
-        self.hold_last = bool(hold_last)
         self.t, self.u = t, u
+        self.after = self._after(after, u)
         self.t0, self.t_last = float(t[0]), float(t[-1])
         self.m = u.shape[1]
         self._cum = self._cumulative()
@@ -132,12 +133,11 @@ class InputSignal:
 
     # -- evaluation -------------------------------------------------------------------
     def __call__(self, t):
-        """u(t), (J,) -> (J, m); zero before t0, after t_last zero or (``hold_last``) the
-        last sample (zoh without hold_last: u_last held on its sample only)."""
+        """u(t), (J,) -> (J, m); zero before t0, ``after`` after t_last (zoh: u_last on
+        its sample only)."""
         t = _times(t)
         out = np.zeros((t.size, self.m))
-        if self.hold_last:
-            out[t > self.t_last] = self.u[-1]
+        out[t > self.t_last] = self.after
         inside = (t >= self.t0) & (t <= self.t_last)
         if not inside.any():
             return out
@@ -157,8 +157,8 @@ class InputSignal:
         return out
 
     def integral(self, t):
-        """int_{t0}^t u ds, (J,) -> (J, m); zero before t0, after t_last constant or
-        (``hold_last``) growing with the last sample."""
+        """int_{t0}^t u ds, (J,) -> (J, m); zero before t0, after t_last growing with
+        ``after`` (constant for 0)."""
         t = _times(t)
         s = np.clip(t, self.t0, self.t_last)
         if self.t.size == 1:
@@ -166,9 +166,26 @@ class InputSignal:
         else:
             j = self._locate(s)
             out = self._cum[j] + self._piece_integral(j, s)
-        if self.hold_last:
-            out += self.u[-1] * np.maximum(t - self.t_last, 0.0)[:, None]
-        return out
+        return out + self.after * np.maximum(t - self.t_last, 0.0)[:, None]
+
+    @staticmethod
+    def _after(after, u) -> np.ndarray:
+        """The value held after the last sample, (m,)."""
+        if after is None:
+            return np.zeros(u.shape[1])
+        if isinstance(after, str):
+            if after != 'last':
+                raise ParameterError(f"after must be None, 'last' or {u.shape[1]} values, "
+                                     f'got {after!r}')
+            return u[-1].copy()
+        try:
+            a = np.asarray(real_array('after', after), dtype=float).reshape(-1)
+        except (ParameterError, ValueError):
+            a = None
+        if a is None or a.size != u.shape[1] or not np.all(np.isfinite(a)):
+            raise ParameterError(f"after must be None, 'last' or {u.shape[1]} finite values, "
+                                 f'got {after!r}')
+        return a
 
     def derivative(self, t, dt=1e-7):
         """du/dt from the right by a forward difference (only for consistent initial

@@ -635,18 +635,27 @@ class Simulator:
             t0, g0 = self._t, self._gref.copy()
             return self.run(t_next, lambda t: g0 + u * (t - t0))
         if not np.array_equal(u, self._tau):
+            span = finite_number('t_next', t_next, 's') - self._t
+            if span < -1e-12:      # refused before the jump: a failed call changes nothing
+                raise ParameterError(f't_next must be >= the current time {self._t:.6g} s, '
+                                     f'got {t_next!r}')
             self._torque_jump(u)
         return self.run(t_next, lambda t: u)
 
     def _torque_jump(self, u):
         """The held torque becomes u at the current time: v' (right limit, consistent with
-        u at the current q, v) and a shift by the same jump; the reactions follow."""
+        u at the current q, v), and a and the v' of the step before (the predictor's)
+        shift by the same jump; the reactions follow. (Without the predictor's shift the
+        jump was extrapolated twice, and at the default Newton tolerance a zero-order
+        hold converged to first order only: two-link, 4 steps a sample, 2.1e-5 -> 1.0e-6
+        deg against an exact hold; a review.)"""
         H = self._H
         vdot, lam = self._consistent_acceleration(H[0], H[1], self._t, u, np.zeros_like(u))
         jump = vdot - H[2]
         H = H.copy()              # a state() taken before keeps its own history
         H[2] = vdot
         H[3] = H[3] + jump
+        H[4] = H[4] + jump
         self._H, self._lam, self._tau = H, lam, u.copy()
 
 

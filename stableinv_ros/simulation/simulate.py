@@ -2,8 +2,8 @@
 
 The simulation starts at the first input sample time t[0] (= T0 of a solver
 result) and runs to ``t_end`` with the input rebuilt by ``InputSignal``; after the last
-sample a velocity input is 0 and a torque input holds its last sample (the holding
-torque of the final rest under gravity). A velocity-controlled actuator is an ideal velocity source:
+sample a velocity input is 0 and a torque input holds the holding torque of the rest at
+the final desired output (0 without gravity; the last sample where no z_d is given). A velocity-controlled actuator is an ideal velocity source:
 Gamma(q(t)) = Gamma(q0) + int_{T0}^t u ds is imposed at position level, which the
 integrator treats as a rheonomic constraint (see ``integrator``).
 """
@@ -151,9 +151,7 @@ def simulate(model: MultibodyModel, t_u, u, t_end, interpolation='simpson', step
     if not isinstance(model, MultibodyModel):
         raise ParameterError(f'model must be a MultibodyModel (e.g. AncfManipulator(...), '
                              f'TwoArm()), got {model!r}')
-    # after the last sample a torque input holds it (the holding torque of the final
-    # rest under gravity), a velocity input is 0 (the joint stops)
-    signal = InputSignal(t_u, u, interpolation, hold_last=model.input_kind == 'torque')
+    signal = InputSignal(t_u, u, interpolation)
     if signal.m != model.m:
         raise ParameterError(f'input has {signal.m} columns, the model has m = {model.m} inputs')
     t0 = signal.t0
@@ -169,6 +167,15 @@ def simulate(model: MultibodyModel, t_u, u, t_end, interpolation='simpson', step
                                       MAX_POINTS_PER_ELEMENT)
     check_progress(progress)
     zfun = _desired_output(z_d, model.m, t0)
+    if model.input_kind == 'torque':
+        # after the last sample a torque input holds the holding torque of the rest at
+        # the final desired output (0 without gravity), or its last sample where no z_d
+        # is given; a velocity input is 0 (the joint stops). u = 0 under gravity let the
+        # two-link arm fall by 180 deg; the last sample, off that torque by a cut
+        # post-actuation, let it creep on (a review: 85.6 deg after 60 s).
+        after = ('last' if zfun is None else
+                 model.static_state(zfun(np.array([signal.t_last]))[0])[1][model.nc:])
+        signal = InputSignal(t_u, u, interpolation, after=after)
     if q0 is None:
         q0 = model.equilibrium(zfun(np.array([t0]))[0] if zfun else np.zeros(model.m))
 
