@@ -35,16 +35,23 @@ def rcl_reason(exc: BaseException) -> str:
     return re.sub(r',? at /\S+:\d+', '', str(exc)).strip()
 
 
+def topic_name_error(node, value: str) -> str:
+    """Why rcl cannot resolve the topic name ``value`` on ``node``, or '' where it can."""
+    try:
+        node.resolve_topic_name(value)
+    except RCLError as exc:
+        return rcl_reason(exc)
+    return ''
+
+
 def check_topic_name(node, name: str) -> None:
     """ParameterError unless the string parameter ``name`` is '' or a topic name rcl
     can resolve (an invalid one killed the node when its publisher was made)."""
     value = node.get_parameter(name).value
-    if value:
-        try:
-            node.resolve_topic_name(value)
-        except RCLError as exc:
-            raise ParameterError(f'{node.get_name()}: {name} must be a valid ROS topic name '
-                                 f"('' = the default), got {value!r}: {rcl_reason(exc)}") from None
+    why = topic_name_error(node, value) if value else ''
+    if why:
+        raise ParameterError(f'{node.get_name()}: {name} must be a valid ROS topic name '
+                             f"('' = the default), got {value!r}: {why}")
 
 
 def descriptor(p: Param, read_only=False) -> ParameterDescriptor:

@@ -45,7 +45,7 @@ from ..params import Param
 from ..recording.bag import BagWriter
 from ..recording.ros import message_class, qos_to_dict, subscription_qos
 from ._main import error_line, init, stop_on_signals
-from ._params import RCLError, declare, freeze_use_sim_time, rcl_reason
+from ._params import declare, freeze_use_sim_time, topic_name_error
 from ._qos import STREAM
 from ._rt import PRIORITY_HELP, realtime_node
 
@@ -126,13 +126,10 @@ class RecorderNode(Node):
         """Why the list parameter ``name`` ('topics', 'exclude') is refused, or ''. An
         invalid name (e.g. 'bad topic!!') was taken and matched nothing, silently."""
         for v in values or []:
-            if not v:
-                continue                # [''] = every topic
-            try:
-                self.resolve_topic_name(v)
-            except RCLError as exc:
+            why = topic_name_error(self, v) if v else ''      # [''] = every topic
+            if why:
                 return (f'{self.get_name()}: {name} must hold valid ROS topic names, got '
-                        f'{v!r}: {rcl_reason(exc)}')
+                        f'{v!r}: {why}')
         return ''
 
     def _refused_topics(self, parameters) -> str:
