@@ -11,10 +11,11 @@ with linear interpolation of the solver samples.
 
 Sample k is due at ROS time start + t_k with t_k = k / rate, k = 0 ... N - 1 where
 t_{N-1} is the last t_k < duration; one final sample at t = duration is the end
-command, held by the plant from then on, as ``simulate`` continues after the last
-sample: u = 0 for a velocity actuator (holding a small non-zero u(Tf) would let the
-joint creep on forever) and u(Tf) for a torque actuator (under gravity the holding
-torque of the final rest; u = 0 let the two-link arm fall by 180 deg).
+command, held by the plant from then on: u = 0 for a velocity actuator (holding a small
+non-zero u(Tf) would let the joint creep on forever), as ``simulate`` does, and u(Tf)
+for a torque actuator (under gravity the holding torque of the final rest, to the
+horizon's accuracy; u = 0 let the two-link arm fall by 180 deg). ``simulate`` holds the
+exact rest torque there, which the player, not knowing the arm, cannot.
 """
 from __future__ import annotations
 
